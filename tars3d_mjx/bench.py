@@ -1,0 +1,97 @@
+"""`tars3d bench`: physics throughput of every TARS3D env against Brax's MJX `ant`, in one process.
+
+Each env steps under jit(vmap) with uniform random actions in [-1, 1], `steps_per_call` control
+steps per jitted call (a lax.scan), timed only after a compile call and a warm-up call (the
+first timed call can still recompile when reset's and step's weak types differ).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+
+import jax
+import jax.numpy as jnp
+
+
+@dataclass
+class BenchRow:
+  env: str
+  num_envs: int
+  substeps: int
+  compile_s: float
+  control_steps_per_s: float
+  physics_steps_per_s: float
+  ratio_to_ant: float | None = None
+
+
+def _make(name: str):
+  if name == "ant":
+    from brax import envs as brax_envs
+    env = brax_envs.get_environment("ant", backend="mjx")
+    return env, int(env._n_frames)  # Brax's PipelineEnv substeps per env step
+  import tars3d_mjx
+  env = tars3d_mjx.make_env(name)
+  return env, env.n_substeps
+
+
+def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 3, seed: int = 0) -> BenchRow:
+  env, substeps = _make(name)
+
+  def rollout(state, key):
+    def body(s, k):
+      action = jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
+      return jax.vmap(env.step)(s, action), ()
+    state, _ = jax.lax.scan(body, state, jax.random.split(key, steps_per_call))
+    return state
+
+  reset = jax.jit(jax.vmap(env.reset))
+  run = jax.jit(rollout)
+  key = jax.random.PRNGKey(seed)
+  state = reset(jax.random.split(key, num_envs))
+  t0 = time.perf_counter()
+  state = jax.block_until_ready(run(state, key))
+  compile_s = time.perf_counter() - t0
+  state = jax.block_until_ready(run(state, jax.random.fold_in(key, 1)))  # warm-up
+  t0 = time.perf_counter()
+  for i in range(calls):
+    state = run(state, jax.random.fold_in(key, 2 + i))
+  jax.block_until_ready(state)
+  elapsed = time.perf_counter() - t0
+  control = num_envs * steps_per_call * calls / elapsed
+  return BenchRow(name, num_envs, substeps, compile_s, control, control * substeps)
+
+
+def run_bench(env_names, batch_sizes, steps_per_call=100, calls=3, with_ant=True, progress=print):
+  rows = []
+  for n in batch_sizes:
+    ant = None
+    if with_ant:
+      ant = bench_env("ant", n, steps_per_call, calls)
+      rows.append(ant)
+      progress(f"ant x{n}: {ant.physics_steps_per_s:,.0f} physics steps/s")
+    for name in env_names:
+      row = bench_env(name, n, steps_per_call, calls)
+      if ant is not None:
+        row.ratio_to_ant = row.physics_steps_per_s / ant.physics_steps_per_s
+      rows.append(row)
+      progress(f"{name} x{n}: {row.physics_steps_per_s:,.0f} physics steps/s")
+  return rows
+
+
+def format_table(rows) -> str:
+  head = f"{'env':<8} {'envs':>6} {'sub':>4} {'compile s':>10} {'ctrl steps/s':>14} {'phys steps/s':>14} {'/ant':>6}"
+  lines = [head, "-" * len(head)]
+  for r in rows:
+    ratio = "" if r.ratio_to_ant is None else f"{r.ratio_to_ant:.2f}"
+    lines.append(f"{r.env:<8} {r.num_envs:>6} {r.substeps:>4} {r.compile_s:>10.1f} "
+                 f"{r.control_steps_per_s:>14,.0f} {r.physics_steps_per_s:>14,.0f} {ratio:>6}")
+  return "\n".join(lines)
+
+
+def write_json(rows, path: str) -> None:
+  from tars3d_mjx.io import atomic_write_text
+  payload = {"device": str(jax.devices()[0]), "platform": jax.default_backend(),
+             "jax": jax.__version__, "rows": [asdict(r) for r in rows]}
+  atomic_write_text(path, json.dumps(payload, indent=2))

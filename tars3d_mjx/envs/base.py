@@ -1,0 +1,301 @@
+"""The TARS3D robot env on Brax's `Env` interface, with MJX (JAX implementation) physics.
+
+Tasks subclass `Tars3dEnv` and change only what differs: the default config (reward scales,
+locked joints, pose), `_up_projection` (what "upright" means) and the scene.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from tars3d_mjx import constants as c
+from tars3d_mjx import model as robot_model
+from tars3d_mjx import observation as obs_lib
+from tars3d_mjx import rewards
+from tars3d_mjx.config import apply_overrides
+
+
+def default_config() -> ml_collections.ConfigDict:
+  """Config shared by all tasks; a fresh ConfigDict each call."""
+  return ml_collections.ConfigDict({
+      "scene": "flat",
+      "episode_length": 1000,  # control steps: 10 s at 100 Hz
+      "task": {
+          "heading_offset_deg": 0.0,  # target direction relative to the start heading
+          "target_distance_m": 1000.0,  # IsaacLab's far target
+          "initial_hips_rad": tuple(c.STAND_HIPS_RAD),
+          # Hips held at fixed targets (the servo holds position, as on the robot): a tuple of
+          # (hip index, angle rad). The roll task locks both outer hips at 90 deg.
+          "locked_hips": (),
+      },
+      "reward": {
+          "scales": {
+              "progress": 1.0, "alive": 0.5, "up": 0.1, "heading": 0.5,
+              "actions": -0.005, "energy": -0.05, "dof_at_limit": -1.0,
+              "joint_limit": 0.0, "spin": 0.0,
+          },
+          "death_cost": -2.0,
+          "dof_vel_scale": 0.2,
+          "joint_soft_limit": 0.95,  # scaled units: the paper's joint-limit penalty starts here
+          "spin_max_rad_s": 10.0,
+      },
+      "obs": {"angular_velocity_scale": 0.25},
+      "termination": {
+          "min_axle_height_m": 0.08,   # below: lying down
+          "max_axle_tilt_deg": 35.0,   # beyond: tipped over sideways
+      },
+      "noise": {
+          "init_joint_rad": 0.05,   # uniform +- on hips at reset
+          "init_slide_m": 0.003,
+          "init_vel": 0.05,         # uniform +- on all velocities
+          "init_yaw_rad": 0.0,
+      },
+      "terrain": {"amplitude_m": 0.01, "seed": 0},
+  })
+
+
+def _quat_to_mat(q):
+  w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+  return jnp.stack([
+      jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+      jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+      jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+  ], -2)
+
+
+class Tars3dEnv(Env):
+  """TARS3D walking toward a far target (the base task; `walk` uses it as is)."""
+
+  def __init__(self, config: ml_collections.ConfigDict | None = None, overrides=None):
+    config = config or self.default_config()
+    self._config = apply_overrides(config, overrides, what=f"{type(self).__name__} config")
+    cfg = self._config
+    robot_model.check_choice("scene", cfg.scene, robot_model.SCENES)
+    self._mj_model = robot_model.load_model(cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed)
+    self._mjx_model = mjx.put_model(self._mj_model, impl="jax")
+    self._n_substeps = c.N_SUBSTEPS
+    self._dt = c.CONTROL_DT_S
+    m = self._mj_model
+    name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)
+    self._leg_ids = np.array([name2id(mujoco.mjtObj.mjOBJ_BODY, b) for b in c.LEG_BODIES])
+    self._axle_site = name2id(mujoco.mjtObj.mjOBJ_SITE, c.AXLE_SITE)
+    joints = [name2id(mujoco.mjtObj.mjOBJ_JOINT, j) for j in c.ACTUATED_JOINTS]
+    self._qpos_idx = jnp.array([m.jnt_qposadr[j] for j in joints])
+    self._qvel_idx = jnp.array([m.jnt_dofadr[j] for j in joints])
+    lower, upper = m.jnt_range[joints].T
+    self._lower, self._upper = jnp.asarray(lower), jnp.asarray(upper)
+    ctrl = np.array([m.actuator_ctrlrange[name2id(mujoco.mjtObj.mjOBJ_ACTUATOR, j)] for j in c.ACTUATED_JOINTS])
+    self._ctrl_lo, self._ctrl_hi = jnp.asarray(ctrl[:, 0]), jnp.asarray(ctrl[:, 1])
+    n_hips = len(c.HIP_JOINTS)
+    speed = np.array([c.SERVO_NO_LOAD_SPEED_RAD_S] * n_hips + [c.SHANK_SPEED_M_S] * len(c.SLIDE_JOINTS))
+    self._max_step = jnp.asarray(speed * self._dt)  # rate limit per control step
+    locked = np.zeros(len(c.ACTUATED_JOINTS), bool)
+    locked_value = np.zeros(len(c.ACTUATED_JOINTS))
+    for index, angle in cfg.task.locked_hips:
+      if not 0 <= int(index) < n_hips:
+        raise ValueError(f"locked hip index {index} out of range; valid: 0..{n_hips - 1} ({', '.join(c.HIP_JOINTS)})")
+      locked[int(index)], locked_value[int(index)] = True, angle
+    self._locked, self._locked_value = jnp.asarray(locked), jnp.asarray(locked_value)
+    hips = np.asarray(cfg.task.initial_hips_rad, float)
+    hips = np.where(locked[:n_hips], locked_value[:n_hips], hips)
+    self._init_joints = jnp.asarray(np.concatenate([hips, np.zeros(len(c.SLIDE_JOINTS))]))
+    self._init_qpos = jnp.asarray(m.qpos0).at[self._qpos_idx].set(self._init_joints)
+    self._spawn_z = c.ARC_RADIUS_M + c.INITIAL_DROP_M
+    if cfg.scene == "terrain":
+      self._spawn_z += cfg.terrain.amplitude_m
+    heading = math.radians(cfg.task.heading_offset_deg)
+    self._target_dir = jnp.array([math.cos(heading), math.sin(heading)])
+
+  # ------------------------------------------------------------------ config & sizes
+  @classmethod
+  def default_config(cls) -> ml_collections.ConfigDict:
+    return default_config()
+
+  @property
+  def config(self) -> ml_collections.ConfigDict:
+    return self._config
+
+  @property
+  def mj_model(self) -> mujoco.MjModel:
+    return self._mj_model
+
+  @property
+  def mjx_model(self):
+    return self._mjx_model
+
+  @property
+  def dt(self) -> float:
+    return self._dt
+
+  @property
+  def n_substeps(self) -> int:
+    return self._n_substeps
+
+  @property
+  def observation_size(self) -> int:
+    return obs_lib.OBS_SIZE
+
+  @property
+  def action_size(self) -> int:
+    return len(c.ACTUATED_JOINTS)
+
+  @property
+  def backend(self) -> str:
+    return "mjx"
+
+  # ------------------------------------------------------------------ actions
+  def action_to_target(self, action, prev_target):
+    """Joint targets [.., 7] from actions in [-1, 1]: mapped to the ranges, locked hips held,
+    then rate-limited from `prev_target` to the servo (hips) and shank (slides) speeds."""
+    action = jnp.clip(action, -1.0, 1.0)
+    desired = self._ctrl_lo + (action + 1.0) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
+    desired = jnp.where(self._locked, self._locked_value, desired)
+    return prev_target + jnp.clip(desired - prev_target, -self._max_step, self._max_step)
+
+  # ------------------------------------------------------------------ kinematics
+  def _kinematics(self, data):
+    """Heading-frame quantities of the axle from one `mjx.Data` (unbatched)."""
+    rot = data.xmat[self._leg_ids[0]]  # IMU leg
+    axle = rot[:, 1]
+    forward = jnp.cross(axle, jnp.array([0.0, 0.0, 1.0]))
+    forward = forward / (jnp.linalg.norm(forward) + 1e-9)
+    up_b = jnp.cross(forward, axle)
+    frame = jnp.stack([forward, axle, up_b])  # rows: world -> heading frame
+    centre = data.site_xpos[self._axle_site]
+    omega = data.qvel[3:6]  # world frame for a free joint
+    lin_vel = data.qvel[0:3] + jnp.cross(omega, centre - data.xpos[self._leg_ids[0]])
+    legs_z = data.xmat[self._leg_ids][:, :, 2]  # [4, 3]
+    return {
+        "centre": centre, "frame": frame, "axle": axle, "forward": forward,
+        "lin_vel_b": frame @ lin_vel, "ang_vel_b": frame @ omega,
+        "yaw": jnp.arctan2(forward[1], forward[0]),
+        "roll": jnp.arctan2(axle[2], jnp.linalg.norm(axle[:2])),
+        "pitch": jnp.arctan2(rot[:, 2] @ forward, rot[:, 2] @ up_b),
+        "legs_z": legs_z,
+    }
+
+  def _up_projection(self, kin):
+    """Walking: the sign-aligned mean leg axis (the compass walker's hip bisector) . world z.
+    The robot is top/bottom symmetric, so each leg counts with the sign that matches L1."""
+    legs = kin["legs_z"]
+    signs = jnp.where(legs @ legs[0] >= 0.0, 1.0, -1.0)
+    mean = jnp.sum(legs * signs[:, None], axis=0)
+    mean = mean * jnp.where(mean[2] >= 0.0, 1.0, -1.0)
+    return mean[2] / (jnp.linalg.norm(mean) + 1e-9)
+
+  def _fallen(self, kin):
+    t = self._config.termination
+    low = kin["centre"][2] < t.min_axle_height_m + self._ground_offset()
+    tipped = jnp.abs(kin["roll"]) > math.radians(t.max_axle_tilt_deg)
+    return low | tipped
+
+  def _ground_offset(self) -> float:
+    # On rough ground the axle may sit up to one amplitude lower than on the flat.
+    return -self._config.terrain.amplitude_m if self._config.scene == "terrain" else 0.0
+
+  # ------------------------------------------------------------------ reset / step
+  def _spawn_xy(self, rng):
+    if self._config.scene != "terrain":
+      return jnp.zeros(2)
+    half = c.TERRAIN_SIZE_M / 2 - c.TERRAIN_SPAWN_MARGIN_M
+    return jax.random.uniform(rng, (2,), minval=-half, maxval=half)
+
+  def reset(self, rng: jax.Array) -> State:
+    cfg = self._config
+    k_xy, k_q, k_v, k_yaw = jax.random.split(rng, 4)
+    n_hips = len(c.HIP_JOINTS)
+    span = jnp.array([cfg.noise.init_joint_rad] * n_hips + [cfg.noise.init_slide_m] * len(c.SLIDE_JOINTS))
+    joints = self._init_joints + jax.random.uniform(k_q, span.shape, minval=-span, maxval=span)
+    joints = jnp.where(self._locked, self._locked_value, jnp.clip(joints, self._lower, self._upper))
+    yaw = jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0) * cfg.noise.init_yaw_rad
+    quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+    spawn = self._spawn_xy(k_xy)
+    y1 = sum(c.LEG_PITCH_M) / 2  # L1 sits left of the axle centre
+    root = jnp.array([spawn[0] - y1 * -jnp.sin(yaw), spawn[1] + y1 * jnp.cos(yaw), self._spawn_z])
+    qpos = self._init_qpos.at[0:3].set(root).at[3:7].set(quat).at[self._qpos_idx].set(joints)
+    qvel = jax.random.uniform(k_v, (self._mj_model.nv,), minval=-1.0, maxval=1.0) * cfg.noise.init_vel
+    data = mjx.make_data(self._mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=joints)
+    data = mjx.forward(self._mjx_model, data)
+    target_xy = spawn + cfg.task.target_distance_m * self._target_dir
+    kin = self._kinematics(data)
+    info = {
+        "target_xy": target_xy,
+        "joint_target": joints,
+        "last_action": jnp.zeros(self.action_size),
+        "potential": self._potential(kin, target_xy),
+        "start_xy": kin["centre"][:2],
+    }
+    obs = self._observation(data, kin, info)
+    metrics = {f"reward/{name}": jnp.zeros(()) for name in rewards.TERM_NAMES}
+    metrics.update({"forward_speed": jnp.zeros(()), "nonfinite": jnp.zeros(()),
+                    "distance": jnp.zeros(())})
+    return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
+
+  def _potential(self, kin, target_xy):
+    return rewards.potential(jnp.linalg.norm(target_xy - kin["centre"][:2]), self._dt)
+
+  def _physics(self, data, target):
+    data = data.replace(ctrl=target)
+    step = lambda _, d: mjx.step(self._mjx_model, d)
+    return jax.lax.fori_loop(0, self._n_substeps, step, data)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    cfg = self._config
+    action = jnp.clip(action, -1.0, 1.0)
+    target = self.action_to_target(action, state.info["joint_target"])
+    data = self._physics(state.pipeline_state, target)
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    # A blown-up state never leaves the env: keep the last good one and end the episode.
+    data = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), data, state.pipeline_state)
+    kin = self._kinematics(data)
+    info = dict(state.info)
+    info["joint_target"] = jnp.where(finite, target, state.info["joint_target"])
+    info["last_action"] = action
+    info["potential"] = self._potential(kin, info["target_xy"])
+    fallen = self._fallen(kin)
+    unscaled = rewards.terms(
+        potential_now=info["potential"], potential_prev=state.info["potential"],
+        up_proj=self._up_projection(kin), heading_proj=self._heading_projection(kin, info),
+        action=action, dof_vel=data.qvel[self._qvel_idx],
+        dof_pos_scaled=self._dof_pos_scaled(data), axle_rate_rad_s=kin["ang_vel_b"][1],
+        dof_vel_scale=cfg.reward.dof_vel_scale, joint_soft_limit=cfg.reward.joint_soft_limit,
+        spin_max_rad_s=cfg.reward.spin_max_rad_s)
+    reward, scaled = rewards.combine(unscaled, cfg.reward.scales, fallen, cfg.reward.death_cost)
+    reward = jnp.where(finite, reward, 0.0)
+    done = (fallen | ~finite).astype(jnp.float32)
+    obs = self._observation(data, kin, info)
+    metrics = {f"reward/{name}": value for name, value in scaled.items()}
+    metrics["forward_speed"] = kin["lin_vel_b"][0]
+    metrics["nonfinite"] = (~finite).astype(jnp.float32)
+    metrics["distance"] = jnp.linalg.norm(kin["centre"][:2] - info["start_xy"])
+    return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
+                         metrics=metrics, info=info)
+
+  # ------------------------------------------------------------------ observation
+  def _dof_pos_scaled(self, data):
+    return obs_lib.unscale(jnp, data.qpos[self._qpos_idx], self._lower, self._upper)
+
+  def _heading_projection(self, kin, info):
+    to_target = info["target_xy"] - kin["centre"][:2]
+    direction = to_target / (jnp.linalg.norm(to_target) + 1e-9)
+    return kin["forward"][:2] @ direction
+
+  def _observation(self, data, kin, info):
+    to_target = info["target_xy"] - kin["centre"][:2]
+    inputs = obs_lib.ObservationInputs(
+        base_height=kin["centre"][2], lin_vel=kin["lin_vel_b"], ang_vel=kin["ang_vel_b"],
+        yaw=kin["yaw"], roll=kin["roll"],
+        angle_to_target=jnp.arctan2(to_target[1], to_target[0]) - kin["yaw"],
+        up_proj=self._up_projection(kin), heading_proj=self._heading_projection(kin, info),
+        base_pitch=kin["pitch"], dof_pos_scaled=self._dof_pos_scaled(data),
+        dof_vel=data.qvel[self._qvel_idx], last_action=info["last_action"])
+    cfg = self._config
+    return obs_lib.build_observation(jnp, inputs, cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)

@@ -1,0 +1,89 @@
+"""Reward terms: IsaacLab `LocomotionEnv.compute_rewards`, one small pure function a term.
+
+Each term is unscaled; `combine` multiplies by the config's signed scales (costs negative) and
+sums. With scales progress=1, alive=a, up=u, heading=h, actions=-k_a, energy=-k_e,
+dof_at_limit=-1 the sum equals IsaacLab's `total_reward`, and `death_cost` replaces it on a
+terminating step. The paper's additions are `joint_limit` and `spin` (rolling).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import jax.numpy as jnp
+
+UP_THRESHOLD = 0.93       # IsaacLab: up bonus when up_proj > 0.93
+HEADING_THRESHOLD = 0.8   # IsaacLab: full heading bonus when heading_proj > 0.8
+DOF_LIMIT_THRESHOLD = 0.98  # IsaacLab: a scaled joint position above this is "at its limit"
+
+
+def potential(distance_to_target_m, dt_s):
+  """IsaacLab's potential: -distance / dt, so a step's potential gain is the speed to target."""
+  return -distance_to_target_m / dt_s
+
+
+def _reward_progress(potential_now, potential_prev):
+  return potential_now - potential_prev
+
+
+def _reward_alive(like):
+  return jnp.ones_like(like)
+
+
+def _reward_up(up_proj):
+  return jnp.where(up_proj > UP_THRESHOLD, 1.0, 0.0)
+
+
+def _reward_heading(heading_proj):
+  return jnp.where(heading_proj > HEADING_THRESHOLD, 1.0, heading_proj / HEADING_THRESHOLD)
+
+
+def _cost_actions(action):
+  return jnp.sum(action**2, axis=-1)
+
+
+def _cost_energy(action, dof_vel, dof_vel_scale, motor_effort_ratio=1.0):
+  return jnp.sum(jnp.abs(action * dof_vel * dof_vel_scale) * motor_effort_ratio, axis=-1)
+
+
+def _cost_dof_at_limit(dof_pos_scaled):
+  # One-sided, as in IsaacLab: only the upper end counts.
+  return jnp.sum(dof_pos_scaled > DOF_LIMIT_THRESHOLD, axis=-1).astype(jnp.float32)
+
+
+def _cost_joint_limit(dof_pos_scaled, soft_limit):
+  """The paper's joint-limit penalty: how far, in scaled units, joints pass a soft limit."""
+  return jnp.sum(jnp.maximum(jnp.abs(dof_pos_scaled) - soft_limit, 0.0), axis=-1)
+
+
+def _reward_spin(axle_rate_rad_s, max_rate_rad_s):
+  """The paper's angular-velocity reward for rolling: forward wheel rate about the axle."""
+  return jnp.clip(axle_rate_rad_s, -max_rate_rad_s, max_rate_rad_s)
+
+
+def terms(*, potential_now, potential_prev, up_proj, heading_proj, action, dof_vel,
+          dof_pos_scaled, axle_rate_rad_s, dof_vel_scale, joint_soft_limit,
+          spin_max_rad_s) -> dict:
+  """All unscaled terms, each [...]."""
+  return {
+      "progress": _reward_progress(potential_now, potential_prev),
+      "alive": _reward_alive(up_proj),
+      "up": _reward_up(up_proj),
+      "heading": _reward_heading(heading_proj),
+      "actions": _cost_actions(action),
+      "energy": _cost_energy(action, dof_vel, dof_vel_scale),
+      "dof_at_limit": _cost_dof_at_limit(dof_pos_scaled),
+      "joint_limit": _cost_joint_limit(dof_pos_scaled, joint_soft_limit),
+      "spin": _reward_spin(axle_rate_rad_s, spin_max_rad_s),
+  }
+
+
+TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit",
+              "joint_limit", "spin")
+
+
+def combine(unscaled: Mapping, scales: Mapping, terminated, death_cost: float):
+  """(total [...], scaled terms): the scaled sum, replaced by death_cost where terminated."""
+  scaled = {name: unscaled[name] * scales[name] for name in TERM_NAMES}
+  total = sum(scaled.values())
+  return jnp.where(terminated, death_cost, total), scaled

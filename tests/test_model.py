@@ -1,0 +1,116 @@
+"""Model facts against the paper / CAD numbers, the generated assets, and the drop test."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from tars3d_mjx import constants as c
+from tars3d_mjx import model as robot_model
+
+
+@pytest.fixture(scope="module")
+def mj_model():
+  return robot_model.load_model("flat")
+
+
+def _id(m, kind, name):
+  return mujoco.mj_name2id(m, kind, name)
+
+
+def test_mass_and_actuators(mj_model):
+  assert abs(mj_model.body_mass.sum() - 0.99) <= 0.02
+  assert mj_model.nu == 7
+  names = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(mj_model.nu)]
+  assert tuple(names) == c.ACTUATED_JOINTS
+
+
+def test_joint_ranges(mj_model):
+  for j in c.HIP_JOINTS:
+    lo, hi = mj_model.jnt_range[_id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j)]
+    assert math.degrees(hi) == pytest.approx(150.0) and math.degrees(lo) == pytest.approx(-150.0)
+  for j in c.SLIDE_JOINTS:
+    lo, hi = mj_model.jnt_range[_id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, j)]
+    assert (lo, hi) == pytest.approx((-0.017, 0.016))
+  # Servo limits on the actuators: 1.4 N m on hips, 1.4 N m / 13 mm pinion = 108 N on slides.
+  hip = _id(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, c.HIP_JOINTS[0])
+  slide = _id(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, c.SLIDE_JOINTS[0])
+  assert mj_model.actuator_forcerange[hip] == pytest.approx((-1.4, 1.4))
+  assert mj_model.actuator_forcerange[slide] == pytest.approx((-107.7, 107.7), abs=0.1)
+
+
+def test_foot_arcs_and_height(mj_model):
+  """Each foot plate's outer edge lies on r = 0.1242 m about the axle and spans 45 deg."""
+  for top in (False, True):
+    v = robot_model.foot_arc_vertices(top)
+    r = np.hypot(v[:, 0], v[:, 2])
+    assert r.max() == pytest.approx(0.1242, abs=1e-6)
+    outer = v[np.isclose(r, r.max())]
+    angles = np.degrees(np.arctan2(outer[:, 0], np.abs(outer[:, 2])))
+    assert angles.max() - angles.min() == pytest.approx(45.0)
+  # Standing height: top of the top plates to the bottom of the bottom plates, 2 x 0.1242 m.
+  d = mujoco.MjData(mj_model)
+  mujoco.mj_forward(mj_model, d)
+  zs = []
+  for g in range(mj_model.ngeom):
+    if mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+      mesh = mj_model.geom_dataid[g]
+      start, n = mj_model.mesh_vertadr[mesh], mj_model.mesh_vertnum[mesh]
+      verts = mj_model.mesh_vert[start:start + n]
+      zs.append((d.geom_xpos[g] + verts @ d.geom_xmat[g].reshape(3, 3).T)[:, 2])
+  zs = np.concatenate(zs)
+  assert zs.max() - zs.min() == pytest.approx(0.248, abs=0.005)
+
+
+def test_assets_match_generator():
+  assert c.ROBOT_XML.read_text() == robot_model.robot_mjcf()
+  assert c.SCENE_FLAT_XML.read_text() == robot_model.scene_mjcf("flat")
+  assert c.SCENE_TERRAIN_XML.read_text() == robot_model.scene_mjcf("terrain")
+
+
+def test_only_feet_collide(mj_model):
+  feet = {_id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in c.FOOT_GEOMS}
+  floor = _id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
+  for a in range(mj_model.ngeom):
+    for b in range(a + 1, mj_model.ngeom):
+      collide = (mj_model.geom_contype[a] & mj_model.geom_conaffinity[b]) or (
+          mj_model.geom_contype[b] & mj_model.geom_conaffinity[a])
+      assert bool(collide) == ({a, b} & feet != set() and floor in {a, b}), (a, b)
+
+
+def test_drop_settles_on_its_feet(mj_model):
+  """Dropped from 2 cm it comes to rest standing: no deep penetration, no blow-up.
+
+  Contacts are soft (5 ms time constant), so the landing at 0.63 m/s sinks in by about
+  v * tau = 3 mm for a moment; at rest the plates sit on the floor within a fraction of a mm.
+  """
+  d = mujoco.MjData(mj_model)
+  d.qpos[2] += 0.02
+  d.ctrl[:] = 0.0
+  worst = 0.0
+  for _ in range(int(2.0 / mj_model.opt.timestep)):
+    mujoco.mj_step(mj_model, d)
+    if d.ncon:
+      worst = min(worst, min(d.contact[i].dist for i in range(d.ncon)))
+  assert np.all(np.isfinite(d.qpos))
+  assert worst > -0.005
+  rest = min(d.contact[i].dist for i in range(d.ncon))
+  assert -0.0005 < rest <= 0.0
+  # At rest on the bottom plates: axle at the arc radius less the slides' sag under load.
+  assert d.qpos[2] == pytest.approx(c.ARC_RADIUS_M, abs=0.003)
+  assert np.abs(d.qvel).max() < 1e-2
+  leg_z = d.xmat[mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, c.ROOT_BODY)].reshape(3, 3)[:, 2]
+  assert leg_z[2] > 0.99
+
+
+def test_terrain_amplitude():
+  m = robot_model.load_model("terrain", terrain_amplitude_m=0.0125, terrain_seed=3)
+  floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
+  heights = m.hfield_data * m.hfield_size[0, 2] + m.geom_pos[floor, 2]
+  assert heights.max() <= 0.0125 + 1e-6 and heights.min() >= -0.0125 - 1e-6
+  assert heights.max() - heights.min() > 0.015  # really rough, not flat
+  with pytest.raises(ValueError, match="amplitude"):
+    robot_model.load_model("terrain", terrain_amplitude_m=-0.01)
+  with pytest.raises(ValueError, match="valid choices: flat, terrain"):
+    robot_model.load_model("moon")
