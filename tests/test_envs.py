@@ -1,0 +1,95 @@
+"""Every registered env under jit(vmap); action mapping; NaN handling; registry errors."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tars3d_mjx
+from tars3d_mjx import constants as c
+from tars3d_mjx import rewards
+from tars3d_mjx.observation import OBS_SIZE, OBS_SLICES
+
+from conftest import NUM_ENVS
+
+
+@pytest.mark.parametrize("name", tars3d_mjx.ENV_NAMES)
+def test_reset_and_step_finite(compiled_env, name):
+  env, reset, step = compiled_env(name)
+  state = reset(jax.random.split(jax.random.PRNGKey(1), NUM_ENVS))
+  assert state.obs.shape == (NUM_ENVS, OBS_SIZE) == (NUM_ENVS, env.observation_size)
+  key = jax.random.PRNGKey(2)
+  for _ in range(5):
+    key, k = jax.random.split(key)
+    state = step(state, jax.random.uniform(k, (NUM_ENVS, env.action_size), minval=-1, maxval=1))
+  assert np.all(np.isfinite(state.obs)) and np.all(np.isfinite(state.reward))
+  for term in rewards.TERM_NAMES:
+    assert state.metrics[f"reward/{term}"].shape == (NUM_ENVS,)
+  # The logged terms add up to the reward on steps that did not terminate.
+  total = sum(state.metrics[f"reward/{t}"] for t in rewards.TERM_NAMES)
+  alive = state.done == 0
+  np.testing.assert_allclose(np.asarray(total)[alive], np.asarray(state.reward)[alive], rtol=1e-5, atol=1e-5)
+  # It is standing or rolling upright after 50 ms, not lying down.
+  assert np.all(np.asarray(state.obs[:, OBS_SLICES["base_height"]]) > 0.1)
+
+
+def test_action_mapping_ranges_and_rate_limits(compiled_env):
+  env, _, _ = compiled_env("walk")
+  prev = jnp.zeros(7)
+  full = env.action_to_target(jnp.ones(7), prev)
+  # One 10 ms step: hips move at most 6 rad/s * 0.01 s, slides 78 mm/s * 0.01 s.
+  np.testing.assert_allclose(full, [0.06] * 3 + [0.00078] * 4, rtol=1e-6)
+  target = prev
+  for _ in range(200):  # 2 s: long enough to reach any target
+    target = env.action_to_target(jnp.full(7, 5.0), target)  # out-of-range action is clipped
+  np.testing.assert_allclose(target, [c.HIP_RANGE_RAD] * 3 + [c.SLIDE_RANGE_M[1]] * 4, rtol=1e-6)
+  for _ in range(200):
+    target = env.action_to_target(-jnp.ones(7), target)
+  np.testing.assert_allclose(target, [-c.HIP_RANGE_RAD] * 3 + [c.SLIDE_RANGE_M[0]] * 4, rtol=1e-6)
+  # A hip move inside the rate limit arrives in one step; a slide move beyond it is cut:
+  # a = 0 on a slide is the middle of -17..+16 mm, -0.5 mm, 1.0 mm from 0.5 mm, cut to 0.78 mm.
+  near = env.action_to_target(jnp.array([0.01, 0, 0, 0, 0, 0, 0.0]), jnp.array([0.02, 0, 0, 0.0005, 0, 0, 0]))
+  assert float(near[0]) == pytest.approx(0.01 * c.HIP_RANGE_RAD, rel=1e-5)
+  assert float(near[3]) == pytest.approx(0.0005 - 0.00078, rel=1e-4)
+
+
+def test_roll_locks_outer_hips(compiled_env):
+  env, reset, step = compiled_env("roll")
+  target = env.action_to_target(-jnp.ones(7), jnp.array([np.pi / 2, 0, np.pi / 2, 0, 0, 0, 0]))
+  assert float(target[0]) == pytest.approx(np.pi / 2) and float(target[2]) == pytest.approx(np.pi / 2)
+  assert float(target[1]) == pytest.approx(-0.06)
+
+
+def test_nonfinite_state_never_leaves_the_env(compiled_env):
+  env, reset, step = compiled_env("walk")
+  state = reset(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
+  bad = state.pipeline_state.qvel.at[1, 0].set(jnp.nan)
+  state = state.replace(pipeline_state=state.pipeline_state.replace(qvel=bad))
+  out = step(state, jnp.zeros((NUM_ENVS, 7)))
+  assert np.all(np.isfinite(out.obs)) and np.all(np.isfinite(out.reward))
+  np.testing.assert_array_equal(out.metrics["nonfinite"], [0, 1, 0, 0])
+  assert float(out.done[1]) == 1.0 and float(out.reward[1]) == 0.0
+
+
+def test_heading_offset_moves_the_target():
+  env = tars3d_mjx.make_env("walk", {"task.heading_offset_deg": 90.0})
+  state = env.reset(jax.random.PRNGKey(0))
+  np.testing.assert_allclose(state.info["target_xy"], [0.0, 1000.0], atol=1e-3)
+  assert float(state.obs[OBS_SLICES["angle_to_target"]][0]) == pytest.approx(np.pi / 2, abs=1e-3)
+
+
+def test_unknown_env_and_config_key_are_named():
+  with pytest.raises(ValueError, match=r"unknown env 'swim'.*walk, roll, terrain"):
+    tars3d_mjx.make_env("swim")
+  with pytest.raises(ValueError, match=r"unknown .*key 'reward.scales.headng'.*reward.scales.heading"):
+    tars3d_mjx.make_env("walk", {"reward.scales.headng": 0.5})
+  with pytest.raises(ValueError, match=r"'episode_length' expects int"):
+    tars3d_mjx.make_env("walk", {"episode_length": "long"})
+  with pytest.raises(ValueError, match=r"locked hip index 5"):
+    tars3d_mjx.make_env("walk", {"task.locked_hips": ((5, 0.0),)})
+
+
+def test_configs_are_fresh_each_call():
+  a = tars3d_mjx.default_config("roll")
+  a.reward.scales.spin = 99.0
+  assert tars3d_mjx.default_config("roll").reward.scales.spin != 99.0
