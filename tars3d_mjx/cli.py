@@ -21,6 +21,25 @@ def _cmd_bench(args) -> int:
   return 0
 
 
+def _cmd_train(args) -> int:
+  from tars3d_mjx import training
+  from tars3d_mjx.config import parse_assignments
+  ppo = parse_assignments(args.ppo)
+  for key, value in (("num_envs", args.num_envs), ("num_timesteps", args.timesteps), ("seed", args.seed)):
+    if value is not None:
+      ppo[key] = value
+  if args.resume:
+    out, resume = args.resume, True
+    if args.set or ppo:
+      raise SystemExit("--resume continues a run with its saved config; drop --set/--ppo/--num-envs/--timesteps/--seed")
+  else:
+    out, resume = args.out or f"runs/{args.task}", False
+  full = {"auto": None, "full": True, "tiny": False}[args.size]
+  summary = training.train(args.task, out, parse_assignments(args.set), ppo, full=full, resume=resume)
+  print(f"run {out}: step {summary['step']:,} of {summary['total_steps']:,}")
+  return 0
+
+
 def _cmd_assets(args) -> int:
   from tars3d_mjx import model
   for path in model.write_assets():
@@ -40,6 +59,20 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--no-ant", action="store_true", help="skip the Brax ant baseline")
   p.add_argument("--json", help="write the table as JSON here")
   p.set_defaults(fn=_cmd_bench)
+
+  from tars3d_mjx.envs import ENV_NAMES
+  p = sub.add_parser("train", help="train a policy with Brax PPO (resumable)")
+  p.add_argument("--task", choices=ENV_NAMES, default="roll")
+  p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="env config overrides, e.g. reward.scales.heading=0.5")
+  p.add_argument("--ppo", nargs="*", metavar="KEY=VALUE", help="PPO config overrides, e.g. entropy_cost=0.01")
+  p.add_argument("--num-envs", type=int)
+  p.add_argument("--timesteps", type=int)
+  p.add_argument("--seed", type=int)
+  p.add_argument("--size", choices=("auto", "full", "tiny"), default="auto",
+                 help="auto: the full 2048-env config on a GPU, a tiny one on a CPU")
+  p.add_argument("--out", help="run directory (default runs/TASK)")
+  p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint")
+  p.set_defaults(fn=_cmd_train)
 
   p = sub.add_parser("assets", help="regenerate assets/*.xml from tars3d_mjx/constants.py")
   p.set_defaults(fn=_cmd_assets)

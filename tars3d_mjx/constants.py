@@ -78,7 +78,7 @@ SLIDE_DAMPRATIO = 1.2  # [cad]
 
 # --------------------------------------------------------------------------- simulation
 CONTROL_DT_S = 0.01  # [paper] 100 Hz servo command rate
-PHYSICS_DT_S = 0.0025  # [assume] 4 substeps per control step
+PHYSICS_DT_S = 0.002  # [assume] 5 substeps per control step (as Brax MJX ant)
 N_SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
 SOLVER_ITERATIONS = 2  # [assume] Newton iterations per step from the warm start (1 diverges in C MuJoCo on a drop)
 SOLVER_LS_ITERATIONS = 4  # [assume] as Brax MJX ant

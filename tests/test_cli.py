@@ -13,7 +13,7 @@ def test_bench_writes_json(tmp_path, capsys):
                    "--no-ant", "--json", str(out)]) == 0
   rows = json.loads(out.read_text())["rows"]
   assert [r["env"] for r in rows] == ["walk"]
-  assert rows[0]["physics_steps_per_s"] == pytest.approx(rows[0]["control_steps_per_s"] * 4)
+  assert rows[0]["physics_steps_per_s"] == pytest.approx(rows[0]["control_steps_per_s"] * 5)
   assert rows[0]["physics_steps_per_s"] > 0
   assert "phys steps/s" in capsys.readouterr().out
 

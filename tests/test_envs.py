@@ -63,12 +63,14 @@ def test_roll_locks_outer_hips(compiled_env):
 def test_nonfinite_state_never_leaves_the_env(compiled_env):
   env, reset, step = compiled_env("walk")
   state = reset(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
-  bad = state.pipeline_state.qvel.at[1, 0].set(jnp.nan)
-  state = state.replace(pipeline_state=state.pipeline_state.replace(qvel=bad))
+  # A finite state whose next physics step overflows: a 1e38 N push on env 1's base.
+  bad = state.pipeline_state.qfrc_applied.at[1, 0].set(1e38)
+  state = state.replace(pipeline_state=state.pipeline_state.replace(qfrc_applied=bad))
   out = step(state, jnp.zeros((NUM_ENVS, 7)))
   assert np.all(np.isfinite(out.obs)) and np.all(np.isfinite(out.reward))
   np.testing.assert_array_equal(out.metrics["nonfinite"], [0, 1, 0, 0])
   assert float(out.done[1]) == 1.0 and float(out.reward[1]) == 0.0
+  np.testing.assert_array_equal(out.pipeline_state.qpos[1], state.pipeline_state.qpos[1])
 
 
 def test_heading_offset_moves_the_target():

@@ -62,13 +62,8 @@ def default_config() -> ml_collections.ConfigDict:
   })
 
 
-def _quat_to_mat(q):
-  w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-  return jnp.stack([
-      jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-      jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-      jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-  ], -2)
+# mjx.Data fields that carry the simulation from one step to the next, plus those the env reads.
+_STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time", "xpos", "xmat", "site_xpos")
 
 
 class Tars3dEnv(Env):
@@ -253,8 +248,12 @@ class Tars3dEnv(Env):
     target = self.action_to_target(action, state.info["joint_target"])
     data = self._physics(state.pipeline_state, target)
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-    # A blown-up state never leaves the env: keep the last good one and end the episode.
-    data = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), data, state.pipeline_state)
+    # A blown-up state never leaves the env: keep the last good one and end the episode. Only
+    # the fields that carry state into the next mjx.step (which recomputes all the rest), and
+    # those read below, are rolled back: selecting the whole Data costs ~10% of a step.
+    old = state.pipeline_state
+    keep = lambda name: jnp.where(finite, getattr(data, name), getattr(old, name))
+    data = data.replace(**{name: keep(name) for name in _STATE_FIELDS})
     kin = self._kinematics(data)
     info = dict(state.info)
     info["joint_target"] = jnp.where(finite, target, state.info["joint_target"])
@@ -272,7 +271,8 @@ class Tars3dEnv(Env):
     reward = jnp.where(finite, reward, 0.0)
     done = (fallen | ~finite).astype(jnp.float32)
     obs = self._observation(data, kin, info)
-    metrics = {f"reward/{name}": value for name, value in scaled.items()}
+    metrics = dict(state.metrics)  # wrappers may keep their own entries here
+    metrics.update({f"reward/{name}": value for name, value in scaled.items()})
     metrics["forward_speed"] = kin["lin_vel_b"][0]
     metrics["nonfinite"] = (~finite).astype(jnp.float32)
     metrics["distance"] = jnp.linalg.norm(kin["centre"][:2] - info["start_xy"])

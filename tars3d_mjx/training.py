@@ -1,0 +1,341 @@
+"""PPO training of the TARS3D envs with Brax's `ppo.train`: configs, run directories,
+atomic Orbax checkpoints of the FULL training state, and resume after a crash or kill.
+
+Brax's own `restore_checkpoint_path` restores only parameters (brax issue #655). Here every
+evaluation saves Brax's whole `TrainingState` (normaliser, policy, value, optimizer state with
+the adapted learning rate, step count). Brax keeps that state inside `ppo.train`, so
+`_StateTap` reads it, and on resume replaces it, where `training_epoch_with_timing` passes it
+through the module-level `_strip_weak_type`: once per epoch, before and after the epoch.
+
+Run directory:
+  config.json           task, env config, PPO config: enough to rebuild env and policy
+  checkpoints/<step>/   Orbax PyTree of the training state, plus COMPLETE (written last)
+  metrics.jsonl         one JSON line per evaluation
+  tb/                   TensorBoard scalars
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import pathlib
+import shutil
+import time
+from typing import Any
+
+import jax
+import ml_collections
+import numpy as np
+
+from tars3d_mjx import compat
+from tars3d_mjx.config import apply_overrides
+from tars3d_mjx.io import atomic_write_text
+
+CHECKPOINT_DIR = "checkpoints"
+COMPLETE_MARKER = "COMPLETE"
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.jsonl"
+NETWORK_LAYERS = (400, 200, 100)  # the paper's MLP, ELU, for policy and value
+
+
+def ppo_config(task: str, full: bool) -> ml_collections.ConfigDict:
+  """PPO settings for `task`: the full 2048-env GPU config, or a tiny CPU smoke config."""
+  cfg = ml_collections.ConfigDict({
+      "num_timesteps": 60_000_000, "num_envs": 2048, "num_evals": 11, "num_eval_envs": 128,
+      "episode_length": 1000, "unroll_length": 20, "batch_size": 1024, "num_minibatches": 32,
+      "num_updates_per_batch": 4, "learning_rate": 3e-4, "entropy_cost": 5e-3,
+      "discounting": 0.97, "reward_scaling": 1.0, "gae_lambda": 0.95, "clipping_epsilon": 0.2,
+      "max_grad_norm": 1.0, "normalize_observations": True,
+      "learning_rate_schedule": "ADAPTIVE_KL", "desired_kl": 0.01,
+      "policy_layers": NETWORK_LAYERS, "value_layers": NETWORK_LAYERS,
+      "max_devices_per_host": 0,  # 0: every local device
+      "seed": 0,
+  })
+  if task == "walk":
+    cfg.num_timesteps = 100_000_000
+  if not full:
+    cfg.update({"num_timesteps": 2 * 8 * 10 * 2, "num_envs": 8, "num_evals": 3, "num_eval_envs": 4,
+                "episode_length": 50, "unroll_length": 10, "batch_size": 8, "num_minibatches": 2,
+                "num_updates_per_batch": 1, "policy_layers": (32, 32), "value_layers": (32, 32)})
+  return cfg
+
+
+def steps_per_epoch(cfg) -> int:
+  """Env steps Brax runs between two evaluations for PPO config `cfg`."""
+  per_step = cfg.batch_size * cfg.unroll_length * cfg.num_minibatches
+  epochs = max(cfg.num_evals - 1, 1)
+  return int(math.ceil(cfg.num_timesteps / (epochs * per_step))) * per_step
+
+
+# ---------------------------------------------------------------------------- checkpoints
+def checkpoint_steps(run_dir) -> list[int]:
+  """Steps of the complete checkpoints in `run_dir`, ascending. Half-written ones (no
+  COMPLETE marker, or Orbax's temporary folders) are skipped."""
+  root = pathlib.Path(run_dir) / CHECKPOINT_DIR
+  if not root.is_dir():
+    return []
+  return sorted(int(p.name) for p in root.iterdir()
+                if p.name.isdigit() and (p / COMPLETE_MARKER).is_file())
+
+
+def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
+  """Write the unreplicated training state atomically: Orbax writes to a temporary folder
+  and renames it; COMPLETE is written (atomically) only after that."""
+  import flax.serialization
+  import orbax.checkpoint as ocp
+  root = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR
+  root.mkdir(parents=True, exist_ok=True)
+  path = root / f"{step:012d}"
+  if path.exists():  # a half-written leftover of a killed run
+    shutil.rmtree(path)
+  tree = jax.tree_util.tree_map(np.asarray, flax.serialization.to_state_dict(training_state))
+  ocp.PyTreeCheckpointer().save(path, tree)
+  lr = learning_rate_of(training_state)
+  atomic_write_text(path / COMPLETE_MARKER, json.dumps({"step": step, "learning_rate": lr, "time": time.time()}))
+  return path
+
+
+def load_checkpoint_tree(run_dir, step: int | None = None) -> tuple[int, dict]:
+  """(step, state dict) of a complete checkpoint (the latest by default)."""
+  import orbax.checkpoint as ocp
+  steps = checkpoint_steps(run_dir)
+  if not steps:
+    raise FileNotFoundError(f"no complete checkpoint in {pathlib.Path(run_dir) / CHECKPOINT_DIR}")
+  step = steps[-1] if step is None else step
+  if step not in steps:
+    raise FileNotFoundError(f"no complete checkpoint at step {step}; complete steps: {steps}")
+  path = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR / f"{step:012d}"
+  return step, ocp.PyTreeCheckpointer().restore(path)
+
+
+def learning_rate_of(training_state) -> float | None:
+  """The (adapted) learning rate held in a training state's optimizer state, if any."""
+  found = []
+
+  def visit(x):
+    hp = getattr(x, "hyperparams", None)
+    if isinstance(hp, dict) and "learning_rate" in hp:
+      found.append(float(np.asarray(hp["learning_rate"]).reshape(-1)[0]))
+    return x
+
+  jax.tree_util.tree_map(visit, training_state.optimizer_state,
+                         is_leaf=lambda x: hasattr(x, "hyperparams"))
+  return found[0] if found else None
+
+
+def inference_params(tree: dict):
+  """(normaliser, policy, value) params, as Brax's `make_inference_fn` takes them, from a
+  checkpoint's state dict."""
+  from brax.training.acme import running_statistics
+  import flax.serialization
+  n = tree["normalizer_params"]
+  template = running_statistics.RunningStatisticsState(
+      count=np.zeros(()), mean=np.zeros(1), summed_variance=np.zeros(1), std=np.zeros(1))
+  normalizer = flax.serialization.from_state_dict(template, n)
+  normalizer = jax.tree_util.tree_map(np.asarray, normalizer)
+  return normalizer, tree["params"]["policy"], tree["params"]["value"]
+
+
+class _StateTap:
+  """Reads (and on resume, replaces) Brax PPO's TrainingState at each epoch boundary."""
+
+  def __init__(self, resume_tree: dict | None, num_devices: int):
+    self.latest = None
+    self.resumed = None  # (step, learning rate) of the state injected on resume
+    self._resume_tree = resume_tree
+    self._num_devices = num_devices
+
+  def __call__(self, original, tree):
+    from brax.training.agents.ppo import train as ppo_train
+    import flax.serialization
+    out = original(tree)
+    if not (isinstance(out, tuple) and out and isinstance(out[0], ppo_train.TrainingState)):
+      return out
+    if self._resume_tree is not None and len(out) == 2:
+      template = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), out[0])
+      restored = flax.serialization.from_state_dict(template, self._resume_tree)
+      restored = jax.tree_util.tree_map(lambda t, r: np.asarray(r, dtype=t.dtype), template, restored)
+      self.resumed = (int(_env_steps(restored)), learning_rate_of(restored))
+      devices = jax.local_devices()[:self._num_devices]
+      out = (compat.device_put_replicated(restored, devices),) + tuple(out[1:])
+      self._resume_tree = None
+    if len(out) == 3:
+      self.latest = out[0]
+    return out
+
+  def unreplicated(self):
+    return jax.tree_util.tree_map(lambda x: np.asarray(x[0]), self.latest)
+
+
+def _env_steps(training_state) -> int:
+  steps = training_state.env_steps
+  if hasattr(steps, "hi"):
+    return (int(np.asarray(steps.hi)) << 32) + int(np.asarray(steps.lo))
+  return int(np.asarray(steps))
+
+
+# ---------------------------------------------------------------------------- the run
+def make_network_factory(cfg):
+  from brax.training.agents.ppo import networks as ppo_networks
+  import flax.linen as nn
+  return functools.partial(ppo_networks.make_ppo_networks,
+                           policy_hidden_layer_sizes=tuple(cfg.policy_layers),
+                           value_hidden_layer_sizes=tuple(cfg.value_layers), activation=nn.elu)
+
+
+def write_run_config(run_dir, task: str, env_cfg, ppo_cfg) -> None:
+  payload = {"task": task, "env_config": env_cfg.to_dict(), "ppo_config": ppo_cfg.to_dict()}
+  atomic_write_text(pathlib.Path(run_dir) / CONFIG_FILE, json.dumps(payload, indent=2, default=list))
+
+
+def read_run_config(run_dir) -> dict:
+  path = pathlib.Path(run_dir) / CONFIG_FILE
+  if not path.is_file():
+    raise FileNotFoundError(f"{path} not found: is {run_dir} a tars3d run directory?")
+  return json.loads(path.read_text())
+
+
+def _tuples(value):
+  """JSON lists back to the tuples the configs hold."""
+  if isinstance(value, list):
+    return tuple(_tuples(v) for v in value)
+  if isinstance(value, dict):
+    return {k: _tuples(v) for k, v in value.items()}
+  return value
+
+
+def env_from_run(run: dict):
+  import tars3d_mjx
+  env_cfg = ml_collections.ConfigDict(_tuples(run["env_config"]))
+  return tars3d_mjx.make_env(run["task"], config=env_cfg)
+
+
+def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: dict | None = None,
+          full: bool | None = None, resume: bool = False, progress: bool = True) -> dict:
+  """Train (or resume) a run; returns a summary with the final step and metrics."""
+  import tars3d_mjx
+  from brax.training.agents.ppo import train as ppo_train
+  compat.install()
+  run_dir = pathlib.Path(run_dir)
+  if resume:
+    run = read_run_config(run_dir)
+    task = run["task"]
+    ppo_cfg = ml_collections.ConfigDict(_tuples(run["ppo_config"]))
+    env = env_from_run(run)
+    env_cfg = env.config
+  else:
+    if full is None:
+      full = jax.default_backend() == "gpu"
+    env_cfg = apply_overrides(tars3d_mjx.default_config(task), env_overrides, what=f"{task} env config")
+    ppo_cfg = apply_overrides(ppo_config(task, full), ppo_overrides, what="PPO config")
+    env_cfg.episode_length = ppo_cfg.episode_length
+    env = tars3d_mjx.make_env(task, config=env_cfg)
+    if checkpoint_steps(run_dir):
+      raise FileExistsError(f"{run_dir} already holds checkpoints; resume it with --resume {run_dir} "
+                            "or choose another --out")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_run_config(run_dir, task, env_cfg, ppo_cfg)
+
+  per_epoch = steps_per_epoch(ppo_cfg)
+  total_epochs = max(ppo_cfg.num_evals - 1, 1)
+  total_steps = per_epoch * total_epochs
+  resume_tree, done_steps = None, 0
+  if resume and checkpoint_steps(run_dir):
+    done_steps, resume_tree = load_checkpoint_tree(run_dir)
+  remaining_epochs = total_epochs - done_steps // per_epoch
+  if remaining_epochs <= 0:
+    return {"step": done_steps, "total_steps": total_steps, "resumed_from": None, "metrics": {}}
+
+  num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
+  tap = _StateTap(resume_tree, num_devices)
+  logger = _RunLogger(run_dir, total_steps, done_steps, progress)
+  resumed_step = done_steps
+
+  def policy_params_fn(step, make_policy, params):
+    if tap.latest is None or step <= resumed_step:
+      return  # Brax calls this once before training, with the initial parameters
+    save_checkpoint(run_dir, int(step), tap.unreplicated())
+
+  def progress_fn(step, metrics):
+    if step <= resumed_step and resume_tree is not None:
+      return  # the pre-training evaluation of a resumed run sees the fresh initial policy
+    extra = {}
+    if tap.resumed is not None:
+      extra = {"resumed_from_step": tap.resumed[0], "resumed_learning_rate": tap.resumed[1]}
+    logger.log(int(step), metrics, extra)
+
+  original = ppo_train._strip_weak_type
+  ppo_train._strip_weak_type = functools.partial(tap, original)
+  try:
+    _, params, metrics = ppo_train.train(
+        environment=env,
+        num_timesteps=remaining_epochs * per_epoch,
+        num_evals=remaining_epochs + 1,
+        episode_length=ppo_cfg.episode_length,
+        num_envs=ppo_cfg.num_envs,
+        num_eval_envs=ppo_cfg.num_eval_envs,
+        unroll_length=ppo_cfg.unroll_length,
+        batch_size=ppo_cfg.batch_size,
+        num_minibatches=ppo_cfg.num_minibatches,
+        num_updates_per_batch=ppo_cfg.num_updates_per_batch,
+        learning_rate=ppo_cfg.learning_rate,
+        entropy_cost=ppo_cfg.entropy_cost,
+        discounting=ppo_cfg.discounting,
+        reward_scaling=ppo_cfg.reward_scaling,
+        gae_lambda=ppo_cfg.gae_lambda,
+        clipping_epsilon=ppo_cfg.clipping_epsilon,
+        max_grad_norm=ppo_cfg.max_grad_norm,
+        normalize_observations=ppo_cfg.normalize_observations,
+        learning_rate_schedule=ppo_cfg.learning_rate_schedule,
+        desired_kl=ppo_cfg.desired_kl,
+        max_devices_per_host=ppo_cfg.max_devices_per_host or None,
+        network_factory=make_network_factory(ppo_cfg),
+        seed=ppo_cfg.seed + done_steps // per_epoch,  # fresh randomness after a resume
+        progress_fn=progress_fn,
+        policy_params_fn=policy_params_fn,
+        log_training_metrics=True,
+    )
+  finally:
+    ppo_train._strip_weak_type = original
+    logger.close()
+  return {"step": checkpoint_steps(run_dir)[-1] if checkpoint_steps(run_dir) else 0,
+          "total_steps": total_steps, "resumed_from": tap.resumed,
+          "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()}}
+
+
+class _RunLogger:
+  """Progress bar, metrics.jsonl and TensorBoard scalars for one run."""
+
+  def __init__(self, run_dir: pathlib.Path, total: int, initial: int, progress: bool):
+    from tqdm.auto import tqdm
+    self._jsonl = open(run_dir / METRICS_FILE, "a")
+    self._bar = tqdm(total=total, initial=initial, unit="step", unit_scale=True,
+                     disable=not progress, dynamic_ncols=True)
+    self._last = initial
+    self._t0 = time.time()
+    try:
+      from tensorboardX import SummaryWriter
+      self._tb = SummaryWriter(str(run_dir / "tb"))
+    except ImportError:  # TensorBoard is optional: metrics.jsonl has everything
+      self._tb = None
+
+  def log(self, step: int, metrics: dict[str, Any], extra: dict) -> None:
+    scalars = {k: float(np.asarray(v)) for k, v in metrics.items() if np.size(v) == 1}
+    record = {"step": step, "wall_s": time.time() - self._t0, **scalars, **extra}
+    self._jsonl.write(json.dumps(record) + "\n")
+    self._jsonl.flush()
+    if self._tb is not None:
+      for k, v in scalars.items():
+        self._tb.add_scalar(k, v, step)
+      self._tb.flush()
+    self._bar.update(max(step - self._last, 0))
+    self._last = max(step, self._last)
+    post = {"reward": scalars.get("eval/episode_reward"), "sps": scalars.get("training/sps")}
+    self._bar.set_postfix({k: f"{v:.3g}" for k, v in post.items() if v is not None})
+
+  def close(self) -> None:
+    self._bar.close()
+    self._jsonl.close()
+    if self._tb is not None:
+      self._tb.close()
