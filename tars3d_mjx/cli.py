@@ -40,6 +40,15 @@ def _cmd_train(args) -> int:
   return 0
 
 
+def _cmd_eval(args) -> int:
+  from tars3d_mjx import evaluate
+  if args.video:
+    raise SystemExit("--video is not implemented yet: evaluate without it (metrics are written with --json)")
+  metrics = evaluate.evaluate(args.run_dir, args.episodes, args.seconds, args.terrain_amplitude, args.json)
+  print(evaluate.format_metrics(metrics))
+  return 0
+
+
 def _cmd_assets(args) -> int:
   from tars3d_mjx import model
   for path in model.write_assets():
@@ -73,6 +82,15 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--out", help="run directory (default runs/TASK)")
   p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint")
   p.set_defaults(fn=_cmd_train)
+
+  p = sub.add_parser("eval", help="deterministic rollouts of a run's latest checkpoint")
+  p.add_argument("run_dir")
+  p.add_argument("--episodes", type=int, default=16)
+  p.add_argument("--seconds", type=float, default=10.0)
+  p.add_argument("--terrain-amplitude", type=float, help="evaluate on rough ground of +- this many metres")
+  p.add_argument("--json", help="write the metrics here")
+  p.add_argument("--video", help="(not implemented yet)")
+  p.set_defaults(fn=_cmd_eval)
 
   p = sub.add_parser("assets", help="regenerate assets/*.xml from tars3d_mjx/constants.py")
   p.set_defaults(fn=_cmd_assets)

@@ -7,7 +7,7 @@ rimless wheel). Each near-vertical (stance) leg slides its foot frame so that it
 behind the axle, and each near-horizontal leg carries its frame forward: the centre of mass
 leads the contact and gravity torques the wheel forward (the CoG shift of the paper's rolling
 gait). Legs in between return to the middle so that a leading plate is never extended when it
-lands. The defaults come from a 36-point grid over phase, zone widths and shift (recorded in
+lands. The defaults come from small grids over phase, zone widths and shift (recorded in
 benchmarks/RESULTS.md); the slides are rate-limited by the env like any action.
 """
 
@@ -35,8 +35,8 @@ def slide_to_action(d_m):
   return (2.0 * d_m - (lo + hi)) / (hi - lo)
 
 
-def wheel_roll_action(xp, obs, shift_m=0.015, phase_rad=0.0, stance_sin=0.5,
-                      carry_sin=0.92):
+def wheel_roll_action(xp, obs, shift_m=0.015, phase_rad=0.0, stance_sin=0.6,
+                      carry_sin=0.97):
   """[..., 7] actions in [-1, 1] for the round-wheel rolling pattern (see the module doc).
 
   A leg within asin(stance_sin) of vertical is a stance leg; one within acos(carry_sin) of

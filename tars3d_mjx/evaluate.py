@@ -1,0 +1,100 @@
+"""`tars3d eval`: deterministic rollouts of a trained run's policy, with gait metrics."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tars3d_mjx import constants as c
+from tars3d_mjx import training
+
+
+def load_policy(run_dir, step: int | None = None):
+  """(env, deterministic policy fn obs -> action, step) from a run directory alone."""
+  from brax.training.agents.ppo import networks as ppo_networks
+  from brax.training.acme import running_statistics
+  import ml_collections
+  run = training.read_run_config(run_dir)
+  env = training.env_from_run(run)
+  ppo_cfg = ml_collections.ConfigDict(training._tuples(run["ppo_config"]))
+  step, tree = training.load_checkpoint_tree(run_dir, step)
+  normalize = running_statistics.normalize if ppo_cfg.normalize_observations else (lambda x, y: x)
+  network = training.make_network_factory(ppo_cfg)(
+      env.observation_size, env.action_size, preprocess_observations_fn=normalize)
+  make_policy = ppo_networks.make_inference_fn(network)
+  params = training.inference_params(tree)
+  policy = make_policy(params, deterministic=True)
+  return env, (lambda obs: policy(obs, jax.random.PRNGKey(0))[0]), step
+
+
+def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -> dict:
+  """Run `episodes` parallel deterministic episodes; an episode ends at its first fall."""
+  steps = int(round(seconds / env.dt))
+  act_ids = np.arange(len(c.ACTUATED_JOINTS))
+
+  def run(rng):
+    state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
+    start = jax.vmap(lambda d: d.site_xpos[env._axle_site])(state.pipeline_state)
+
+    def body(carry, _):
+      s, alive, work = carry
+      s = jax.vmap(env.step)(s, policy(s.obs))
+      power = jnp.abs(s.pipeline_state.actuator_force[:, act_ids] * s.pipeline_state.qvel[:, env._qvel_idx]).sum(-1)
+      work = work + alive * power * env.dt
+      centre = jax.vmap(lambda d: d.site_xpos[env._axle_site])(s.pipeline_state)
+      alive = alive * (1.0 - s.done)
+      return (s, alive, work), (centre, alive, s.obs[:, 6])
+
+    init = (state, jnp.ones(episodes), jnp.zeros(episodes))
+    (state, alive, work), (centre, alive_t, _) = jax.lax.scan(body, init, None, length=steps)
+    return start, centre, alive_t, work
+
+  start, centre, alive_t, work = jax.jit(run)(jax.random.PRNGKey(seed))
+  start, centre, alive_t, work = map(np.asarray, (start, centre, alive_t, work))
+  length = alive_t.sum(0)  # control steps survived
+  last = np.clip(length.astype(int) - 1, 0, steps - 1)
+  end = centre[last, np.arange(episodes)]
+  target_dir = np.asarray(env._target_dir)
+  progress = (end[:, :2] - start[:, :2]) @ target_dir
+  duration = np.maximum(length * env.dt, env.dt)
+  speed = progress / duration
+  travel = end[:, :2] - start[:, :2]
+  drift = np.degrees(np.arctan2(travel[:, 1], travel[:, 0]) - np.arctan2(target_dir[1], target_dir[0]))
+  drift = (drift + 180) % 360 - 180
+  mass = float(env.mj_model.body_mass.sum())
+  distance = np.maximum(np.linalg.norm(travel, axis=1), 1e-6)
+  cot = work / (mass * c.GRAVITY_M_S2 * distance)
+  return {
+      "episodes": episodes, "seconds": seconds,
+      "forward_speed_m_s": float(speed.mean()), "forward_speed_std": float(speed.std()),
+      "fall_rate": float((length < steps).mean()), "success_rate": float((length >= steps).mean()),
+      "heading_drift_deg": float(np.abs(drift).mean()),
+      "cost_of_transport": float(np.median(cot)),
+      "episode_length_s": float((length * env.dt).mean()),
+  }
+
+
+def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitude_m: float | None = None,
+             out_json: str | None = None) -> dict:
+  env, policy, step = load_policy(run_dir)
+  if terrain_amplitude_m is not None:
+    import tars3d_mjx
+    from tars3d_mjx.config import apply_overrides
+    cfg = apply_overrides(env.config, {"scene": "terrain", "terrain.amplitude_m": float(terrain_amplitude_m)})
+    env = tars3d_mjx.make_env(training.read_run_config(run_dir)["task"], config=cfg)
+  metrics = {"run": str(run_dir), "step": step, **rollout_metrics(env, policy, episodes, seconds)}
+  if terrain_amplitude_m is not None:
+    metrics["terrain_amplitude_m"] = terrain_amplitude_m
+  if out_json:
+    from tars3d_mjx.io import atomic_write_text
+    atomic_write_text(out_json, json.dumps(metrics, indent=2))
+  return metrics
+
+
+def format_metrics(m: dict) -> str:
+  keys = ("step", "forward_speed_m_s", "fall_rate", "heading_drift_deg", "cost_of_transport", "episode_length_s")
+  return "\n".join(f"{k:<20} {m[k]:.4g}" if isinstance(m[k], float) else f"{k:<20} {m[k]}" for k in keys)

@@ -1,0 +1,78 @@
+"""Training through the CLI: tiny PPO, SIGKILL after the first checkpoint, resume, eval."""
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import pytest
+
+from tars3d_mjx import compat, evaluate, training
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_compat_shim_on_installed_jax(monkeypatch):
+  if compat.has_native_device_put_replicated():
+    native = jax.device_put_replicated
+    assert compat.install() is False and jax.device_put_replicated is native
+  else:
+    assert compat.install() is True
+  x = jax.device_put_replicated({"w": jax.numpy.arange(3.0)}, jax.local_devices())
+  assert x["w"].shape == (jax.local_device_count(), 3)
+  assert jax.pmap(lambda w: w * 2)(x["w"]).tolist()[0] == [0.0, 2.0, 4.0]
+  # Where jax has the function, the shim leaves it alone.
+  sentinel = lambda v, d: "native"
+  monkeypatch.setattr(jax, "device_put_replicated", sentinel, raising=False)
+  assert compat.install() is False and jax.device_put_replicated is sentinel
+
+
+def test_bad_overrides_fail_before_compiling(tmp_path):
+  with pytest.raises(ValueError, match=r"unknown PPO config key 'num_env'.*num_envs"):
+    training.train("roll", tmp_path / "r", ppo_overrides={"num_env": 8}, full=False, progress=False)
+  with pytest.raises(ValueError, match=r"'learning_rate' expects float"):
+    training.train("roll", tmp_path / "r", ppo_overrides={"learning_rate": "fast"}, full=False, progress=False)
+  with pytest.raises(ValueError, match=r"unknown env 'hop'"):
+    training.train("hop", tmp_path / "r", full=False, progress=False)
+
+
+def test_kill_resume_and_eval(tmp_path):
+  run_dir = tmp_path / "run"
+  env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jax_cache"),
+             JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", PYTHONPATH=str(ROOT))
+  # 5 epochs of 160 steps; killed as soon as the first checkpoint is complete.
+  cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "roll", "--size", "tiny",
+         "--out", str(run_dir), "--ppo", "num_evals=6", "num_timesteps=800"]
+  proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+  deadline = time.time() + 600
+  while not training.checkpoint_steps(run_dir):
+    assert proc.poll() is None, "training exited before its first checkpoint"
+    assert time.time() < deadline, "no checkpoint within 10 minutes"
+    time.sleep(0.1)
+  proc.send_signal(signal.SIGKILL)
+  proc.wait()
+  steps = training.checkpoint_steps(run_dir)
+  assert steps[0] == 160 and steps[-1] < 800
+  saved = json.loads((run_dir / "checkpoints" / f"{steps[-1]:012d}" / "COMPLETE").read_text())
+  # A half-written checkpoint (no COMPLETE marker) is not taken for the latest.
+  (run_dir / "checkpoints" / f"{10**9:012d}").mkdir()
+  assert training.checkpoint_steps(run_dir) == steps
+
+  summary = training.train("roll", run_dir, resume=True, progress=False)
+  resumed_step, resumed_lr = summary["resumed_from"]
+  assert resumed_step == steps[-1]
+  assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
+  assert resumed_lr != pytest.approx(3e-4)  # the KL schedule had moved it: not a fresh optimizer
+  assert training.checkpoint_steps(run_dir)[-1] == 800 == summary["step"]
+  records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+  after = [r for r in records if r["step"] > steps[-1]]
+  assert after and all(r["resumed_from_step"] == steps[-1] for r in after)
+  assert any("training/learning_rate" in r for r in after)
+
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2)
+  assert metrics["step"] == 800
+  assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0
