@@ -49,6 +49,39 @@ def _cmd_eval(args) -> int:
   return 0
 
 
+def _cmd_analytic(args) -> int:
+  import json
+  from tars3d_mjx.analytic import rolling, walking
+  if args.model == "roll":
+    p = rolling.WheelParams(mass_kg=args.mass, length_m=args.length, spokes=args.spokes,
+                            pre_impact_rate=args.pre_impact_rate, hip_torque_nm=args.hip_torque)
+    out = rolling.report(p)
+    lines = [f"{k:<26} {v:.4g}" if isinstance(v, float) else f"{k:<26} {v}" for k, v in out["derived"].items()]
+    lines += ["", f"{'printed in the paper':<22} {'printed':>8} {'equation':>10} follows  which assumption would give it"]
+    for row in out["comparison"]:
+      fe = row["from_equation"]
+      fe = f"{fe:.3g}" if isinstance(fe, float) else fe
+      lines.append(f"{row['quantity']:<22} {row['printed']!s:>8} {fe!s:>10} {'yes' if row['follows'] else 'no':<8} {row['assumption']}")
+  else:
+    (th, thd), period = walking.fixed_point(args.slope)
+    eig = walking.jacobian_eigenvalues(args.slope, (th, thd))
+    search = walking.design_search()
+    dim = walking.dimensional({"theta": th, "step_time": period}, args.length)
+    out = {"slope": args.slope, "theta": th, "theta_dot": thd, "step_time_scaled": period,
+           "eigenvalue_abs": [float(abs(e)) for e in eig], **dim,
+           "heel_strike_energy_change_J": walking.energy_change(args.mass, dim["speed_m_s"], th),
+           "design_search": search}
+    lines = [f"{k:<28} {v}" for k, v in out.items() if k != "design_search"]
+    best = search["closest"]
+    lines.append(f"35 mm at 0.18 m/s exists: {search['exists']}; closest: leg {best['leg_m']} m, slope "
+                 f"{best['gamma']:.4f}, step {best['step_length_m'] * 1e3:.1f} mm at {best['speed_m_s']:.3f} m/s")
+  print("\n".join(lines))
+  if args.json:
+    from tars3d_mjx.io import atomic_write_text
+    atomic_write_text(args.json, json.dumps(out, indent=2, default=float))
+  return 0
+
+
 def _cmd_assets(args) -> int:
   from tars3d_mjx import model
   for path in model.write_assets():
@@ -91,6 +124,17 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--json", help="write the metrics here")
   p.add_argument("--video", help="(not implemented yet)")
   p.set_defaults(fn=_cmd_eval)
+
+  p = sub.add_parser("analytic", help="the paper's closed-form rolling / walking models")
+  p.add_argument("model", choices=("roll", "walk"), nargs="?", default="roll")
+  p.add_argument("--mass", type=float, default=0.99)
+  p.add_argument("--length", type=float, default=0.124)
+  p.add_argument("--spokes", type=int, default=8)
+  p.add_argument("--pre-impact-rate", type=float, default=3.1)
+  p.add_argument("--hip-torque", type=float, default=0.0)
+  p.add_argument("--slope", type=float, default=0.009)
+  p.add_argument("--json")
+  p.set_defaults(fn=_cmd_analytic)
 
   p = sub.add_parser("assets", help="regenerate assets/*.xml from tars3d_mjx/constants.py")
   p.set_defaults(fn=_cmd_assets)

@@ -1,0 +1,87 @@
+"""The closed forms with values worked by hand, the Poincare map against brute force, energy
+conservation, and the simplest walking model's published fixed point."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tars3d_mjx.analytic import rolling, walking
+from tars3d_mjx import cli
+
+P = rolling.WheelParams()  # m = 0.99 kg, l = 0.124 m, 2 alpha = 45 deg, theta'- = 3.1 rad/s
+
+
+def test_closed_forms_by_hand():
+  # theta'_min = sqrt(2 * 9.81 / 0.124 * (1 - cos 22.5 deg)) = sqrt(158.23 * 0.076120) = 3.4705
+  assert rolling.min_rate(P) == pytest.approx(3.4705, abs=1e-3)
+  # theta'+ = 3.1 * cos 45 deg = 2.1920
+  assert rolling.collision(3.1, P) == pytest.approx(2.1920, abs=1e-4)
+  # J* = 0.99 * 0.124^2 * 3.1 * (1 - 0.70711) / 0.70711 = 0.015222 * 3.1 * 0.41421 = 0.019546
+  j = rolling.steady_impulse(3.1, P)
+  assert j == pytest.approx(0.019546, abs=1e-6)
+  # Delta l = 0.019546 / (2 * 0.99 * 0.124 * 3.1) = 0.019546 / 0.76111 = 25.68 mm (paper: ~5 mm)
+  assert rolling.extension(j, 3.1, P) == pytest.approx(0.02568, abs=1e-5)
+  # CoT = 0.019546 * 3.1 / (0.99 * 9.81 * 2 * 0.124 * sin 22.5 deg) = 0.060593 / 0.92171 = 0.0657
+  assert rolling.cost_of_transport(j, 3.1, P) == pytest.approx(0.0657, abs=1e-4)
+  # v = l theta' = 0.124 * 3.1 = 0.3844 m/s (paper: 0.51)
+  assert rolling.report(P)["derived"]["speed_m_s"] == pytest.approx(0.3844)
+
+
+def test_fixed_point_equals_brute_force():
+  for p in (rolling.WheelParams(), rolling.WheelParams(hip_torque_nm=0.02)):
+    j = rolling.steady_impulse(4.0, rolling.WheelParams())  # an impulse that sustains ~4 rad/s
+    w_star, slope = rolling.fixed_point(j, p)
+    assert abs(slope) < 1  # stable
+    brute = rolling.brute_force_steady_rate(j, p, rate0=w_star * 1.15, steps=80)
+    assert brute == pytest.approx(w_star, rel=1e-6)
+  # Without assist the fixed point is the rate the impulse was sized for, with P' = cos 45 deg.
+  w_star, slope = rolling.fixed_point(rolling.steady_impulse(4.0, P), P)
+  assert w_star == pytest.approx(4.0) and slope == pytest.approx(math.cos(math.pi / 4))
+
+
+def test_stance_energy_conserved():
+  t, th, w = rolling.simulate_stance(4.0, P, dt=1e-4)
+  e = rolling.stance_energy(th, w, P)
+  assert th[-1] >= P.alpha and np.max(np.abs(e - e[0])) / e[0] < 1e-6
+  # Symmetric stance: leaves +alpha at the rate it entered -alpha.
+  assert w[-1] == pytest.approx(4.0, abs=1e-3)
+  # Below theta'_min it falls back before the top.
+  assert rolling.stance_rate_at_end(3.0, P) is None
+  assert rolling.simulate_stance(3.0, P)[2][-1] <= 0
+
+
+def test_eight_step_cycle_within_hip_limits():
+  cycle = rolling.eight_step_cycle(P)
+  assert len(cycle) == 8 and cycle[-1]["body_deg"] == pytest.approx(360.0)
+  assert [c["stance"] for c in cycle] == ["left", "right"] * 4
+  assert max(abs(c["inner_hip_deg"]) for c in cycle) <= 150
+
+
+def test_simplest_walker_published_fixed_point():
+  (th, thd), period = walking.fixed_point(walking.GARCIA_GAMMA)
+  assert th == pytest.approx(walking.GARCIA_FIXED_POINT[0], abs=1e-7)
+  assert thd == pytest.approx(walking.GARCIA_FIXED_POINT[1], abs=1e-7)
+  # Garcia et al.: the long-period gait is stable, eigenvalues -0.19 +- 0.58 i.
+  eig = walking.jacobian_eigenvalues(walking.GARCIA_GAMMA, (th, thd))
+  assert np.all(np.abs(eig) < 1) and np.abs(eig[0]) == pytest.approx(0.61, abs=0.03)
+  # Continuation to small slopes follows theta* ~ gamma^(1/3) (Garcia's asymptotics).
+  rows = walking.continuation([0.002, 0.004, 0.009])
+  ratio = rows[0]["theta"] / rows[2]["theta"]
+  assert ratio == pytest.approx((0.002 / 0.009) ** (1 / 3), rel=0.03)
+
+
+def test_energy_balance_and_design_search():
+  # Delta E = -1/2 * 1 * 0.2^2 * (1 - cos 0.4) = -0.02 * 0.078939 = -1.5788e-3 J
+  assert walking.energy_change(1.0, 0.2, 0.2) == pytest.approx(-1.5788e-3, rel=1e-4)
+  out = walking.design_search(gammas=[0.003, 0.005, 0.009])
+  assert out["exists"] is False  # step time ~3.9 sqrt(L/g) caps the speed near 0.1 m/s
+  assert out["closest"]["speed_m_s"] < 0.15
+
+
+def test_cli_analytic(tmp_path, capsys):
+  assert cli.main(["analytic", "roll", "--json", str(tmp_path / "r.json")]) == 0
+  out = capsys.readouterr().out
+  assert "extension_mm" in out and "no" in out
+  with pytest.raises(ValueError, match="mass_kg must be > 0"):
+    cli.main(["analytic", "roll", "--mass", "-1"])
