@@ -82,6 +82,13 @@ def _cmd_analytic(args) -> int:
   return 0
 
 
+def _cmd_export(args) -> int:
+  from tars3d_mjx import export
+  path = export.export(args.run_dir, args.output, args.step)
+  print(f"wrote {path}")
+  return 0
+
+
 def _cmd_assets(args) -> int:
   from tars3d_mjx import model
   for path in model.write_assets():
@@ -135,6 +142,12 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--slope", type=float, default=0.009)
   p.add_argument("--json")
   p.set_defaults(fn=_cmd_analytic)
+
+  p = sub.add_parser("export", help="a run's checkpoint as a numpy .npz policy for the robot")
+  p.add_argument("run_dir")
+  p.add_argument("-o", "--output", default="policy.npz")
+  p.add_argument("--step", type=int, help="checkpoint step (default: the latest complete one)")
+  p.set_defaults(fn=_cmd_export)
 
   p = sub.add_parser("assets", help="regenerate assets/*.xml from tars3d_mjx/constants.py")
   p.set_defaults(fn=_cmd_assets)
