@@ -80,9 +80,6 @@ SLIDE_DAMPRATIO = 1.2  # [cad]
 CONTROL_DT_S = 0.01  # [paper] 100 Hz servo command rate
 PHYSICS_DT_S = 0.002  # [assume] 5 substeps per control step (as Brax MJX ant)
 N_SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
-# [assume] semi-implicit Euler (Euler damping off, as Brax MJX ant): stable here at 2 ms (drop and
-# rolling tests) and ~8 % cheaper per MJX step than implicitfast.
-INTEGRATOR = "Euler"
 SOLVER_ITERATIONS = 2  # [assume] Newton iterations per step from the warm start (1 diverges in C MuJoCo on a drop)
 SOLVER_LS_ITERATIONS = 4  # [assume] as Brax MJX ant
 # [assume] MJX keeps only this many deepest foot contacts per step. A touching plate gives two
