@@ -85,3 +85,37 @@ def build_observation(xp, inputs: ObservationInputs, angular_velocity_scale: flo
 def unscale(xp, q, lower, upper):
   """Joint positions mapped from [lower, upper] to [-1, 1] (IsaacLab `unscale`)."""
   return (2.0 * q - upper - lower) / (upper - lower)
+
+
+# ---------------------------------------------------------------- kinematics shared by env and runtime
+def heading_frame(xp, imu_rot):
+  """(frame [3, 3] rows forward/axle/up, axle [3], forward [3]) from the IMU leg's rotation
+  matrix [3, 3] (columns: its x, y = axle, z axes in the world)."""
+  axle = imu_rot[:, 1]
+  forward = xp.cross(axle, xp.array([0.0, 0.0, 1.0]))
+  forward = forward / (xp.linalg.norm(forward) + 1e-9)
+  up_b = xp.cross(forward, axle)
+  return xp.stack([forward, axle, up_b]), axle, forward
+
+
+def frame_angles(xp, imu_rot, frame):
+  """(yaw, roll, pitch): heading of the forward axis, axle tilt, IMU leg's turn about the axle."""
+  forward, axle, up_b = frame[0], frame[1], frame[2]
+  yaw = xp.arctan2(forward[1], forward[0])
+  roll = xp.arctan2(axle[2], xp.linalg.norm(axle[:2]))
+  pitch = xp.arctan2(imu_rot[:, 2] @ forward, imu_rot[:, 2] @ up_b)
+  return yaw, roll, pitch
+
+
+def up_projection_legs(xp, legs_z):
+  """Walking: the sign-aligned mean leg axis (the compass walker's hip bisector) . world z.
+  The robot is top/bottom symmetric, so each leg counts with the sign that matches L1."""
+  signs = xp.where(legs_z @ legs_z[0] >= 0.0, 1.0, -1.0)
+  mean = xp.sum(legs_z * signs[:, None], axis=0)
+  mean = mean * xp.where(mean[2] >= 0.0, 1.0, -1.0)
+  return mean[2] / (xp.linalg.norm(mean) + 1e-9)
+
+
+def up_projection_axle(xp, axle):
+  """Rolling: the cosine of the axle's tilt from horizontal."""
+  return xp.linalg.norm(axle[:2])

@@ -16,6 +16,7 @@ import numpy as np
 from brax.envs.base import Env, State
 from mujoco import mjx
 
+from tars3d_mjx import actions as actions_lib
 from tars3d_mjx import constants as c
 from tars3d_mjx import model as robot_model
 from tars3d_mjx import observation as obs_lib
@@ -150,41 +151,27 @@ class Tars3dEnv(Env):
   def action_to_target(self, action, prev_target):
     """Joint targets [.., 7] from actions in [-1, 1]: mapped to the ranges, locked hips held,
     then rate-limited from `prev_target` to the servo (hips) and shank (slides) speeds."""
-    action = jnp.clip(action, -1.0, 1.0)
-    desired = self._ctrl_lo + (action + 1.0) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
-    desired = jnp.where(self._locked, self._locked_value, desired)
-    return prev_target + jnp.clip(desired - prev_target, -self._max_step, self._max_step)
+    return actions_lib.action_to_target(jnp, action, prev_target, self._ctrl_lo, self._ctrl_hi,
+                                        self._locked, self._locked_value, self._max_step)
 
   # ------------------------------------------------------------------ kinematics
   def _kinematics(self, data):
     """Heading-frame quantities of the axle from one `mjx.Data` (unbatched)."""
     rot = data.xmat[self._leg_ids[0]]  # IMU leg
-    axle = rot[:, 1]
-    forward = jnp.cross(axle, jnp.array([0.0, 0.0, 1.0]))
-    forward = forward / (jnp.linalg.norm(forward) + 1e-9)
-    up_b = jnp.cross(forward, axle)
-    frame = jnp.stack([forward, axle, up_b])  # rows: world -> heading frame
+    frame, axle, forward = obs_lib.heading_frame(jnp, rot)
+    yaw, roll, pitch = obs_lib.frame_angles(jnp, rot, frame)
     centre = data.site_xpos[self._axle_site]
     omega = data.qvel[3:6]  # world frame for a free joint
     lin_vel = data.qvel[0:3] + jnp.cross(omega, centre - data.xpos[self._leg_ids[0]])
-    legs_z = data.xmat[self._leg_ids][:, :, 2]  # [4, 3]
     return {
         "centre": centre, "frame": frame, "axle": axle, "forward": forward,
         "lin_vel_b": frame @ lin_vel, "ang_vel_b": frame @ omega,
-        "yaw": jnp.arctan2(forward[1], forward[0]),
-        "roll": jnp.arctan2(axle[2], jnp.linalg.norm(axle[:2])),
-        "pitch": jnp.arctan2(rot[:, 2] @ forward, rot[:, 2] @ up_b),
-        "legs_z": legs_z,
+        "yaw": yaw, "roll": roll, "pitch": pitch,
+        "legs_z": data.xmat[self._leg_ids][:, :, 2],  # [4, 3]
     }
 
   def _up_projection(self, kin):
-    """Walking: the sign-aligned mean leg axis (the compass walker's hip bisector) . world z.
-    The robot is top/bottom symmetric, so each leg counts with the sign that matches L1."""
-    legs = kin["legs_z"]
-    signs = jnp.where(legs @ legs[0] >= 0.0, 1.0, -1.0)
-    mean = jnp.sum(legs * signs[:, None], axis=0)
-    mean = mean * jnp.where(mean[2] >= 0.0, 1.0, -1.0)
-    return mean[2] / (jnp.linalg.norm(mean) + 1e-9)
+    return obs_lib.up_projection_legs(jnp, kin["legs_z"])
 
   def _fallen(self, kin):
     t = self._config.termination

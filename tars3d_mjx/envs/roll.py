@@ -11,6 +11,7 @@ inner hip sets the phase between the wheels. The body then turns about the axle 
 import jax.numpy as jnp
 
 from tars3d_mjx import constants as c
+from tars3d_mjx import observation as obs_lib
 from tars3d_mjx.envs.base import Tars3dEnv, default_config
 
 
@@ -30,4 +31,4 @@ class Roll(Tars3dEnv):
     return roll_config()
 
   def _up_projection(self, kin):
-    return jnp.linalg.norm(kin["axle"][:2])
+    return obs_lib.up_projection_axle(jnp, kin["axle"])
