@@ -95,3 +95,22 @@ def test_configs_are_fresh_each_call():
   a = tars3d_mjx.default_config("roll")
   a.reward.scales.spin = 99.0
   assert tars3d_mjx.default_config("roll").reward.scales.spin != 99.0
+
+
+def test_kinematics_match_mujoco_velocities(compiled_env):
+  """The heading-frame velocities agree with MuJoCo's own object velocity of the axle centre."""
+  import mujoco
+  from mujoco import mjx
+  env, _, _ = compiled_env("walk")
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[3:7] = [np.cos(0.3), 0.0, 0.0, np.sin(0.3)]  # yawed 0.6 rad
+  d.qvel[:6] = [0.2, -0.1, 0.05, 0.3, 1.5, -0.4]
+  mujoco.mj_forward(m, d)
+  vel = np.zeros(6)
+  mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, env._axle_site, vel, 0)
+  kin = env._kinematics(mjx.put_data(m, d, impl="jax"))
+  frame = np.asarray(kin["frame"])
+  np.testing.assert_allclose(np.asarray(kin["ang_vel_b"]), frame @ vel[:3], atol=1e-5)
+  np.testing.assert_allclose(np.asarray(kin["lin_vel_b"]), frame @ vel[3:], atol=1e-5)
+  assert float(kin["yaw"]) == pytest.approx(0.6, abs=1e-5)

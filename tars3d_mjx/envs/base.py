@@ -161,7 +161,7 @@ class Tars3dEnv(Env):
     frame, axle, forward = obs_lib.heading_frame(jnp, rot)
     yaw, roll, pitch = obs_lib.frame_angles(jnp, rot, frame)
     centre = data.site_xpos[self._axle_site]
-    omega = data.qvel[3:6]  # world frame for a free joint
+    omega = rot @ data.qvel[3:6]  # a free joint's angular velocity is in its body frame
     lin_vel = data.qvel[0:3] + jnp.cross(omega, centre - data.xpos[self._leg_ids[0]])
     return {
         "centre": centre, "frame": frame, "axle": axle, "forward": forward,
