@@ -89,6 +89,25 @@ def _cmd_export(args) -> int:
   return 0
 
 
+def _cmd_run(args) -> int:
+  import numpy as np
+  from tars3d_mjx.runtime import Policy, loop
+  if args.backend != "sim":
+    raise SystemExit(f"backend {args.backend!r} is not available yet; valid now: sim")
+  from tars3d_mjx.runtime.sim import SimBackend
+  policy = Policy.load(args.policy)
+  spec = loop.RobotSpec.from_policy(policy)
+  initial = np.where(spec.locked_mask, spec.locked_value, 0.0)
+  backend = SimBackend(initial_joints=initial)
+  summary = loop.run(policy.action, backend, spec, args.duration, realtime=args.realtime,
+                     safe_state=args.safe_state, log_path=args.log,
+                     status=lambda line: print("\r" + line, end="", file=sys.stderr, flush=True))
+  print(file=sys.stderr)
+  for k, v in summary.items():
+    print(f"{k:<20} {len(v) if k == 'faults' else v}")
+  return 0
+
+
 def _cmd_assets(args) -> int:
   from tars3d_mjx import model
   for path in model.write_assets():
@@ -148,6 +167,16 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("-o", "--output", default="policy.npz")
   p.add_argument("--step", type=int, help="checkpoint step (default: the latest complete one)")
   p.set_defaults(fn=_cmd_export)
+
+  p = sub.add_parser("run", help="run an exported policy in the 100 Hz runtime loop")
+  p.add_argument("--policy", required=True, help="policy .npz from `tars3d export`")
+  p.add_argument("--backend", choices=("sim", "dynamixel"), default="sim")
+  p.add_argument("--port", default="/dev/ttyUSB0")
+  p.add_argument("--duration", type=float, default=10.0)
+  p.add_argument("--realtime", action="store_true", help="pace the loop at 100 Hz (default: as fast as possible)")
+  p.add_argument("--safe-state", choices=("hold", "torque_off"), default="hold")
+  p.add_argument("--log", help="write observations, actions, targets and faults here (JSON lines)")
+  p.set_defaults(fn=_cmd_run)
 
   p = sub.add_parser("assets", help="regenerate assets/*.xml from tars3d_mjx/constants.py")
   p.set_defaults(fn=_cmd_assets)

@@ -39,6 +39,10 @@ def export_arrays(env, params, checksum: str) -> dict:
       "ctrl_high": np.asarray(env._ctrl_hi), "max_step": np.asarray(env._max_step),
       "locked_mask": np.asarray(env._locked), "locked_value": np.asarray(env._locked_value),
       "source_checksum": np.array(checksum),
+      "up_kind": np.array(env.UP_KIND),
+      "target_dir": np.asarray(env._target_dir), "target_distance_m": np.array(env.config.task.target_distance_m),
+      "angular_velocity_scale": np.array(env.config.obs.angular_velocity_scale),
+      "dof_vel_scale": np.array(env.config.reward.dof_vel_scale),
   }
   for i, name in enumerate(names):
     out[f"layer_{i}_kernel"] = np.asarray(layers[name]["kernel"], np.float32)

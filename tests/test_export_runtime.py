@@ -93,3 +93,20 @@ def test_runtime_policy_needs_no_jax(random_policy):
           f"p = Policy.load({str(path)!r}); a = p.action(np.zeros({env.observation_size})); "
           "assert a.shape == (7,) and 'jax' not in sys.modules, sorted(m for m in sys.modules if 'jax' in m)")
   subprocess.run([sys.executable, "-c", code], check=True, cwd=str(c.PACKAGE_ROOT.parent))
+
+
+def test_cli_run_sim_backend(random_policy, tmp_path, capsys):
+  import json
+  from tars3d_mjx import cli
+  path, _, _ = random_policy
+  log = tmp_path / "run.jsonl"
+  assert cli.main(["run", "--policy", str(path), "--backend", "sim", "--duration", "0.5", "--log", str(log)]) == 0
+  lines = log.read_text().splitlines()
+  assert len(lines) == 51 and json.loads(lines[-1])["summary"]["steps"] == 50
+  first = json.loads(lines[0])
+  assert len(first["obs"]) == 35 and len(first["targets"]) == 7
+  t = np.array([json.loads(l)["targets"] for l in lines[:-1]])
+  assert np.all(t >= LOW - 1e-12) and np.all(t <= HIGH + 1e-12)
+  assert np.all(np.abs(np.diff(t, axis=0)) <= STEP + 1e-9)
+  with pytest.raises(SystemExit, match="valid now: sim"):
+    cli.main(["run", "--policy", str(path), "--backend", "dynamixel"])

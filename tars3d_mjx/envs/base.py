@@ -70,6 +70,8 @@ _STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time", "xpos"
 class Tars3dEnv(Env):
   """TARS3D walking toward a far target (the base task; `walk` uses it as is)."""
 
+  UP_KIND = "legs"  # what up_proj measures; the robot runtime computes the same
+
   def __init__(self, config: ml_collections.ConfigDict | None = None, overrides=None):
     config = config or self.default_config()
     self._config = apply_overrides(config, overrides, what=f"{type(self).__name__} config")
@@ -171,7 +173,7 @@ class Tars3dEnv(Env):
     }
 
   def _up_projection(self, kin):
-    return obs_lib.up_projection_legs(jnp, kin["legs_z"])
+    return obs_lib.up_projection_legs(jnp, kin["legs_z"])  # UP_KIND "legs"
 
   def _fallen(self, kin):
     t = self._config.termination

@@ -26,6 +26,8 @@ def roll_config():
 class Roll(Tars3dEnv):
   """Rolling as a double rimless wheel."""
 
+  UP_KIND = "axle"
+
   @classmethod
   def default_config(cls):
     return roll_config()

@@ -8,6 +8,7 @@ File schema (SCHEMA_VERSION 1), every entry a numpy array:
   joint_names, ctrl_low, ctrl_high, max_step       action mapping and rate limits per control step
   locked_mask, locked_value                         hips held at fixed targets (roll prior)
   source_checksum                                   sha256 of the checkpoint files exported
+  up_kind, target_dir, target_distance_m, angular_velocity_scale, dof_vel_scale   task facts
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ import numpy as np
 SCHEMA_VERSION = 1
 REQUIRED = ("schema_version", "obs_size", "action_size", "control_dt_s", "layer_count", "activation",
             "obs_mean", "obs_std", "obs_layout_names", "obs_layout_sizes", "joint_names", "ctrl_low",
-            "ctrl_high", "max_step", "locked_mask", "locked_value", "source_checksum")
+            "ctrl_high", "max_step", "locked_mask", "locked_value", "source_checksum", "up_kind",
+            "target_dir", "target_distance_m", "angular_velocity_scale", "dof_vel_scale")
 
 
 class PolicyFileError(ValueError):
@@ -46,6 +48,7 @@ class Policy:
   locked_mask: np.ndarray
   locked_value: np.ndarray
   source_checksum: str
+  task: dict  # up_kind, target_dir, target_distance_m, angular_velocity_scale, dof_vel_scale
 
   @classmethod
   def load(cls, path) -> "Policy":
@@ -82,7 +85,11 @@ class Policy:
     return cls(data["obs_mean"].astype(np.float32), data["obs_std"].astype(np.float32), kernels, biases,
                int(data["action_size"]), float(data["control_dt_s"]), tuple(data["joint_names"].tolist()),
                data["ctrl_low"], data["ctrl_high"], data["max_step"], data["locked_mask"].astype(bool),
-               data["locked_value"], str(data["source_checksum"]))
+               data["locked_value"], str(data["source_checksum"]),
+               {"up_kind": str(data["up_kind"]), "target_dir": data["target_dir"],
+                "target_distance_m": float(data["target_distance_m"]),
+                "angular_velocity_scale": float(data["angular_velocity_scale"]),
+                "dof_vel_scale": float(data["dof_vel_scale"])})
 
   def action(self, obs) -> np.ndarray:
     """Deterministic action in [-1, 1], [..., action_size], from observations [..., obs]."""

@@ -1,0 +1,83 @@
+"""State estimation on the robot: orientation from the IMU; axle velocity from the IMU's
+acceleration fused with leg odometry by a complementary filter; axle height from the kinematics.
+
+Leg odometry assumes the lowest foot-arc point is a rolling, non-slipping contact: the axle
+then moves at omega x (axle - contact). The IMU's integrated acceleration follows fast changes;
+the odometry removes its drift. `blend` is the weight kept on the integrated IMU per period.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tars3d_mjx import constants as c
+
+LEG_Y_M = np.array([sum(c.LEG_PITCH_M) / 2 - sum(c.LEG_PITCH_M[:i]) for i in range(c.NUM_LEGS)])
+
+
+def quat_to_mat(q) -> np.ndarray:
+  w, x, y, z = q / np.linalg.norm(q)
+  return np.array([
+      [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _rot_y(a):
+  ca, sa = np.cos(a), np.sin(a)
+  return np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])
+
+
+def leg_rotations(imu_rot, hips) -> list[np.ndarray]:
+  """World rotation of each leg: L1 is the IMU leg; each hip turns the next about the axle."""
+  out = [imu_rot]
+  for q in hips:
+    out.append(out[-1] @ _rot_y(q))
+  return out
+
+
+def lowest_contact(imu_rot, joint_pos) -> np.ndarray:
+  """World vector from the axle centre to the lowest point of the eight foot arcs, [3]."""
+  hips, slides = joint_pos[:len(c.HIP_JOINTS)], joint_pos[len(c.HIP_JOINTS):]
+  half = c.ARC_SPAN_RAD / 2
+  best = None
+  for rot, y, d in zip(leg_rotations(imu_rot, hips), LEG_Y_M, slides):
+    down = rot.T @ np.array([0.0, 0.0, -1.0])  # world down in the leg frame
+    for sign in (-1.0, 1.0):  # bottom arc about -z, top arc about +z
+      ang = np.clip(np.arctan2(down[0], sign * down[2]), -half, half)
+      p_leg = np.array([c.ARC_RADIUS_M * np.sin(ang), y, sign * c.ARC_RADIUS_M * np.cos(ang) + d])
+      p = rot @ p_leg
+      if best is None or p[2] < best[2]:
+        best = p
+  return best
+
+
+@dataclass
+class Estimate:
+  rot: np.ndarray        # [3, 3] IMU leg in the world
+  omega: np.ndarray      # [3] world rad/s
+  lin_vel: np.ndarray    # [3] world m/s, axle centre
+  position: np.ndarray   # [3] world m, axle centre (dead-reckoned xy, kinematic height)
+
+
+@dataclass
+class ComplementaryEstimator:
+  dt_s: float = c.CONTROL_DT_S
+  blend: float = 0.9
+  start_xy: tuple = (0.0, 0.0)
+  _vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
+  _xy: np.ndarray = None
+
+  def update(self, meas) -> Estimate:
+    rot = quat_to_mat(np.asarray(meas.imu_quat, float))
+    omega = rot @ np.asarray(meas.imu_gyro, float)
+    r_contact = lowest_contact(rot, np.asarray(meas.joint_pos, float))
+    v_odom = np.cross(omega, -r_contact)
+    acc_world = rot @ np.asarray(meas.imu_acc, float) - np.array([0.0, 0.0, c.GRAVITY_M_S2])
+    self._vel = self.blend * (self._vel + acc_world * self.dt_s) + (1 - self.blend) * v_odom
+    if self._xy is None:
+      self._xy = np.array(self.start_xy, float)
+    self._xy = self._xy + self._vel[:2] * self.dt_s
+    return Estimate(rot, omega, self._vel.copy(), np.array([*self._xy, -r_contact[2]]))

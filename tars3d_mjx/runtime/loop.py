@@ -1,0 +1,125 @@
+"""The fixed-rate control loop: read -> estimate -> observe -> policy -> safety -> command."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from tars3d_mjx import actions as actions_lib
+from tars3d_mjx import constants as c
+from tars3d_mjx import observation as obs_lib
+from tars3d_mjx.runtime.estimator import ComplementaryEstimator, leg_rotations
+from tars3d_mjx.runtime.safety import safe_targets
+
+SAFE_STATES = ("hold", "torque_off")
+
+
+@dataclass
+class RobotSpec:
+  """What the loop needs to know of the task and the action mapping (from a policy file or an env)."""
+  ctrl_low: np.ndarray
+  ctrl_high: np.ndarray
+  max_step: np.ndarray
+  locked_mask: np.ndarray
+  locked_value: np.ndarray
+  up_kind: str                 # "legs" (walk) or "axle" (roll)
+  target_dir: np.ndarray       # [2] unit direction of the far target
+  target_distance_m: float = 1000.0
+  angular_velocity_scale: float = 0.25
+  dof_vel_scale: float = 0.2
+
+  @classmethod
+  def from_env(cls, env) -> "RobotSpec":
+    cfg = env.config
+    return cls(np.asarray(env._ctrl_lo), np.asarray(env._ctrl_hi), np.asarray(env._max_step),
+               np.asarray(env._locked), np.asarray(env._locked_value), env.UP_KIND,
+               np.asarray(env._target_dir), cfg.task.target_distance_m,
+               cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)
+
+  @classmethod
+  def from_policy(cls, policy) -> "RobotSpec":
+    return cls(policy.ctrl_low, policy.ctrl_high, policy.max_step, policy.locked_mask, policy.locked_value,
+               **policy.task)
+
+
+def observe(spec: RobotSpec, est, meas, target_xy, last_action) -> np.ndarray:
+  """The policy's observation on the robot, through the env's own builder."""
+  frame, axle, forward = obs_lib.heading_frame(np, est.rot)
+  yaw, roll, pitch = obs_lib.frame_angles(np, est.rot, frame)
+  hips = meas.joint_pos[:len(c.HIP_JOINTS)]
+  if spec.up_kind == "axle":
+    up = obs_lib.up_projection_axle(np, axle)
+  else:
+    up = obs_lib.up_projection_legs(np, np.stack([r[:, 2] for r in leg_rotations(est.rot, hips)]))
+  to_target = target_xy - est.position[:2]
+  direction = to_target / (np.linalg.norm(to_target) + 1e-9)
+  lower = np.array([-c.HIP_RANGE_RAD] * 3 + [c.SLIDE_RANGE_M[0]] * 4)
+  upper = np.array([c.HIP_RANGE_RAD] * 3 + [c.SLIDE_RANGE_M[1]] * 4)
+  inputs = obs_lib.ObservationInputs(
+      base_height=est.position[2], lin_vel=frame @ est.lin_vel, ang_vel=frame @ est.omega,
+      yaw=yaw, roll=roll, angle_to_target=np.arctan2(to_target[1], to_target[0]) - yaw,
+      up_proj=up, heading_proj=forward[:2] @ direction, base_pitch=pitch,
+      dof_pos_scaled=obs_lib.unscale(np, meas.joint_pos, lower, upper), dof_vel=meas.joint_vel,
+      last_action=last_action)
+  return obs_lib.build_observation(np, inputs, spec.angular_velocity_scale, spec.dof_vel_scale).astype(np.float32)
+
+
+def run(policy, backend, spec: RobotSpec, duration_s: float, realtime: bool = False,
+        safe_state: str = "hold", log_path=None, status=None) -> dict:
+  """Run the loop for duration_s; returns a summary (speed, jitter, faults)."""
+  if safe_state not in SAFE_STATES:
+    raise ValueError(f"unknown safe state {safe_state!r}; valid: {', '.join(SAFE_STATES)}")
+  steps = int(round(duration_s / c.CONTROL_DT_S))
+  first = backend.read()
+  targets = np.clip(first.joint_pos.copy(), spec.ctrl_low, spec.ctrl_high)
+  truth0 = backend.ground_truth() if hasattr(backend, "ground_truth") else None
+  start_xy = truth0["centre"][:2] if truth0 else np.zeros(2)
+  estimator = ComplementaryEstimator(start_xy=tuple(start_xy))
+  target_xy = start_xy + spec.target_distance_m * spec.target_dir
+  last_action = np.zeros(len(targets))
+  faults, periods, records = [], [], []
+  tick = time.perf_counter()
+  for k in range(steps):
+    meas = backend.read()
+    if not meas.ok:
+      faults.append({"step": k, "fault": meas.fault, "action": safe_state})
+      if safe_state == "torque_off" and hasattr(backend, "torque_off"):
+        backend.torque_off()
+        break
+      backend.write(targets)  # hold the last safe targets
+    else:
+      est = estimator.update(meas)
+      obs = observe(spec, est, meas, target_xy, last_action)
+      action = np.asarray(policy(obs), float) if np.all(np.isfinite(obs)) else np.full(len(targets), np.nan)
+      desired = actions_lib.action_to_target(np, action, targets, spec.ctrl_low, spec.ctrl_high,
+                                             spec.locked_mask, spec.locked_value, spec.max_step)
+      targets, held = safe_targets(desired, targets, spec.ctrl_low, spec.ctrl_high, spec.max_step)
+      if held:
+        faults.append({"step": k, "fault": "non-finite observation or action", "action": "hold"})
+      else:
+        last_action = np.clip(action, -1, 1)
+      backend.write(targets)
+      if log_path is not None:
+        records.append({"t": meas.t_s, "obs": obs.tolist(), "action": last_action.tolist(), "targets": targets.tolist()})
+    if hasattr(backend, "advance"):
+      backend.advance()
+    if realtime:
+      tick += c.CONTROL_DT_S
+      time.sleep(max(0.0, tick - time.perf_counter()))
+    now = time.perf_counter()
+    periods.append(now)
+    if status is not None and k % 10 == 0 and meas.ok:
+      status(f"t={meas.t_s:6.2f}s  v={est.lin_vel[0]:+.2f} m/s  faults={len(faults)}")
+  truth1 = backend.ground_truth() if hasattr(backend, "ground_truth") else None
+  period = np.diff(np.array(periods)) if len(periods) > 1 else np.zeros(1)
+  summary = {"steps": steps, "faults": faults, "period_p99_ms": float(np.percentile(period, 99) * 1e3),
+             "jitter_p99_ms": float(np.percentile(np.abs(period - c.CONTROL_DT_S), 99) * 1e3) if realtime else None}
+  if truth0 and truth1:
+    summary["forward_speed_m_s"] = float((truth1["centre"][:2] - truth0["centre"][:2]) @ spec.target_dir / duration_s)
+  if log_path is not None:
+    from tars3d_mjx.io import atomic_write_text
+    atomic_write_text(log_path, "\n".join(json.dumps(r) for r in records + [{"summary": summary}]))
+  return summary

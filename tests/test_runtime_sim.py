@@ -1,0 +1,76 @@
+"""The runtime loop in the `sim` backend: sim-to-sim against MJX, the estimator against ground
+truth, and the observation pinned to the env's."""
+
+import jax
+import numpy as np
+import pytest
+
+from tars3d_mjx import actions, controllers
+from tars3d_mjx.runtime import loop
+from tars3d_mjx.runtime.estimator import ComplementaryEstimator
+from tars3d_mjx.runtime.sim import SimBackend
+
+from conftest import compiled
+
+
+@pytest.fixture(scope="module")
+def roll_env():
+  return compiled("roll")[0]
+
+
+def test_scripted_roll_sim_to_sim(roll_env):
+  """The scripted pattern through the runtime (C MuJoCo, estimator, shared observation) rolls
+  at the speed it rolls in MJX: 0.276 m/s there (tests/test_rolling.py's deterministic start)."""
+  env = roll_env
+  spec = loop.RobotSpec.from_env(env)
+  backend = SimBackend(initial_joints=np.asarray(env._init_joints))
+  summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, spec, 10.0)
+  assert summary["faults"] == []
+  assert summary["forward_speed_m_s"] == pytest.approx(0.276, rel=0.15)
+
+
+def test_estimator_against_ground_truth(roll_env):
+  env = roll_env
+  spec = loop.RobotSpec.from_env(env)
+  backend = SimBackend(initial_joints=np.asarray(env._init_joints))
+  est = ComplementaryEstimator()
+  targets = backend.read().joint_pos.copy()
+  vel_err, height_err = [], []
+  for k in range(400):
+    meas = backend.read()
+    e = est.update(meas)
+    truth = backend.ground_truth()
+    obs = loop.observe(spec, e, meas, np.array([1000.0, 0.0]), np.zeros(7))
+    targets = actions.action_to_target(np, controllers.wheel_roll_action(np, obs), targets, spec.ctrl_low,
+                                       spec.ctrl_high, spec.locked_mask, spec.locked_value, spec.max_step)
+    backend.write(targets)
+    backend.advance()
+    if k > 100:
+      vel_err.append(e.lin_vel - truth["lin_vel"])
+      height_err.append(e.position[2] - truth["centre"][2])
+  vel_err = np.array(vel_err)
+  assert np.sqrt(np.mean(vel_err[:, 0] ** 2)) < 0.05  # forward speed to 5 cm/s while rolling at ~0.27
+  assert np.abs(np.mean(height_err)) < 0.002
+
+
+def test_runtime_observation_equals_env_observation(roll_env):
+  """With the true state as the 'estimate', the runtime builds the env's observation.
+
+  Compared at reset, where the env has run mjx.forward: after a step, MuJoCo's kinematics
+  (xmat, site_xpos) describe the state before the last substep's integration, 2 ms stale."""
+  from mujoco import mjx
+  from tars3d_mjx.runtime.estimator import Estimate, quat_to_mat
+  env = roll_env
+  spec = loop.RobotSpec.from_env(env)
+  state = env.reset(jax.random.PRNGKey(4))  # random joints and velocities
+  backend = SimBackend()
+  backend.data.qpos[:] = np.asarray(state.pipeline_state.qpos)
+  backend.data.qvel[:] = np.asarray(state.pipeline_state.qvel)
+  import mujoco
+  mujoco.mj_forward(backend.model, backend.data)
+  meas = backend.read()
+  truth = backend.ground_truth()
+  rot = quat_to_mat(meas.imu_quat)
+  est = Estimate(rot, rot @ meas.imu_gyro, truth["lin_vel"], truth["centre"])
+  obs = loop.observe(spec, est, meas, np.asarray(state.info["target_xy"]), np.asarray(state.info["last_action"]))
+  np.testing.assert_allclose(obs, np.asarray(state.obs), atol=2e-4)
