@@ -211,12 +211,30 @@ def env_from_run(run: dict):
   return tars3d_mjx.make_env(run["task"], config=env_cfg)
 
 
+def maybe_init_distributed() -> bool:
+  """Join a multi-host run when TARS3D_COORDINATOR (host:port), TARS3D_NUM_PROCESSES and
+  TARS3D_PROCESS_ID are set: every host runs the same `tars3d train` command. Must run before
+  jax touches a device."""
+  import os
+  address = os.environ.get("TARS3D_COORDINATOR")
+  if not address:
+    return False
+  try:
+    n, i = int(os.environ["TARS3D_NUM_PROCESSES"]), int(os.environ["TARS3D_PROCESS_ID"])
+  except (KeyError, ValueError) as e:
+    raise ValueError("TARS3D_COORDINATOR is set: also set TARS3D_NUM_PROCESSES and TARS3D_PROCESS_ID "
+                     f"to integers ({e})") from e
+  jax.distributed.initialize(coordinator_address=address, num_processes=n, process_id=i)
+  return True
+
+
 def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: dict | None = None,
           full: bool | None = None, resume: bool = False, progress: bool = True) -> dict:
   """Train (or resume) a run; returns a summary with the final step and metrics."""
   import tars3d_mjx
   from brax.training.agents.ppo import train as ppo_train
   compat.install()
+  maybe_init_distributed()
   run_dir = pathlib.Path(run_dir)
   if resume:
     run = read_run_config(run_dir)
@@ -260,9 +278,9 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   def progress_fn(step, metrics):
     if step <= resumed_step and resume_tree is not None:
       return  # the pre-training evaluation of a resumed run sees the fresh initial policy
-    extra = {}
+    extra = {"num_devices": num_devices}
     if tap.resumed is not None:
-      extra = {"resumed_from_step": tap.resumed[0], "resumed_learning_rate": tap.resumed[1]}
+      extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
     logger.log(int(step), metrics, extra)
 
   original = ppo_train._strip_weak_type

@@ -41,9 +41,11 @@ def test_bad_overrides_fail_before_compiling(tmp_path):
 
 
 def test_kill_resume_and_eval(tmp_path):
+  """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes."""
   run_dir = tmp_path / "run"
-  env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jax_cache"),
-             JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", PYTHONPATH=str(ROOT))
+  # The killed run is data-parallel over two (emulated) CPU devices, Brax's pmap path; the
+  # resumed one runs on this process's single device.
+  env = dict(os.environ, PYTHONPATH=str(ROOT), XLA_FLAGS="--xla_force_host_platform_device_count=2")
   # 5 epochs of 160 steps; killed as soon as the first checkpoint is complete.
   cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "roll", "--size", "tiny",
          "--out", str(run_dir), "--ppo", "num_evals=6", "num_timesteps=800"]
@@ -62,6 +64,8 @@ def test_kill_resume_and_eval(tmp_path):
   (run_dir / "checkpoints" / f"{10**9:012d}").mkdir()
   assert training.checkpoint_steps(run_dir) == steps
 
+  before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+  assert before and all(r["num_devices"] == 2 for r in before)
   summary = training.train("roll", run_dir, resume=True, progress=False)
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]
@@ -70,7 +74,7 @@ def test_kill_resume_and_eval(tmp_path):
   assert training.checkpoint_steps(run_dir)[-1] == 800 == summary["step"]
   records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   after = [r for r in records if r["step"] > steps[-1]]
-  assert after and all(r["resumed_from_step"] == steps[-1] for r in after)
+  assert after and all(r["resumed_from_step"] == steps[-1] and r["num_devices"] == 1 for r in after)
   assert any("training/learning_rate" in r for r in after)
 
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2)
