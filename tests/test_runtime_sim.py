@@ -74,3 +74,61 @@ def test_runtime_observation_equals_env_observation(roll_env):
   est = Estimate(rot, rot @ meas.imu_gyro, truth["lin_vel"], truth["centre"])
   obs = loop.observe(spec, est, meas, np.asarray(state.info["target_xy"]), np.asarray(state.info["last_action"]))
   np.testing.assert_allclose(obs, np.asarray(state.obs), atol=2e-4)
+
+
+class _FaultyBackend:
+  """Wraps the sim backend and injects one fault kind from step `at` on."""
+
+  def __init__(self, inner, kind, at=20):
+    self.inner, self.kind, self.at, self.k = inner, kind, at, 0
+    self.torque = True
+    self.writes = []
+
+  def read(self):
+    m = self.inner.read()
+    self.k += 1
+    if self.k > self.at:
+      if self.kind == "timeout":
+        m.ok, m.fault = False, "bus timeout"
+      elif self.kind == "hardware":
+        m.ok, m.fault = False, "servo 4 hardware error: overload"
+      elif self.kind == "stale_imu":
+        m.imu_stamp_s = m.t_s - 0.2
+    return m
+
+  def write(self, targets):
+    self.writes.append(np.array(targets))
+    self.inner.write(targets)
+
+  def advance(self):
+    self.inner.advance()
+
+  def torque_off(self):
+    self.torque = False
+    self.inner.torque_off()
+
+  def ground_truth(self):
+    return self.inner.ground_truth()
+
+
+@pytest.mark.parametrize("kind", ["timeout", "hardware", "stale_imu"])
+@pytest.mark.parametrize("safe_state", ["hold", "torque_off"])
+def test_faults_end_in_the_safe_state(roll_env, kind, safe_state):
+  env = roll_env
+  spec = loop.RobotSpec.from_env(env)
+  backend = _FaultyBackend(SimBackend(initial_joints=np.asarray(env._init_joints)), kind)
+  policy = lambda o: np.random.default_rng(0).uniform(-1, 1, 7)
+  summary = loop.run(policy, backend, spec, 0.5, safe_state=safe_state)
+  first = summary["faults"][0]
+  fault_step = backend.at - 1  # run() reads once before its first period
+  assert first["step"] == fault_step  # caught in the very period it appeared
+  assert kind.split("_")[0] in first["fault"] or "hardware" in first["fault"]
+  if safe_state == "torque_off":
+    assert backend.torque is False and len(summary["faults"]) == 1
+    assert len(backend.writes) == fault_step  # nothing commanded after the fault
+  else:
+    held = backend.writes[fault_step:]
+    assert len(held) == 50 - fault_step
+    assert all(np.array_equal(w, backend.writes[fault_step - 1]) for w in held)
+  with pytest.raises(ValueError, match="valid: hold, torque_off"):
+    loop.run(policy, backend, spec, 0.1, safe_state="panic")

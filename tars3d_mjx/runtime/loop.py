@@ -67,9 +67,27 @@ def observe(spec: RobotSpec, est, meas, target_xy, last_action) -> np.ndarray:
   return obs_lib.build_observation(np, inputs, spec.angular_velocity_scale, spec.dof_vel_scale).astype(np.float32)
 
 
+def check_fault(meas, period_start_s: float | None, now_s: float | None, max_imu_age_s: float,
+                max_overrun_s: float) -> str:
+  """Why this period must go to the safe state ('' if it need not): a bus fault reported by
+  the backend, an IMU sample older than max_imu_age_s, or a period that overran its deadline."""
+  if not meas.ok:
+    return meas.fault or "bus fault"
+  if meas.imu_stamp_s is not None and meas.t_s - meas.imu_stamp_s > max_imu_age_s:
+    return f"stale IMU: {1e3 * (meas.t_s - meas.imu_stamp_s):.0f} ms old"
+  if period_start_s is not None and now_s - period_start_s > c.CONTROL_DT_S + max_overrun_s:
+    return f"missed deadline: period took {1e3 * (now_s - period_start_s):.1f} ms"
+  return ""
+
+
 def run(policy, backend, spec: RobotSpec, duration_s: float, realtime: bool = False,
-        safe_state: str = "hold", log_path=None, status=None) -> dict:
-  """Run the loop for duration_s; returns a summary (speed, jitter, faults)."""
+        safe_state: str = "hold", log_path=None, status=None, max_imu_age_s: float = 0.05,
+        max_overrun_s: float = 0.02) -> dict:
+  """Run the loop for duration_s; returns a summary (speed, jitter, faults).
+
+  On a fault the loop commands the safe state in the same period: `hold` keeps the last safe
+  targets (and keeps running, recovering when the fault clears); `torque_off` disables the
+  servos and stops. Each fault is logged with its reason."""
   if safe_state not in SAFE_STATES:
     raise ValueError(f"unknown safe state {safe_state!r}; valid: {', '.join(SAFE_STATES)}")
   steps = int(round(duration_s / c.CONTROL_DT_S))
@@ -82,11 +100,15 @@ def run(policy, backend, spec: RobotSpec, duration_s: float, realtime: bool = Fa
   last_action = np.zeros(len(targets))
   faults, periods, records = [], [], []
   tick = time.perf_counter()
+  period_start = None
   for k in range(steps):
     meas = backend.read()
-    if not meas.ok:
-      faults.append({"step": k, "fault": meas.fault, "action": safe_state})
-      if safe_state == "torque_off" and hasattr(backend, "torque_off"):
+    now = time.perf_counter()
+    reason = check_fault(meas, period_start if realtime else None, now, max_imu_age_s, max_overrun_s)
+    period_start = now
+    if reason:
+      faults.append({"step": k, "t": meas.t_s, "fault": reason, "action": safe_state})
+      if safe_state == "torque_off":
         backend.torque_off()
         break
       backend.write(targets)  # hold the last safe targets
@@ -111,7 +133,7 @@ def run(policy, backend, spec: RobotSpec, duration_s: float, realtime: bool = Fa
       time.sleep(max(0.0, tick - time.perf_counter()))
     now = time.perf_counter()
     periods.append(now)
-    if status is not None and k % 10 == 0 and meas.ok:
+    if status is not None and k % 10 == 0 and not reason:
       status(f"t={meas.t_s:6.2f}s  v={est.lin_vel[0]:+.2f} m/s  faults={len(faults)}")
   truth1 = backend.ground_truth() if hasattr(backend, "ground_truth") else None
   period = np.diff(np.array(periods)) if len(periods) > 1 else np.zeros(1)

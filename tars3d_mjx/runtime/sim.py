@@ -24,6 +24,7 @@ class Measurement:
   imu_quat: np.ndarray   # [4] w x y z, L1 in the world
   imu_gyro: np.ndarray   # [3] rad/s, L1 body frame
   imu_acc: np.ndarray    # [3] m/s^2 specific force, L1 body frame
+  imu_stamp_s: float | None = None  # when the IMU sample was taken (None: with t_s)
   ok: bool = True        # False: the backend could not read the bus this period
   fault: str = ""
 
@@ -76,6 +77,11 @@ class SimBackend:
     v = np.zeros(6)
     mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.axle_site, v, 0)
     return {"centre": self.data.site_xpos[self.axle_site].copy(), "lin_vel": v[3:].copy()}
+
+  def torque_off(self) -> None:
+    """Servos limp: zero position gains, so the actuators produce no force."""
+    self.model.actuator_gainprm[:, 0] = 0.0
+    self.model.actuator_biasprm[:, :3] = 0.0
 
   def close(self) -> None:
     pass
