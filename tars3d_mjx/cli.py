@@ -92,13 +92,15 @@ def _cmd_export(args) -> int:
 def _cmd_run(args) -> int:
   import numpy as np
   from tars3d_mjx.runtime import Policy, loop
-  if args.backend != "sim":
-    raise SystemExit(f"backend {args.backend!r} is not available yet; valid now: sim")
-  from tars3d_mjx.runtime.sim import SimBackend
   policy = Policy.load(args.policy)
   spec = loop.RobotSpec.from_policy(policy)
-  initial = np.where(spec.locked_mask, spec.locked_value, 0.0)
-  backend = SimBackend(initial_joints=initial)
+  if args.backend == "sim":
+    from tars3d_mjx.runtime.sim import SimBackend
+    backend = SimBackend(initial_joints=np.where(spec.locked_mask, spec.locked_value, 0.0))
+  else:
+    from tars3d_mjx.runtime.dynamixel import DynamixelBackend, RobotConfig
+    config = RobotConfig.load(args.robot_config) if args.robot_config else RobotConfig()
+    backend = DynamixelBackend(args.port, config)
   summary = loop.run(policy.action, backend, spec, args.duration, realtime=args.realtime,
                      safe_state=args.safe_state, log_path=args.log,
                      status=lambda line: print("\r" + line, end="", file=sys.stderr, flush=True))
@@ -172,6 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--policy", required=True, help="policy .npz from `tars3d export`")
   p.add_argument("--backend", choices=("sim", "dynamixel"), default="sim")
   p.add_argument("--port", default="/dev/ttyUSB0")
+  p.add_argument("--robot-config", help="JSON: servo ids, tick offsets, directions, baudrate")
   p.add_argument("--duration", type=float, default=10.0)
   p.add_argument("--realtime", action="store_true", help="pace the loop at 100 Hz (default: as fast as possible)")
   p.add_argument("--safe-state", choices=("hold", "torque_off"), default="hold")

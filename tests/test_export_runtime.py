@@ -108,5 +108,5 @@ def test_cli_run_sim_backend(random_policy, tmp_path, capsys):
   t = np.array([json.loads(l)["targets"] for l in lines[:-1]])
   assert np.all(t >= LOW - 1e-12) and np.all(t <= HIGH + 1e-12)
   assert np.all(np.abs(np.diff(t, axis=0)) <= STEP + 1e-9)
-  with pytest.raises(SystemExit, match="valid now: sim"):
-    cli.main(["run", "--policy", str(path), "--backend", "dynamixel"])
+  with pytest.raises(ConnectionError, match="cannot open /dev/nonexistent"):
+    cli.main(["run", "--policy", str(path), "--backend", "dynamixel", "--port", "/dev/nonexistent"])

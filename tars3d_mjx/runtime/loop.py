@@ -91,14 +91,22 @@ def run(policy, backend, spec: RobotSpec, duration_s: float, realtime: bool = Fa
   if safe_state not in SAFE_STATES:
     raise ValueError(f"unknown safe state {safe_state!r}; valid: {', '.join(SAFE_STATES)}")
   steps = int(round(duration_s / c.CONTROL_DT_S))
-  first = backend.read()
+  faults = []
+  for attempt in range(10):  # the starting pose must be read: nothing is commanded before it
+    first = backend.read()
+    if first.ok:
+      break
+    faults.append({"step": -1, "t": first.t_s, "fault": first.fault, "action": "wait"})
+    time.sleep(c.CONTROL_DT_S)
+  else:
+    raise ConnectionError(f"no valid reading in 10 tries: {faults[-1]['fault']}")
   targets = np.clip(first.joint_pos.copy(), spec.ctrl_low, spec.ctrl_high)
   truth0 = backend.ground_truth() if hasattr(backend, "ground_truth") else None
   start_xy = truth0["centre"][:2] if truth0 else np.zeros(2)
   estimator = ComplementaryEstimator(start_xy=tuple(start_xy))
   target_xy = start_xy + spec.target_distance_m * spec.target_dir
   last_action = np.zeros(len(targets))
-  faults, periods, records = [], [], []
+  periods, records = [], []
   tick = time.perf_counter()
   period_start = None
   for k in range(steps):

@@ -1,0 +1,191 @@
+"""The `dynamixel` backend: the real servos through `dynamixel-sdk`, Protocol 2.0.
+
+Per joint, a robot config gives the servo ID, the tick offset of the joint's zero, and the
+direction. Hips: rad = dir * (ticks - 2048 - offset) * 2 pi / 4096. Slides (rack and pinion):
+the same angle times the pinion radius. Present velocity is in 0.229 rpm units.
+
+Setup writes, per servo: torque off, operating mode 3 (position), profile velocity, torque on.
+Each period: one sync read of present velocity + position (address 128, 8 bytes) and one sync
+write of goal positions (address 116, 4 bytes). A failed read or a servo's alert bit is reported
+as a fault in the Measurement, which the loop turns into its safe state.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tars3d_mjx import constants as c
+from tars3d_mjx.runtime import dxl_protocol as dxl
+from tars3d_mjx.runtime.sim import Measurement
+
+TICKS_PER_REV = 4096
+CENTER_TICK = 2048
+VELOCITY_UNIT_RAD_S = 0.229 * 2 * math.pi / 60
+
+
+@dataclass
+class RobotConfig:
+  """Servo IDs, zero offsets (ticks) and directions (+-1) in actuator order, and bus settings."""
+  ids: tuple = (1, 2, 3, 4, 5, 6, 7)
+  offsets: tuple = (0, 0, 0, 0, 0, 0, 0)
+  directions: tuple = (1, 1, 1, 1, 1, 1, 1)
+  baudrate: int = 1_000_000
+  profile_velocity: int = 0  # 0: the servo's maximum; the loop rate-limits the targets itself
+  # USB-serial adapters are set to a low latency timer (1-2 ms) for 100 Hz control; the SDK
+  # assumes 16 ms and would wait ~34 ms for a lost reply, longer than a control period. At 2 ms a
+  # lost reply is noticed after ~6 ms.
+  latency_timer_ms: float = 2.0
+
+  @classmethod
+  def load(cls, path) -> "RobotConfig":
+    data = json.loads(pathlib.Path(path).read_text())
+    valid = set(cls.__dataclass_fields__)
+    bad = set(data) - valid
+    if bad:
+      raise ValueError(f"unknown robot config keys {sorted(bad)}; valid keys: {sorted(valid)}")
+    cfg = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+    for name in ("ids", "offsets", "directions"):
+      if len(getattr(cfg, name)) != len(c.ACTUATED_JOINTS):
+        raise ValueError(f"robot config {name} needs {len(c.ACTUATED_JOINTS)} entries ({', '.join(c.ACTUATED_JOINTS)})")
+    return cfg
+
+  def _scale(self):
+    n_hips = len(c.HIP_JOINTS)
+    return np.array([1.0] * n_hips + [c.PINION_RADIUS_M] * (len(c.ACTUATED_JOINTS) - n_hips))
+
+  def to_ticks(self, joint) -> np.ndarray:
+    angle = np.asarray(joint, float) / self._scale()
+    return np.round(np.asarray(self.directions) * angle * TICKS_PER_REV / (2 * math.pi)
+                    + CENTER_TICK + np.asarray(self.offsets)).astype(np.int64)
+
+  def from_ticks(self, ticks) -> np.ndarray:
+    angle = (np.asarray(ticks, float) - CENTER_TICK - np.asarray(self.offsets)) * 2 * math.pi / TICKS_PER_REV
+    return np.asarray(self.directions) * angle * self._scale()
+
+  def from_velocity_units(self, units) -> np.ndarray:
+    return np.asarray(self.directions) * np.asarray(units, float) * VELOCITY_UNIT_RAD_S * self._scale()
+
+
+def _signed32(raw: int) -> int:
+  return raw - (1 << 32) if raw & 0x80000000 else raw
+
+
+class BusImu:
+  """An IMU on the Dynamixel bus (as on a Robotis OpenCR): 10 float32 (quaternion w x y z,
+  gyro, accelerometer) then a uint32 stamp in ms, read in one instruction."""
+
+  def __init__(self, dxl_id: int = 200, address: int = 100):
+    self.dxl_id, self.address = dxl_id, address
+    self.backend = None
+
+  def read(self):
+    b = self.backend
+    data, result, error = b.packet.readTxRx(b.port, self.dxl_id, self.address, 44)
+    if result != b._sdk.COMM_SUCCESS:
+      raise ConnectionError(f"IMU {self.dxl_id}: {b.describe(result)}")
+    if error & dxl.ERR_ALERT:
+      raise ConnectionError(f"IMU {self.dxl_id} hardware error (status error byte {error:#04x})")
+    values = np.frombuffer(bytes(data[:40]), "<f4").astype(float)
+    stamp_ms = int.from_bytes(bytes(data[40:44]), "little")
+    return values[0:4], values[4:7], values[7:10], stamp_ms * 1e-3
+
+
+@dataclass
+class DynamixelBackend:
+  port_name: str
+  config: RobotConfig = field(default_factory=RobotConfig)
+  imu: object = None  # .read() -> (quat [4], gyro [3], acc [3], stamp s on the IMU's clock)
+
+  def __post_init__(self):
+    import dynamixel_sdk as sdk
+    from dynamixel_sdk import port_handler
+    port_handler.LATENCY_TIMER = self.config.latency_timer_ms  # see RobotConfig.latency_timer_ms
+    self._sdk = sdk
+    self.port = sdk.PortHandler(self.port_name)
+    self.packet = sdk.PacketHandler(2.0)
+    try:
+      opened = self.port.openPort() and self.port.setBaudRate(self.config.baudrate)
+    except Exception as e:  # pyserial raises SerialException for a missing or busy device
+      raise ConnectionError(f"cannot open {self.port_name} at {self.config.baudrate} baud: {e}") from e
+    if not opened:
+      raise ConnectionError(f"cannot open {self.port_name} at {self.config.baudrate} baud")
+    for dxl_id in self.config.ids:
+      _, result, error = self.packet.ping(self.port, dxl_id)
+      if result != sdk.COMM_SUCCESS:
+        raise ConnectionError(f"servo {dxl_id} does not answer on {self.port_name}: "
+                              f"{self.packet.getTxRxResult(result)}")
+      for addr, size, value in ((dxl.ADDR_TORQUE_ENABLE, 1, 0), (dxl.ADDR_OPERATING_MODE, 1, dxl.POSITION_MODE),
+                                (dxl.ADDR_PROFILE_VELOCITY, 4, self.config.profile_velocity),
+                                (dxl.ADDR_TORQUE_ENABLE, 1, 1)):
+        write = self.packet.write1ByteTxRx if size == 1 else self.packet.write4ByteTxRx
+        result, error = write(self.port, dxl_id, addr, value)
+        if result != sdk.COMM_SUCCESS or error:
+          raise ConnectionError(f"servo {dxl_id}: setup write to {addr} failed "
+                                f"({self.packet.getTxRxResult(result)}, error {error})")
+    self._writer = sdk.GroupSyncWrite(self.port, self.packet, dxl.ADDR_GOAL_POSITION, 4)
+    if self.imu is None:
+      self.imu = BusImu()
+    if hasattr(self.imu, "backend"):
+      self.imu.backend = self
+    _, _, _, stamp = self.imu.read()
+    self._t0 = time.perf_counter()
+    self._imu_t0 = stamp  # the IMU's clock, aligned to ours at start
+
+  def describe(self, result: int) -> str:
+    """The SDK's text for a communication result, naming a corrupted reply as a CRC error."""
+    text = self.packet.getTxRxResult(result)
+    if result == self._sdk.COMM_RX_CORRUPT:
+      text += " (CRC or framing error)"
+    return text
+
+  def read(self) -> Measurement:
+    sdk = self._sdk
+    t = time.perf_counter() - self._t0
+    try:
+      quat, gyro, acc, stamp = self.imu.read()
+    except ConnectionError as e:
+      n = len(self.config.ids)
+      return Measurement(t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
+                         ok=False, fault=str(e))
+    stamp = stamp - self._imu_t0  # seconds since start, on the IMU's clock
+    ids = self.config.ids
+    params = list(ids)
+    fault, vel, pos = "", [], []
+    result = self.packet.syncReadTx(self.port, dxl.ADDR_PRESENT_VELOCITY, 8, params, len(params), False)
+    if result != sdk.COMM_SUCCESS:
+      fault = f"sync read send failed: {self.describe(result)}"
+    for dxl_id in ids if not fault else ():
+      data, result, error = self.packet.readRx(self.port, dxl_id, 8)
+      if result != sdk.COMM_SUCCESS:
+        fault = f"servo {dxl_id}: {self.describe(result)}"
+        break
+      if error & dxl.ERR_ALERT:
+        fault = f"servo {dxl_id} hardware error (status error byte {error:#04x})"
+        break
+      vel.append(_signed32(int.from_bytes(bytes(data[0:4]), "little")))
+      pos.append(_signed32(int.from_bytes(bytes(data[4:8]), "little")))
+    if fault:
+      n = len(ids)
+      return Measurement(t, np.zeros(n), np.zeros(n), np.asarray(quat), np.asarray(gyro), np.asarray(acc),
+                         imu_stamp_s=stamp, ok=False, fault=fault)
+    return Measurement(t, self.config.from_ticks(pos), self.config.from_velocity_units(vel), np.asarray(quat),
+                       np.asarray(gyro), np.asarray(acc), imu_stamp_s=stamp)
+
+  def write(self, targets) -> None:
+    self._writer.clearParam()
+    for dxl_id, tick in zip(self.config.ids, self.config.to_ticks(targets)):
+      self._writer.addParam(dxl_id, list(int(tick).to_bytes(4, "little", signed=True)))
+    self._writer.txPacket()
+
+  def torque_off(self) -> None:
+    for dxl_id in self.config.ids:
+      self.packet.write1ByteTxOnly(self.port, dxl_id, dxl.ADDR_TORQUE_ENABLE, 0)
+
+  def close(self) -> None:
+    self.port.closePort()

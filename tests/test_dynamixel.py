@@ -1,0 +1,76 @@
+"""The `dynamixel` backend end to end through the real dynamixel-sdk against the bus emulator."""
+
+import numpy as np
+import pytest
+
+from tars3d_mjx import constants as c
+from tars3d_mjx import controllers
+from tars3d_mjx.runtime import dxl_protocol as dxl
+from tars3d_mjx.runtime import loop
+from tars3d_mjx.runtime.dynamixel import DynamixelBackend, RobotConfig
+from tars3d_mjx.runtime.emulator import ServoBusEmulator
+
+from conftest import compiled
+
+
+def test_protocol_framing():
+  # Robotis' e-manual ping example: FF FF FD 00 01 03 00 01 19 4E.
+  assert dxl.build(1, dxl.PING) == bytes.fromhex("FFFFFD0001030001194E")
+  payload = bytes([0x01, 0xFF, 0xFF, 0xFD, 0x02])
+  assert dxl.stuff(payload) == bytes([0x01, 0xFF, 0xFF, 0xFD, 0xFD, 0x02])
+  assert dxl.unstuff(dxl.stuff(payload)) == payload
+  pkt, used = dxl.parse(bytearray(b"\x00junk" + dxl.status(3, 0x80, payload)))
+  assert pkt == {"id": 3, "inst": dxl.STATUS, "params": bytes([0x80]) + payload, "crc_ok": True}
+  bad = bytearray(dxl.build(1, dxl.PING))
+  bad[-1] ^= 1
+  assert dxl.parse(bad)[0]["crc_ok"] is False
+
+
+def test_ticks_round_trip():
+  cfg = RobotConfig(offsets=(10, -5, 0, 3, 0, 0, 0), directions=(1, -1, 1, 1, -1, 1, 1))
+  q = np.array([1.0, -0.5, 2.5, 0.01, -0.015, 0.0, 0.016])
+  back = cfg.from_ticks(cfg.to_ticks(q))
+  # Half a tick: 0.044 deg on a hip, 0.044 deg x 13 mm = 0.01 mm on a slide.
+  np.testing.assert_allclose(back[:3], q[:3], atol=c.ENCODER_RESOLUTION_RAD / 2 + 1e-9)
+  np.testing.assert_allclose(back[3:], q[3:], atol=c.ENCODER_RESOLUTION_RAD / 2 * c.PINION_RADIUS_M + 1e-9)
+  assert int(RobotConfig().to_ticks(np.zeros(7))[0]) == 2048
+
+
+@pytest.fixture(scope="module")
+def bus():
+  env = compiled("roll")[0]
+  emulator = ServoBusEmulator(initial_joints=np.asarray(env._init_joints))
+  backend = DynamixelBackend(emulator.port_name)
+  yield env, emulator, backend
+  backend.close()
+  emulator.close()
+
+
+def test_rolls_through_the_sdk_at_100hz(bus):
+  env, emulator, backend = bus
+  spec = loop.RobotSpec.from_env(env)
+  start = emulator.ground_truth()["centre"]
+  summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, spec, 10.0, realtime=True)
+  moved = emulator.ground_truth()["centre"] - start
+  print("dynamixel loop:", {k: v for k, v in summary.items() if k != "faults"}, "faults:", len(summary["faults"]))
+  assert moved[0] > 1.0  # it rolls (about 0.27 m/s with this pattern)
+  # Loose bounds: CI's 2 cores also run pytest. The idle-machine figures (p99 jitter < 2 ms) come
+  # from benchmarks/dynamixel_loop.py and are recorded in benchmarks/RESULTS.md.
+  assert len(summary["faults"]) < 0.1 * summary["steps"]
+  assert summary["jitter_p99_ms"] < 8.0
+
+
+@pytest.mark.parametrize("kind,reason", [("drop", "no status packet"), ("crc", "CRC"),
+                                         ("hardware_error", "hardware error"), ("stale_imu", "stale IMU")])
+def test_injected_faults_reach_the_safe_state(bus, kind, reason):
+  env, emulator, backend = bus
+  spec = loop.RobotSpec.from_env(env)
+  emulator.inject(kind, 1 if kind != "stale_imu" else 10)
+  summary = loop.run(lambda o: np.random.default_rng(0).uniform(-1, 1, 7), backend, spec, 0.3, realtime=True)
+  assert any(reason.lower() in f["fault"].lower() for f in summary["faults"]), summary["faults"]
+  # A fault in the read that starts the loop waits for a good reading; later ones hold.
+  assert all(f["action"] == ("wait" if f["step"] < 0 else "hold") for f in summary["faults"])
+  m = backend.read()
+  assert m.ok  # the bus recovers once the fault clears
+  with pytest.raises(ValueError, match="valid: drop, crc"):
+    emulator.inject("meteor")
