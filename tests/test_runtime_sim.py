@@ -132,3 +132,27 @@ def test_faults_end_in_the_safe_state(roll_env, kind, safe_state):
     assert all(np.array_equal(w, backend.writes[fault_step - 1]) for w in held)
   with pytest.raises(ValueError, match="valid: hold, torque_off"):
     loop.run(policy, backend, spec, 0.1, safe_state="panic")
+
+
+def test_ten_thousand_fuzzed_policy_outputs_stay_in_limits(roll_env):
+  """Garbage from the policy (NaN, inf, huge, random) for 10,000 periods: every command sent to
+  the servos is inside the joint limits and within one period's rate limit of the previous."""
+  env = roll_env
+  spec = loop.RobotSpec.from_env(env)
+  backend = _FaultyBackend(SimBackend(initial_joints=np.asarray(env._init_joints)), "none")
+  rng = np.random.default_rng(7)
+  specials = np.array([np.nan, np.inf, -np.inf, 1e30, -1e30, 0.0])
+
+  def fuzz(obs):
+    a = rng.uniform(-3, 3, 7)
+    mask = rng.uniform(size=7) < 0.05
+    a[mask] = rng.choice(specials, mask.sum())
+    return a
+
+  summary = loop.run(fuzz, backend, spec, 100.0)
+  writes = np.array(backend.writes)
+  assert len(writes) == 10_000
+  assert np.all(np.isfinite(writes))
+  assert np.all(writes >= spec.ctrl_low - 1e-12) and np.all(writes <= spec.ctrl_high + 1e-12)
+  assert np.all(np.abs(np.diff(writes, axis=0)) <= spec.max_step + 1e-9)
+  assert summary["faults"] and all(f["action"] == "hold" for f in summary["faults"])
