@@ -70,8 +70,14 @@ def _cmd_analytic(args) -> int:
     out = {"slope": args.slope, "theta": th, "theta_dot": thd, "step_time_scaled": period,
            "eigenvalue_abs": [float(abs(e)) for e in eig], **dim,
            "heel_strike_energy_change_J": walking.energy_change(args.mass, dim["speed_m_s"], th),
-           "design_search": search}
-    lines = [f"{k:<28} {v}" for k, v in out.items() if k != "design_search"]
+           "design_search": search,
+           "curved_feet_35mm_0.18ms": {"point_feet": walking.curved_foot_design(foot_radius_m=0.0),
+                                      "arcs_on_axle": walking.curved_foot_design()}}
+    lines = [f"{k:<28} {v}" for k, v in out.items() if k not in ("design_search", "curved_feet_35mm_0.18ms")]
+    for name, d in out["curved_feet_35mm_0.18ms"].items():
+      lines.append(f"35 mm at 0.18 m/s, {name}: impact loss {d['energy_change_J'] * 1e3:.3f} mJ/step "
+                   f"(level ground: {d['extension_m'] * 1e3:.3f} mm extension), passive swing "
+                   f"{d['passive_swing_s']:.3f} s vs {d['needed_step_s']:.3f} s needed")
     best = search["closest"]
     lines.append(f"35 mm at 0.18 m/s exists: {search['exists']}; closest: leg {best['leg_m']} m, slope "
                  f"{best['gamma']:.4f}, step {best['step_length_m'] * 1e3:.1f} mm at {best['speed_m_s']:.3f} m/s")

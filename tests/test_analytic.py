@@ -85,3 +85,24 @@ def test_cli_analytic(tmp_path, capsys):
   assert "extension_mm" in out and "no" in out
   with pytest.raises(ValueError, match="mass_kg must be > 0"):
     cli.main(["analytic", "roll", "--mass", "-1"])
+
+
+def test_curved_feet_by_hand():
+  # Point feet: the impact angle is the leg angle. Feet centred on the hip (TARS3D): no turn.
+  assert walking.curved_foot_impact_angle(0.2, 0.124, 0.0) == pytest.approx(0.2)
+  assert walking.curved_foot_impact_angle(0.2, 0.124, 0.124) == 0.0
+  # R = L/2: tan(phi) = 0.5 sin 0.2 / (0.5 cos 0.2 + 0.5) = 0.099335 / 0.990033 = 0.100335 -> 0.1
+  assert walking.curved_foot_impact_angle(0.2, 1.0, 0.5) == pytest.approx(0.1, abs=1e-12)
+  with pytest.raises(ValueError, match="foot radius"):
+    walking.curved_foot_impact_angle(0.2, 0.124, 0.2)
+  # 35 mm on 0.124 m legs: theta = asin(0.035 / 0.248) = asin(0.141129) = 0.141602; point feet at 0.18 m/s lose
+  # 1/2 * 0.99 * 0.0324 * (1 - cos 0.283204) = 0.016038 * 0.039834 = 6.389e-4 J per step,
+  # which a 6.388e-4 / (0.99 * 9.81) = 0.0658 mm stance-leg extension would return.
+  d = walking.curved_foot_design(foot_radius_m=0.0)
+  assert d["theta_rad"] == pytest.approx(0.141602, abs=1e-6)
+  assert d["energy_change_J"] == pytest.approx(-6.388e-4, rel=1e-3)
+  assert d["extension_m"] == pytest.approx(6.578e-5, rel=1e-3)
+  # A passive swing takes pi sqrt(0.124 / 9.81) = 0.3532 s: 35 mm in it is 0.099 m/s, not 0.18.
+  tars = walking.curved_foot_design()
+  assert tars["energy_change_J"] == 0.0 and tars["passive_swing_s"] == pytest.approx(0.3532, abs=1e-4)
+  assert tars["passive_speed_m_s"] == pytest.approx(0.0991, abs=1e-4) and not tars["passive_swing_fast_enough"]

@@ -122,3 +122,49 @@ def design_search(target_step_m: float = 0.035, target_speed_m_s: float = 0.18,
   # Speed the point-foot walker reaches at the target step on the central leg length.
   return {"target_step_m": target_step_m, "target_speed_m_s": target_speed_m_s, "closest": best,
           "exists": best["error"] < 0.05}
+
+
+# ---------------------------------------------------------------- curved feet and level ground
+def curved_foot_impact_angle(theta_rad: float, leg_m: float, foot_radius_m: float) -> float:
+  """Half the turn of the hip's velocity at heel strike for circular feet.
+
+  A foot arc of radius R on a leg of length L has its centre L - R from the hip. Rolling, the hip
+  moves at right angles to the line from the contact (below the arc centre) to the hip, which
+  leans phi from vertical: tan(phi) = (L - R) sin(theta) / ((L - R) cos(theta) + R). At double
+  support the two lines lean +-phi, so the velocity turns by 2 phi (point feet: phi = theta;
+  R = L, TARS3D's arcs centred on the axle: phi = 0, no loss).
+  """
+  if not 0 <= foot_radius_m <= leg_m:
+    raise ValueError(f"foot radius must be in [0, leg length {leg_m}] m, got {foot_radius_m}")
+  d = leg_m - foot_radius_m
+  return math.atan2(d * math.sin(theta_rad), d * math.cos(theta_rad) + foot_radius_m)
+
+
+def curved_foot_energy_change(mass_kg: float, v_pre_m_s: float, theta_rad: float, leg_m: float,
+                              foot_radius_m: float) -> float:
+  """The paper's Delta E = -1/2 m v^2 (1 - cos 2 angle) with the curved-foot impact angle."""
+  return energy_change(mass_kg, v_pre_m_s, curved_foot_impact_angle(theta_rad, leg_m, foot_radius_m))
+
+
+def level_ground_equivalent(mass_kg: float, step_m: float, energy_loss_j: float) -> dict:
+  """Asano's level-ground walking: the stance-leg lengthening must return the heel-strike loss
+  each step, the work gravity does on a virtual slope gamma: m g step sin(gamma) = |Delta E|."""
+  loss = abs(energy_loss_j)
+  return {"work_per_step_J": loss,
+          "virtual_slope_rad": math.asin(min(1.0, loss / (mass_kg * G * step_m))),
+          # the same work as a lift of the CoM by a stance-leg extension: dl = |dE| / (m g)
+          "extension_m": loss / (mass_kg * G)}
+
+
+def curved_foot_design(step_m: float = 0.035, speed_m_s: float = 0.18, leg_m: float = 0.124,
+                       foot_radius_m: float = 0.124, mass_kg: float = 0.99) -> dict:
+  """The paper's 35 mm at 0.18 m/s with curved feet: the step's impact loss and level-ground
+  work, and whether a passive swing (half a pendulum period, pi sqrt(L/g)) is fast enough."""
+  theta = math.asin(step_m / (2 * leg_m))
+  loss = curved_foot_energy_change(mass_kg, speed_m_s, theta, leg_m, foot_radius_m)
+  passive_s = math.pi * math.sqrt(leg_m / G)
+  needed_s = step_m / speed_m_s
+  return {"theta_rad": theta, "impact_angle_rad": curved_foot_impact_angle(theta, leg_m, foot_radius_m),
+          "energy_change_J": loss, **level_ground_equivalent(mass_kg, step_m, loss),
+          "passive_swing_s": passive_s, "needed_step_s": needed_s,
+          "passive_speed_m_s": step_m / passive_s, "passive_swing_fast_enough": passive_s <= needed_s}
