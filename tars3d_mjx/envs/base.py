@@ -217,7 +217,7 @@ class Tars3dEnv(Env):
         "potential": self._potential(kin, target_xy),
         "start_xy": kin["centre"][:2],
     }
-    obs = self._observation(data, kin, info)
+    obs = self._observation(data, kin, info, self._projections(data, kin, info))
     metrics = {f"reward/{name}": jnp.zeros(()) for name in rewards.TERM_NAMES}
     metrics.update({"forward_speed": jnp.zeros(()), "nonfinite": jnp.zeros(()),
                     "distance": jnp.zeros(())})
@@ -249,17 +249,18 @@ class Tars3dEnv(Env):
     info["last_action"] = action
     info["potential"] = self._potential(kin, info["target_xy"])
     fallen = self._fallen(kin)
+    proj = self._projections(data, kin, info)  # shared by the reward and the observation
     unscaled = rewards.terms(
         potential_now=info["potential"], potential_prev=state.info["potential"],
-        up_proj=self._up_projection(kin), heading_proj=self._heading_projection(kin, info),
+        up_proj=proj["up_proj"], heading_proj=proj["heading_proj"],
         action=action, dof_vel=data.qvel[self._qvel_idx],
-        dof_pos_scaled=self._dof_pos_scaled(data), axle_rate_rad_s=kin["ang_vel_b"][1],
+        dof_pos_scaled=proj["dof_pos_scaled"], axle_rate_rad_s=kin["ang_vel_b"][1],
         dof_vel_scale=cfg.reward.dof_vel_scale, joint_soft_limit=cfg.reward.joint_soft_limit,
         spin_max_rad_s=cfg.reward.spin_max_rad_s)
     reward, scaled = rewards.combine(unscaled, cfg.reward.scales, fallen, cfg.reward.death_cost)
     reward = jnp.where(finite, reward, 0.0)
     done = (fallen | ~finite).astype(jnp.float32)
-    obs = self._observation(data, kin, info)
+    obs = self._observation(data, kin, info, proj)
     metrics = dict(state.metrics)  # wrappers may keep their own entries here
     metrics.update({f"reward/{name}": value for name, value in scaled.items()})
     metrics["forward_speed"] = kin["lin_vel_b"][0]
@@ -277,14 +278,18 @@ class Tars3dEnv(Env):
     direction = to_target / (jnp.linalg.norm(to_target) + 1e-9)
     return kin["forward"][:2] @ direction
 
-  def _observation(self, data, kin, info):
+  def _projections(self, data, kin, info):
+    return {"up_proj": self._up_projection(kin), "heading_proj": self._heading_projection(kin, info),
+            "dof_pos_scaled": self._dof_pos_scaled(data)}
+
+  def _observation(self, data, kin, info, proj):
     to_target = info["target_xy"] - kin["centre"][:2]
     inputs = obs_lib.ObservationInputs(
         base_height=kin["centre"][2], lin_vel=kin["lin_vel_b"], ang_vel=kin["ang_vel_b"],
         yaw=kin["yaw"], roll=kin["roll"],
         angle_to_target=jnp.arctan2(to_target[1], to_target[0]) - kin["yaw"],
-        up_proj=self._up_projection(kin), heading_proj=self._heading_projection(kin, info),
-        base_pitch=kin["pitch"], dof_pos_scaled=self._dof_pos_scaled(data),
+        up_proj=proj["up_proj"], heading_proj=proj["heading_proj"],
+        base_pitch=kin["pitch"], dof_pos_scaled=proj["dof_pos_scaled"],
         dof_vel=data.qvel[self._qvel_idx], last_action=info["last_action"])
     cfg = self._config
     return obs_lib.build_observation(jnp, inputs, cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)

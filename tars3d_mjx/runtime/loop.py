@@ -20,7 +20,7 @@ SAFE_STATES = ("hold", "torque_off")
 @dataclass
 class RobotSpec:
   """What the loop needs to know of the task and the action mapping (from a policy file or an env)."""
-  ctrl_low: np.ndarray
+  ctrl_low: np.ndarray   # [7] = the joint ranges (actuator ctrlrange equals jnt_range)
   ctrl_high: np.ndarray
   max_step: np.ndarray
   locked_mask: np.ndarray
@@ -56,13 +56,11 @@ def observe(spec: RobotSpec, est, meas, target_xy, last_action) -> np.ndarray:
     up = obs_lib.up_projection_legs(np, np.stack([r[:, 2] for r in leg_rotations(est.rot, hips)]))
   to_target = target_xy - est.position[:2]
   direction = to_target / (np.linalg.norm(to_target) + 1e-9)
-  lower = np.array([-c.HIP_RANGE_RAD] * 3 + [c.SLIDE_RANGE_M[0]] * 4)
-  upper = np.array([c.HIP_RANGE_RAD] * 3 + [c.SLIDE_RANGE_M[1]] * 4)
   inputs = obs_lib.ObservationInputs(
       base_height=est.position[2], lin_vel=frame @ est.lin_vel, ang_vel=frame @ est.omega,
       yaw=yaw, roll=roll, angle_to_target=np.arctan2(to_target[1], to_target[0]) - yaw,
       up_proj=up, heading_proj=forward[:2] @ direction, base_pitch=pitch,
-      dof_pos_scaled=obs_lib.unscale(np, meas.joint_pos, lower, upper), dof_vel=meas.joint_vel,
+      dof_pos_scaled=obs_lib.unscale(np, meas.joint_pos, spec.ctrl_low, spec.ctrl_high), dof_vel=meas.joint_vel,
       last_action=last_action)
   return obs_lib.build_observation(np, inputs, spec.angular_velocity_scale, spec.dof_vel_scale).astype(np.float32)
 
