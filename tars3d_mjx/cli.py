@@ -42,9 +42,12 @@ def _cmd_train(args) -> int:
 
 def _cmd_eval(args) -> int:
   from tars3d_mjx import evaluate
-  if args.video:
-    raise SystemExit("--video is not implemented yet: evaluate without it (metrics are written with --json)")
-  metrics = evaluate.evaluate(args.run_dir, args.episodes, args.seconds, args.terrain_amplitude, args.json)
+  from tars3d_mjx import video
+  try:
+    metrics = evaluate.evaluate(args.run_dir, args.episodes, args.seconds, args.terrain_amplitude, args.json,
+                                video=args.video)
+  except (ValueError, video.RenderUnavailable) as e:
+    raise SystemExit(f"tars3d eval: {e}")
   print(evaluate.format_metrics(metrics))
   return 0
 
@@ -156,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--seconds", type=float, default=10.0)
   p.add_argument("--terrain-amplitude", type=float, help="evaluate on rough ground of +- this many metres")
   p.add_argument("--json", help="write the metrics here")
-  p.add_argument("--video", help="(not implemented yet)")
+  p.add_argument("--video", metavar="OUT.mp4|OUT.gif", help="also render one deterministic episode (MuJoCo renderer; EGL on a GPU machine)")
   p.set_defaults(fn=_cmd_eval)
 
   p = sub.add_parser("analytic", help="the paper's closed-form rolling / walking models")

@@ -79,7 +79,10 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -
 
 
 def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitude_m: float | None = None,
-             out_json: str | None = None) -> dict:
+             out_json: str | None = None, video: str | None = None) -> dict:
+  if video:
+    from tars3d_mjx import video as video_lib
+    video_lib.check_video_path(video)  # a bad name fails before any compilation
   env, policy, step = load_policy(run_dir)
   if terrain_amplitude_m is not None:
     import tars3d_mjx
@@ -89,9 +92,13 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
   metrics = {"run": str(run_dir), "step": step, **rollout_metrics(env, policy, episodes, seconds)}
   if terrain_amplitude_m is not None:
     metrics["terrain_amplitude_m"] = terrain_amplitude_m
-  if out_json:
-    from tars3d_mjx.io import atomic_write_text
+  from tars3d_mjx.io import atomic_write_text
+  if out_json:  # the metrics are written first: a failed video loses nothing
     atomic_write_text(out_json, json.dumps(metrics, indent=2))
+  if video:
+    metrics.update(video_lib.record_video(env, policy, video, seconds))
+    if out_json:
+      atomic_write_text(out_json, json.dumps(metrics, indent=2))
   return metrics
 
 
