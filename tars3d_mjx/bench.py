@@ -32,7 +32,9 @@ def _make(name: str):
     env = brax_envs.get_environment("ant", backend="mjx")
     return env, int(env._n_frames)  # Brax's PipelineEnv substeps per env step
   import tars3d_mjx
-  env = tars3d_mjx.make_env(name)
+  from tars3d_mjx.config import parse_assignments
+  task, _, overrides = name.partition(":")  # "roll:physics.integrator=euler,..." for variants
+  env = tars3d_mjx.make_env(task, overrides=parse_assignments(overrides.split(",")) if overrides else None)
   return env, env.n_substeps
 
 

@@ -11,7 +11,7 @@ def _cmd_bench(args) -> int:
   from tars3d_mjx.envs import ENV_NAMES
   names = args.envs or list(ENV_NAMES)
   for n in names:
-    if n not in ENV_NAMES:
+    if n.partition(":")[0] not in ENV_NAMES:
       raise SystemExit(f"unknown env {n!r}; valid env names: {', '.join(ENV_NAMES)}")
   rows = bench.run_bench(names, args.num_envs, args.steps, args.calls, with_ant=not args.no_ant,
                          progress=lambda m: print(m, file=sys.stderr, flush=True))
@@ -131,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
   sub = parser.add_subparsers(dest="command", required=True)
 
   p = sub.add_parser("bench", help="physics steps/s of each env vs Brax MJX ant")
-  p.add_argument("--envs", nargs="*", help="env names (default: all)")
+  p.add_argument("--envs", nargs="*", help="env names (default: all); NAME:KEY=VALUE,... benches a variant, e.g. roll:physics.integrator=euler")
   p.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192])
   p.add_argument("--steps", type=int, default=100, help="control steps per jitted call")
   p.add_argument("--calls", type=int, default=3, help="timed calls")

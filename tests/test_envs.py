@@ -89,6 +89,10 @@ def test_unknown_env_and_config_key_are_named():
     tars3d_mjx.make_env("walk", {"episode_length": "long"})
   with pytest.raises(ValueError, match=r"locked hip index 5"):
     tars3d_mjx.make_env("walk", {"task.locked_hips": ((5, 0.0),)})
+  with pytest.raises(ValueError, match=r"physics.integrator 'rk4'; valid choices: implicitfast, euler"):
+    tars3d_mjx.make_env("roll", {"physics.integrator": "rk4"})
+  euler = tars3d_mjx.make_env("roll", {"physics.integrator": "euler"})
+  assert euler.mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
 
 
 def test_configs_are_fresh_each_call():

@@ -29,6 +29,8 @@ def default_config() -> ml_collections.ConfigDict:
   return ml_collections.ConfigDict({
       "scene": "flat",
       "episode_length": 1000,  # control steps: 10 s at 100 Hz
+      # MuJoCo integrator: implicitfast (default: damping-stable) or Euler (cheaper per step in MJX).
+      "physics": {"integrator": "implicitfast"},
       "task": {
           "heading_offset_deg": 0.0,  # target direction relative to the start heading
           "target_distance_m": 1000.0,  # IsaacLab's far target
@@ -63,6 +65,8 @@ def default_config() -> ml_collections.ConfigDict:
   })
 
 
+INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
+
 # mjx.Data fields that carry the simulation from one step to the next, plus those the env reads.
 _STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time", "xpos", "xmat", "site_xpos")
 
@@ -78,6 +82,8 @@ class Tars3dEnv(Env):
     cfg = self._config
     robot_model.check_choice("scene", cfg.scene, robot_model.SCENES)
     self._mj_model = robot_model.load_model(cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed)
+    robot_model.check_choice("physics.integrator", cfg.physics.integrator, tuple(INTEGRATORS))
+    self._mj_model.opt.integrator = INTEGRATORS[cfg.physics.integrator]
     self._mjx_model = mjx.put_model(self._mj_model, impl="jax")
     self._n_substeps = c.N_SUBSTEPS
     self._dt = c.CONTROL_DT_S
