@@ -106,3 +106,45 @@ def test_curved_feet_by_hand():
   tars = walking.curved_foot_design()
   assert tars["energy_change_J"] == 0.0 and tars["passive_swing_s"] == pytest.approx(0.3532, abs=1e-4)
   assert tars["passive_speed_m_s"] == pytest.approx(0.0991, abs=1e-4) and not tars["passive_swing_fast_enough"]
+
+
+# ---------------------------------------------------------------- the round-foot walker
+def test_round_foot_walker_reduces_to_garcia_at_point_feet():
+  from tars3d_mjx.analytic import round_foot as rf
+  (th, thd), t = rf.fixed_point(0.0, 0.009, rf.garcia_seed())
+  # Garcia et al. 1998 at gamma = 0.009: theta* = 0.200311, theta'* = -0.199832 (their signs;
+  # this module measures theta the other way round), step time 3.88, |lambda| = 0.589.
+  assert th == pytest.approx(-0.20031090, abs=1e-7) and thd == pytest.approx(0.19983247, abs=1e-7)
+  assert t == pytest.approx(3.8825, abs=1e-3)
+  assert np.abs(rf.eigenvalues(0.0, 0.009, (th, thd))) == pytest.approx([0.5891, 0.5891], abs=1e-3)
+
+
+def test_round_foot_impact_map_by_hand():
+  from tars3d_mjx.analytic import round_foot as rf
+  th, thd = 0.2, 1.0
+  # R = 0: theta'+ = cos(2 * 0.2) = 0.921061; the old stance foot leaves at -theta'+ cos 2 theta.
+  th_p, thd_p, ps_p, psd_p = rf.impact(th, thd, 0.0)
+  assert (th_p, ps_p) == (-0.2, -0.2)
+  assert thd_p == pytest.approx(math.cos(0.4)) and psd_p == pytest.approx(-math.cos(0.4) ** 2)
+  # R/L = 0.5, theta = 0.2: [0.25 + 0.5 cos 0.2 + 0.25 cos 0.4] / [0.5 + 0.5 cos 0.2]
+  # = (0.25 + 0.490033 + 0.230265) / 0.990033 = 0.980067 (less loss than point feet).
+  assert rf.impact(th, thd, 0.5)[1] == pytest.approx(0.980067, abs=1e-6)
+  # Nearly a wheel: no loss.
+  assert rf.impact(th, thd, 0.999999)[1] == pytest.approx(1.0, abs=1e-5)
+  with pytest.raises(ValueError, match=r"R/L = 1.2 out of range; valid: 0 <= R/L < 1"):
+    rf.step((-0.2, 0.2), 1.2, 0.0)
+
+
+def test_round_foot_stance_conserves_energy_on_level_ground():
+  from scipy import integrate
+  from tars3d_mjx.analytic import round_foot as rf
+  rho = 0.6
+
+  def energy(y):  # per unit mass, g = L = 1: 1/2 d2 theta'^2 + hip height
+    th, thd = y[0], y[1]
+    d2 = rho**2 + (1 - rho) ** 2 + 2 * rho * (1 - rho) * math.cos(th)
+    return 0.5 * d2 * thd**2 + rho + (1 - rho) * math.cos(th)
+  sol = integrate.solve_ivp(rf._rhs, (0, 2.0), [-0.3, 0.8, 0.3, 0.0], args=(rho, 0.0), rtol=1e-11, atol=1e-12)
+  e = [energy(y) for y in sol.y.T]
+  assert max(e) - min(e) < 1e-6
+  assert sol.y[0, -1] > 0.3  # it rolled over the top
