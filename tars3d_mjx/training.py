@@ -214,11 +214,15 @@ def env_from_run(run: dict):
 def maybe_init_distributed() -> bool:
   """Join a multi-host run when TARS3D_COORDINATOR (host:port), TARS3D_NUM_PROCESSES and
   TARS3D_PROCESS_ID are set: every host runs the same `tars3d train` command. Must run before
-  jax touches a device."""
+  jax touches a device. Process 0 writes the run directory; the others only compute."""
   import os
   address = os.environ.get("TARS3D_COORDINATOR")
   if not address:
     return False
+  if jax.distributed.is_initialized():
+    return True
+  # CPU processes need a collectives backend for cross-process psum (GPUs use NCCL).
+  jax.config.update("jax_cpu_collectives_implementation", "gloo")
   try:
     n, i = int(os.environ["TARS3D_NUM_PROCESSES"]), int(os.environ["TARS3D_PROCESS_ID"])
   except (KeyError, ValueError) as e:
@@ -235,6 +239,7 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   from brax.training.agents.ppo import train as ppo_train
   compat.install()
   maybe_init_distributed()
+  is_main = jax.process_index() == 0  # in a multi-host run only process 0 writes files
   run_dir = pathlib.Path(run_dir)
   if resume:
     run = read_run_config(run_dir)
@@ -253,7 +258,8 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
       raise FileExistsError(f"{run_dir} already holds checkpoints; resume it with --resume {run_dir} "
                             "or choose another --out")
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_run_config(run_dir, task, env_cfg, ppo_cfg)
+    if is_main:
+      write_run_config(run_dir, task, env_cfg, ppo_cfg)
 
   per_epoch = steps_per_epoch(ppo_cfg)
   total_epochs = max(ppo_cfg.num_evals - 1, 1)
@@ -267,18 +273,19 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
 
   num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
   tap = _StateTap(resume_tree, num_devices)
-  logger = _RunLogger(run_dir, total_steps, done_steps, progress)
+  logger = _RunLogger(run_dir, total_steps, done_steps, progress) if is_main else _NullLogger()
   resumed_step = done_steps
 
   def policy_params_fn(step, make_policy, params):
     if tap.latest is None or step <= resumed_step:
       return  # Brax calls this once before training, with the initial parameters
-    save_checkpoint(run_dir, int(step), tap.unreplicated())
+    if is_main:
+      save_checkpoint(run_dir, int(step), tap.unreplicated())
 
   def progress_fn(step, metrics):
     if step <= resumed_step and resume_tree is not None:
       return  # the pre-training evaluation of a resumed run sees the fresh initial policy
-    extra = {"num_devices": num_devices}
+    extra = {"num_devices": num_devices, "num_processes": jax.process_count()}
     if tap.resumed is not None:
       extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
     logger.log(int(step), metrics, extra)
@@ -320,6 +327,16 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   return {"step": checkpoint_steps(run_dir)[-1] if checkpoint_steps(run_dir) else 0,
           "total_steps": total_steps, "resumed_from": tap.resumed,
           "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()}}
+
+
+class _NullLogger:
+  """The logger of a multi-host run's non-zero processes: process 0 logs for all."""
+
+  def log(self, *args, **kwargs) -> None:
+    pass
+
+  def close(self) -> None:
+    pass
 
 
 class _RunLogger:
