@@ -221,13 +221,13 @@ def maybe_init_distributed() -> bool:
     return False
   if jax.distributed.is_initialized():
     return True
-  # CPU processes need a collectives backend for cross-process psum (GPUs use NCCL).
-  jax.config.update("jax_cpu_collectives_implementation", "gloo")
   try:
     n, i = int(os.environ["TARS3D_NUM_PROCESSES"]), int(os.environ["TARS3D_PROCESS_ID"])
   except (KeyError, ValueError) as e:
     raise ValueError("TARS3D_COORDINATOR is set: also set TARS3D_NUM_PROCESSES and TARS3D_PROCESS_ID "
                      f"to integers ({e})") from e
+  # CPU processes need a collectives backend for cross-process psum (GPUs use NCCL).
+  jax.config.update("jax_cpu_collectives_implementation", "gloo")
   jax.distributed.initialize(coordinator_address=address, num_processes=n, process_id=i)
   return True
 
