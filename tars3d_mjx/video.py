@@ -1,9 +1,10 @@
 """Videos of a policy with MuJoCo's own renderer: `tars3d eval RUN --video out.mp4|gif`.
 
 The episode runs in MJX (the same env and deterministic policy as the metrics); only the joint
-positions come back, and plain MuJoCo draws them. Rendering needs an OpenGL context: EGL on a
-GPU machine (`MUJOCO_GL=egl`, set by default here when no display is present), OSMesa on a
-headless CPU with libOSMesa (`MUJOCO_GL=osmesa`). Without one, `RenderUnavailable` says so.
+positions come back, and plain MuJoCo draws them. Rendering needs an OpenGL context, chosen by
+MUJOCO_GL before MuJoCo is imported: EGL on a GPU machine (`MUJOCO_GL=egl`), OSMesa on a
+headless CPU with libOSMesa (`MUJOCO_GL=osmesa`). Without one, `RenderUnavailable` says so (and
+`import tars3d_mjx` names a MUJOCO_GL whose library is missing).
 """
 
 from __future__ import annotations
@@ -28,14 +29,8 @@ def check_video_path(path) -> pathlib.Path:
   return p
 
 
-def _default_gl_backend():
-  if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "egl"  # headless: the GPU machine's EGL
-
-
 def make_renderer(mj_model, width: int, height: int):
   """A `mujoco.Renderer`, or RenderUnavailable with what to do about it."""
-  _default_gl_backend()
   import mujoco
   try:
     return mujoco.Renderer(mj_model, height=height, width=width)

@@ -37,7 +37,10 @@ def test_renders_a_gif_or_says_why_not(tmp_path, backend):
   env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
   proc = subprocess.run([sys.executable, "-c", RENDER_SCRIPT, str(out)], env=env, capture_output=True,
                         text=True, timeout=300)
-  assert proc.returncode == 0, proc.stderr[-2000:]
+  if proc.returncode != 0:  # MuJoCo itself could not load this GL backend: named at import
+    assert f"MuJoCo could not load its OpenGL backend MUJOCO_GL={backend}" in proc.stderr, proc.stderr[-2000:]
+    assert "unset MUJOCO_GL" in proc.stderr and not out.exists()
+    return
   result = json.loads(proc.stdout.strip().splitlines()[-1])
   if "unavailable" in result:  # no GL of this kind here: the message must say what to do
     assert f"MUJOCO_GL={backend}" in result["unavailable"] and "without --video" in result["unavailable"]
