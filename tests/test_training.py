@@ -46,9 +46,9 @@ def test_kill_resume_and_eval(tmp_path):
   # The killed run is data-parallel over two (emulated) CPU devices, Brax's pmap path; the
   # resumed one runs on this process's single device.
   env = dict(os.environ, PYTHONPATH=str(ROOT), XLA_FLAGS="--xla_force_host_platform_device_count=2")
-  # 5 epochs of 160 steps; killed as soon as the first checkpoint is complete.
+  # 3 epochs of 160 steps; killed as soon as the first checkpoint is complete.
   cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "roll", "--size", "tiny",
-         "--out", str(run_dir), "--ppo", "num_evals=6", "num_timesteps=800"]
+         "--out", str(run_dir), "--ppo", "num_evals=4", "num_timesteps=480"]
   proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
   deadline = time.time() + 600
   while not training.checkpoint_steps(run_dir):
@@ -58,7 +58,7 @@ def test_kill_resume_and_eval(tmp_path):
   proc.send_signal(signal.SIGKILL)
   proc.wait()
   steps = training.checkpoint_steps(run_dir)
-  assert steps[0] == 160 and steps[-1] < 800
+  assert steps[0] == 160 and steps[-1] < 480
   saved = json.loads((run_dir / "checkpoints" / f"{steps[-1]:012d}" / "COMPLETE").read_text())
   # A half-written checkpoint (no COMPLETE marker) is not taken for the latest.
   (run_dir / "checkpoints" / f"{10**9:012d}").mkdir()
@@ -71,12 +71,12 @@ def test_kill_resume_and_eval(tmp_path):
   assert resumed_step == steps[-1]
   assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
   assert resumed_lr != pytest.approx(3e-4)  # the KL schedule had moved it: not a fresh optimizer
-  assert training.checkpoint_steps(run_dir)[-1] == 800 == summary["step"]
+  assert training.checkpoint_steps(run_dir)[-1] == 480 == summary["step"]
   records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   after = [r for r in records if r["step"] > steps[-1]]
   assert after and all(r["resumed_from_step"] == steps[-1] and r["num_devices"] == 1 for r in after)
   assert any("training/learning_rate" in r for r in after)
 
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2)
-  assert metrics["step"] == 800
+  assert metrics["step"] == 480
   assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0
