@@ -21,15 +21,15 @@ def noisy_sim_speeds(policy, spec, initial, episodes, seconds, seed=0):
   """Forward speeds of `episodes` runtime-sim runs, each from a start drawn like the env's reset
   (uniform +-0.05 rad on free hips, +-3 mm on slides, +-0.05 on every velocity)."""
   import mujoco
+  from tars3d_mjx import constants as c
   from tars3d_mjx import envs
   from tars3d_mjx.runtime import loop
   from tars3d_mjx.runtime.sim import SimBackend
   noise = envs.base.default_config().noise
   rng = np.random.default_rng(seed)
-  n_hips = 3
+  span = np.array([noise.init_joint_rad] * len(c.HIP_JOINTS) + [noise.init_slide_m] * len(c.SLIDE_JOINTS))
   speeds = []
   for _ in range(episodes):
-    span = np.array([noise.init_joint_rad] * n_hips + [noise.init_slide_m] * 4)
     joints = np.where(spec.locked_mask, spec.locked_value, initial + rng.uniform(-span, span))
     backend = SimBackend(initial_joints=joints)
     backend.data.qvel[:] = rng.uniform(-1, 1, backend.model.nv) * noise.init_vel
@@ -59,10 +59,9 @@ def main():
     from tars3d_mjx.config import apply_overrides
     env, jax_policy, _ = evaluate.load_policy(args.run_dir)
     quiet = apply_overrides(env.config, {"noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0, "noise.init_vel": 0.0})
-    noisy_env = tars3d_mjx.make_env(training.read_run_config(args.run_dir)["task"], config=env.config)
-    mjx_eval = evaluate.rollout_metrics(noisy_env, jax_policy, args.episodes, args.seconds)
-    env = tars3d_mjx.make_env(training.read_run_config(args.run_dir)["task"], config=quiet)
-    mjx_same_start = evaluate.rollout_metrics(env, jax_policy, 1, args.seconds)
+    mjx_eval = evaluate.rollout_metrics(env, jax_policy, args.episodes, args.seconds)  # the run's own reset noise
+    quiet_env = tars3d_mjx.make_env(training.read_run_config(args.run_dir)["task"], config=quiet)
+    mjx_same_start = evaluate.rollout_metrics(quiet_env, jax_policy, 1, args.seconds)
   if args.mjx_eval:
     mjx_eval = json.load(open(args.mjx_eval))
   from tars3d_mjx.runtime import Policy, loop

@@ -60,22 +60,17 @@ def impact(th, thd, rho):
   e = 1.0 - rho
   d2 = rho**2 + e**2 + 2 * rho * e * math.cos(th)
   thd_p = thd * (rho**2 + 2 * rho * e * math.cos(th) + e**2 * math.cos(2 * th)) / d2
-  th_p = -th
-  ps_p = -th  # the old stance foot, behind the hip
-  vx, vy = thd_p * (rho + e * math.cos(th_p)), -thd_p * e * math.sin(th_p)
-  rx, ry = math.sin(ps_p), -math.cos(ps_p)
-  psd_p = -(rx * vy - ry * vx)  # zero angular momentum of the foot mass about the hip
-  return th_p, thd_p, ps_p, psd_p
+  return tuple(initial_state(-th, thd_p, rho))
 
 
 def initial_state(th, thd, rho):
-  """Full state just after heel strike from the map's coordinates (theta+, theta'+), with the
-  swing leg where and as fast as the impact leaves it."""
+  """Full state just after heel strike from the map's coordinates (theta+, theta'+): the new
+  swing leg is the old stance foot, behind the hip (psi+ = -theta- = theta+), and leaves with
+  zero angular momentum of its foot mass about the hip."""
   e = 1.0 - rho
   vx, vy = thd * (rho + e * math.cos(th)), -thd * e * math.sin(th)
-  ps = th  # theta+ = -theta-, psi+ = -theta- = theta+
-  rx, ry = math.sin(ps), -math.cos(ps)
-  return [th, thd, ps, -(rx * vy - ry * vx)]
+  rx, ry = math.sin(th), -math.cos(th)
+  return [th, thd, th, -(rx * vy - ry * vx)]
 
 
 def step(state, rho: float, gamma: float, t_max: float = 8.0):
