@@ -79,18 +79,26 @@ def checkpoint_steps(run_dir) -> list[int]:
                 if p.name.isdigit() and (p / COMPLETE_MARKER).is_file())
 
 
+def _checkpointer():
+  """An Orbax PyTree checkpointer for this process alone. By default Orbax makes every process
+  of a multi-host job meet at barriers inside save/restore; in Brax's loop only process 0
+  saves, so those barriers would wait forever on the others (they are training)."""
+  import orbax.checkpoint as ocp
+  me = ocp.options.MultiprocessingOptions(primary_host=jax.process_index(), active_processes={jax.process_index()})
+  return ocp.Checkpointer(ocp.PyTreeCheckpointHandler(multiprocessing_options=me), multiprocessing_options=me)
+
+
 def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
   """Write the unreplicated training state atomically: Orbax writes to a temporary folder
   and renames it; COMPLETE is written (atomically) only after that."""
   import flax.serialization
-  import orbax.checkpoint as ocp
   root = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR
   root.mkdir(parents=True, exist_ok=True)
   path = root / f"{step:012d}"
   if path.exists():  # a half-written leftover of a killed run
     shutil.rmtree(path)
   tree = jax.tree_util.tree_map(np.asarray, flax.serialization.to_state_dict(training_state))
-  ocp.PyTreeCheckpointer().save(path, tree)
+  _checkpointer().save(path, tree)
   lr = learning_rate_of(training_state)
   atomic_write_text(path / COMPLETE_MARKER, json.dumps({"step": step, "learning_rate": lr, "time": time.time()}))
   return path
@@ -98,7 +106,6 @@ def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
 
 def load_checkpoint_tree(run_dir, step: int | None = None) -> tuple[int, dict]:
   """(step, state dict) of a complete checkpoint (the latest by default)."""
-  import orbax.checkpoint as ocp
   steps = checkpoint_steps(run_dir)
   if not steps:
     raise FileNotFoundError(f"no complete checkpoint in {pathlib.Path(run_dir) / CHECKPOINT_DIR}")
@@ -106,7 +113,7 @@ def load_checkpoint_tree(run_dir, step: int | None = None) -> tuple[int, dict]:
   if step not in steps:
     raise FileNotFoundError(f"no complete checkpoint at step {step}; complete steps: {steps}")
   path = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR / f"{step:012d}"
-  return step, ocp.PyTreeCheckpointer().restore(path)
+  return step, _checkpointer().restore(path)
 
 
 def learning_rate_of(training_state) -> float | None:
@@ -238,7 +245,12 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   import tars3d_mjx
   from brax.training.agents.ppo import train as ppo_train
   compat.install()
-  maybe_init_distributed()
+  if maybe_init_distributed() and jax.default_backend() == "cpu":
+    # Gloo opens its cross-process context at the first collective and gives the peers only 30 s
+    # to meet there; in Brax's loop process 0 first compiles and runs the evaluator alone, so
+    # the other processes would wait longer. Open it now, while all processes are in step.
+    from jax.experimental import multihost_utils
+    multihost_utils.sync_global_devices("tars3d train: open the collectives")
   is_main = jax.process_index() == 0  # in a multi-host run only process 0 writes files
   run_dir = pathlib.Path(run_dir)
   if resume:

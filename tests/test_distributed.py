@@ -1,5 +1,8 @@
 """The multi-host path: two local CPU processes join through `training.maybe_init_distributed`
-(the TARS3D_* variables `tars3d train` reads) and reduce across hosts with psum."""
+(the TARS3D_* variables `tars3d train` reads), reduce across hosts with psum, and build the env
+on their own devices; checkpoints are written by one process without cross-process barriers.
+A full two-process `tars3d train` (benchmarks/RESULTS.md) takes minutes on 2 cores, so CI runs
+only these parts of it."""
 
 import json
 import os
@@ -16,8 +19,13 @@ from tars3d_mjx import training
 assert training.maybe_init_distributed()
 f = jax.pmap(lambda x: jax.lax.psum(x, "hosts"), axis_name="hosts")
 total = f(jnp.full((jax.local_device_count(),), 1.0 + jax.process_index()))
+# MJX's default device is jax.devices()[0], process 0's: process 1 could not use such a model.
+import tars3d_mjx
+env = tars3d_mjx.make_env("roll")
+local = all(x.devices() == {jax.local_devices()[0]} for x in jax.tree_util.tree_leaves(env.mjx_model)
+            if isinstance(x, jax.Array))
 print(json.dumps({"index": jax.process_index(), "count": jax.process_count(),
-                  "devices": jax.device_count(), "psum": float(total[0])}))
+                  "devices": jax.device_count(), "psum": float(total[0]), "model_local": local}))
 """
 
 
@@ -43,6 +51,7 @@ def test_two_processes_join_and_reduce():
   assert [r["index"] for r in results] == [0, 1]
   assert all(r["count"] == 2 and r["devices"] == 2 for r in results)
   assert all(r["psum"] == 3.0 for r in results)  # 1 (host 0) + 2 (host 1), seen on both hosts
+  assert all(r["model_local"] for r in results)
 
 
 def test_partial_distributed_settings_are_named(monkeypatch):
@@ -52,3 +61,14 @@ def test_partial_distributed_settings_are_named(monkeypatch):
   monkeypatch.setenv("TARS3D_PROCESS_ID", "0")
   with pytest.raises(ValueError, match="TARS3D_NUM_PROCESSES and TARS3D_PROCESS_ID"):
     training.maybe_init_distributed()
+
+
+def test_checkpointer_involves_only_this_process(tmp_path):
+  # Orbax's default makes all processes meet at barriers in save(); only process 0 saves.
+  import jax
+  import numpy as np
+  from tars3d_mjx import training
+  ckpt = training._checkpointer()
+  assert ckpt._multiprocessing_options.active_processes == {jax.process_index()}
+  ckpt.save(tmp_path / "c", {"w": np.arange(3.0)})
+  assert np.array_equal(ckpt.restore(tmp_path / "c")["w"], np.arange(3.0))

@@ -84,7 +84,9 @@ class Tars3dEnv(Env):
     self._mj_model = robot_model.load_model(cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed)
     robot_model.check_choice("physics.integrator", cfg.physics.integrator, tuple(INTEGRATORS))
     self._mj_model.opt.integrator = INTEGRATORS[cfg.physics.integrator]
-    self._mjx_model = mjx.put_model(self._mj_model, impl="jax")
+    # MJX's default device is jax.devices()[0], the first device of the whole job: in a multi-host
+    # run that is process 0's, which other processes cannot use. Each process takes its own.
+    self._mjx_model = mjx.put_model(self._mj_model, impl="jax", device=jax.local_devices()[0])
     self._n_substeps = c.N_SUBSTEPS
     self._dt = c.CONTROL_DT_S
     m = self._mj_model
