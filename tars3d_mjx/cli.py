@@ -65,6 +65,19 @@ def _cmd_analytic(args) -> int:
       fe = row["from_equation"]
       fe = f"{fe:.3g}" if isinstance(fe, float) else fe
       lines.append(f"{row['quantity']:<22} {row['printed']!s:>8} {fe!s:>10} {'yes' if row['follows'] else 'no':<8} {row['assumption']}")
+    from tars3d_mjx.analytic import hybrid_roll
+    hp = hybrid_roll.HybridParams(mass_kg=args.mass, length_m=args.length, spokes=args.spokes,
+                                  lead_gain=args.lead_gain)
+    j, _ = hybrid_roll.impulse_for_pre_rate(hp, args.pre_impact_rate)
+    hp = hybrid_roll.HybridParams(**{**hp.__dict__, "impulse": j})
+    hy = hybrid_roll.report(hp)
+    hy.update(impulse_Nms=j, lead_gain=args.lead_gain, cost_of_transport=hybrid_roll.cost_of_transport(hp, hy["steps"]))
+    out["hybrid_cycle"] = hy
+    lines += ["", f"hybrid cycle (two wheels, hip law phi = {args.lead_gain} theta, theta'- = {args.pre_impact_rate} rad/s):",
+              f"  impulse J {j:.4g} N m s, speed {hy['speed_m_s']:.3f} m/s, CoT {hy['cost_of_transport']:.3f}, "
+              f"contacts alternate: {hy['alternates']}, each wheel turns {hy['left_turned_deg_per_8']:.1f} deg in 8 contacts",
+              f"  inner hip within +-{hy['max_hip_deg']:.1f} deg (limit 150), |Floquet multipliers| max "
+              f"{max(hy['floquet_multipliers_abs']):.3f} (stable: {hy['stable']})"]
   else:
     (th, thd), period = walking.fixed_point(args.slope)
     eig = walking.jacobian_eigenvalues(args.slope, (th, thd))
@@ -169,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--spokes", type=int, default=8)
   p.add_argument("--pre-impact-rate", type=float, default=3.1)
   p.add_argument("--hip-torque", type=float, default=0.0)
+  p.add_argument("--lead-gain", type=float, default=0.5, help="hybrid cycle: the airborne wheel leads by this times the stance angle")
   p.add_argument("--slope", type=float, default=0.009)
   p.add_argument("--json")
   p.set_defaults(fn=_cmd_analytic)

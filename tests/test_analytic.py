@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from tars3d_mjx.analytic import rolling, walking
+from tars3d_mjx.analytic import hybrid_roll, rolling, walking
 from tars3d_mjx import cli
 
 P = rolling.WheelParams()  # m = 0.99 kg, l = 0.124 m, 2 alpha = 45 deg, theta'- = 3.1 rad/s
@@ -51,11 +51,54 @@ def test_stance_energy_conserved():
   assert rolling.simulate_stance(3.0, P)[2][-1] <= 0
 
 
-def test_eight_step_cycle_within_hip_limits():
-  cycle = rolling.eight_step_cycle(P)
-  assert len(cycle) == 8 and cycle[-1]["body_deg"] == pytest.approx(360.0)
-  assert [c["stance"] for c in cycle] == ["left", "right"] * 4
-  assert max(abs(c["inner_hip_deg"]) for c in cycle) <= 150
+def test_hybrid_impact_map_by_hand():
+  # I_w -> 0: the paper's map. delta = 45 deg, theta'- = 3.1: theta'+ = 3.1 cos 45 = 2.1920.
+  p = hybrid_roll.HybridParams(wheel_inertia=1e-12)
+  post, delta = hybrid_roll.impact(np.array([math.radians(22.5), 0.0, 3.1, 0.0]), "other", p)
+  assert delta == pytest.approx(math.radians(45)) and post[2] == pytest.approx(2.1920, abs=1e-4)
+  # With inertia: m l^2 = 0.99 * 0.124^2 = 0.0152222; I_w = 0.0037; theta'- = 3, landing wheel at
+  # 3 + 1 = 4 rad/s, delta = 30 deg: (0.0152222 * 0.866025 * 3 + 0.0037 * 4) / 0.0189222
+  # = (0.039549 + 0.0148) / 0.0189222 = 2.8722.
+  p = hybrid_roll.HybridParams()
+  post, delta = hybrid_roll.impact(np.array([math.radians(15), math.radians(15), 3.0, 1.0]), "other", p)
+  assert post[2] == pytest.approx(2.8722, abs=1e-4)
+  assert post[0] == pytest.approx(-math.radians(15)) and post[1] == pytest.approx(-math.radians(15))
+  assert post[3] == pytest.approx(3.0 - post[2])  # the lifting wheel keeps its 3 rad/s
+
+
+def test_hybrid_stance_conserves_energy_without_hip_torque():
+  p = hybrid_roll.HybridParams(hip_kp=0.0, hip_kd=0.0, lead_gain=0.5)
+  ml2 = p.mass_kg * p.length_m**2
+
+  def energy(th, phi, w, v):
+    return (0.5 * (ml2 + p.wheel_inertia) * w**2 + 0.5 * p.wheel_inertia * (w + v)**2
+            + p.mass_kg * 9.81 * p.length_m * math.cos(th))
+  start = np.array([-0.3, 0.2, 3.0, 0.5])  # airborne wheel ahead and turning forward
+  pre, lands, t, work = hybrid_roll.stance(start, p)
+  assert lands == "other" and work == 0.0 and t > 0
+  assert energy(*pre) == pytest.approx(energy(*start), rel=1e-6)
+
+
+def test_hybrid_eight_step_cycle():
+  # The limit cycle at J = 0.01 N m s: a fixed point of the step map, stable, and its eight
+  # contacts alternate left / right, turn each wheel 360 deg, and keep the inner hip near
+  # +-c theta_c, far inside +-150 deg.
+  p = hybrid_roll.HybridParams(impulse=0.01)
+  x, mult = hybrid_roll.fixed_point(p)
+  assert np.allclose(hybrid_roll.step_map(x, p)[0], x, atol=1e-7)
+  assert np.max(np.abs(mult)) < 1
+  steps = hybrid_roll.cycle(p, x)
+  assert [s["stance"] for s in steps] == ["left", "right"] * 4
+  assert all(s["lands"] != s["stance"] for s in steps)
+  assert steps[-1]["left_turned_deg"] == pytest.approx(360.0, abs=1e-6)
+  assert steps[-1]["right_turned_deg"] == pytest.approx(360.0, abs=1e-6)
+  theta_c = math.degrees(2 * p.alpha / (2 + p.lead_gain))  # the rigid-law contact angle, 18 deg
+  assert all(abs(abs(s["hip_deg_at_touchdown"]) - p.lead_gain * theta_c) < 1.0 for s in steps)
+  # Brute force: from a perturbed start the map itself settles on the same cycle.
+  y = x + np.array([0.0, 0.3, 0.02, 0.0])
+  for _ in range(80):
+    y = hybrid_roll.step_map(y, p)[0]
+  assert np.allclose(y, x, atol=1e-3)
 
 
 def test_simplest_walker_published_fixed_point():

@@ -143,23 +143,6 @@ def brute_force_steady_rate(impulse: float, p: WheelParams, rate0: float, steps:
   return w
 
 
-def eight_step_cycle(p: WheelParams, hip_limit_rad: float = math.radians(150.0)) -> list[dict]:
-  """The hybrid cycle of the double wheel: contacts alternate left / right, each advancing the
-  body by 2 alpha; the inner hip (phase between the wheels) swings the airborne wheel 2 alpha
-  ahead of the stance one, then back, so it stays within +-2 alpha, far inside the hip limit,
-  and eight contacts complete one body roll (8 x 45 deg = 360 deg)."""
-  steps, body, phase = [], 0.0, 0.0
-  for k in range(2 * p.spokes // 2):
-    side = "left" if k % 2 == 0 else "right"
-    phase = 2 * p.alpha if side == "left" else 0.0
-    body += 2 * p.alpha
-    if abs(phase) > hip_limit_rad:
-      raise ValueError(f"hip phase {math.degrees(phase):.0f} deg exceeds the limit")
-    steps.append({"contact": k + 1, "stance": side, "body_deg": math.degrees(body),
-                  "inner_hip_deg": math.degrees(phase)})
-  return steps
-
-
 def report(p: WheelParams) -> dict:
   """Every derived quantity at the paper's hardware parameters, and the printed comparison."""
   p.check()
