@@ -125,7 +125,10 @@ def test_energy_balance_and_design_search():
 def test_cli_analytic(tmp_path, capsys):
   assert cli.main(["analytic", "roll", "--json", str(tmp_path / "r.json")]) == 0
   out = capsys.readouterr().out
-  assert "extension_mm" in out and "no" in out
+  assert "extension_mm" in out and "no" in out and "hybrid cycle" in out
+  import json
+  hybrid = json.loads((tmp_path / "r.json").read_text())["hybrid_cycle"]
+  assert hybrid["alternates"] and hybrid["steps"][0]["pre_rate_rad_s"] == pytest.approx(3.1, abs=1e-3)
   with pytest.raises(ValueError, match="mass_kg must be > 0"):
     cli.main(["analytic", "roll", "--mass", "-1"])
 
