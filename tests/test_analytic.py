@@ -74,7 +74,7 @@ def test_hybrid_stance_conserves_energy_without_hip_torque():
     return (0.5 * (ml2 + p.wheel_inertia) * w**2 + 0.5 * p.wheel_inertia * (w + v)**2
             + p.mass_kg * 9.81 * p.length_m * math.cos(th))
   start = np.array([-0.3, 0.2, 3.0, 0.5])  # airborne wheel ahead and turning forward
-  pre, lands, t, work = hybrid_roll.stance(start, p)
+  pre, lands, t, work, _ = hybrid_roll.stance(start, p)
   assert lands == "other" and work == 0.0 and t > 0
   assert energy(*pre) == pytest.approx(energy(*start), rel=1e-6)
 
@@ -94,6 +94,8 @@ def test_hybrid_eight_step_cycle():
   assert steps[-1]["right_turned_deg"] == pytest.approx(360.0, abs=1e-6)
   theta_c = math.degrees(2 * p.alpha / (2 + p.lead_gain))  # the rigid-law contact angle, 18 deg
   assert all(abs(abs(s["hip_deg_at_touchdown"]) - p.lead_gain * theta_c) < 1.0 for s in steps)
+  # The airborne wheel's nearest spoke never dips below the ground (phi keeps theta's sign).
+  assert min(s["airborne_clearance_min_m"] for s in steps) > -1e-4
   # Brute force: from a perturbed start the map itself settles on the same cycle.
   y = x + np.array([0.0, 0.3, 0.02, 0.0])
   for _ in range(80):

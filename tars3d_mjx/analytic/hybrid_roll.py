@@ -73,9 +73,11 @@ def _deriv(y, p: HybridParams):
 
 def stance(state, p: HybridParams, t_max: float = 5.0):
   """Integrate one stance from the post-impact state (theta, phi, theta', phi') until a spoke
-  lands. Returns (pre-impact state, which wheel lands: "other" | "same", stance time, hip work J)
+  lands. Returns (pre-impact state, which wheel lands: "other" | "same", stance time, hip work J,
+  lowest height of the airborne wheel's nearest spoke tip in m: < 0 means it scuffed the ground)
   or None if the wheel falls back."""
   y, t, work = np.asarray(state, float), 0.0, 0.0
+  clearance = math.inf
   h = p.dt
 
   def gaps(y):  # each > 0 until that spoke lands: the other wheel's leading one, our own next one
@@ -91,6 +93,7 @@ def stance(state, p: HybridParams, t_max: float = 5.0):
     k4, _ = _deriv(y + h * k3, p)
     y_new = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     work += tau * y[3] * h
+    clearance = min(clearance, p.length_m * (math.cos(y_new[0]) - math.cos(y_new[0] + y_new[1])))
     if y_new[2] <= 0 and y_new[0] < 0:
       return None  # rolled back before the top
     if gap(y_new) <= 0:
@@ -98,7 +101,7 @@ def stance(state, p: HybridParams, t_max: float = 5.0):
       y_hit = y + f * (y_new - y)
       g_other, g_same = gaps(y_new)
       lands = "other" if g_other <= g_same else "same"
-      return y_hit, lands, t + f * h, work
+      return y_hit, lands, t + f * h, work, clearance
     y, t = y_new, t + h
   return None
 
@@ -127,11 +130,11 @@ def step_map(x, p: HybridParams):
   out = stance(np.array([theta, phi, w, v]), p)
   if out is None:
     return None
-  pre, lands, t, work = out
+  pre, lands, t, work, clearance = out
   post, delta = impact(pre, lands, p)
   return np.array([post[0], post[2], post[1], post[3]]), {
       "lands": lands, "time_s": t, "delta_rad": delta, "hip_work_J": work, "pre_rate": pre[2],
-      "phi_pre": pre[1], "theta_pre": pre[0]}
+      "phi_pre": pre[1], "theta_pre": pre[0], "clearance_m": clearance}
 
 
 def fixed_point(p: HybridParams, rate0: float = 3.0, tol: float = 1e-9, iters: int = 40):
@@ -176,6 +179,7 @@ def cycle(p: HybridParams, x, contacts: int = 8) -> list[dict]:
                   "speed_m_s": 2 * p.length_m * math.sin(rec["delta_rad"] / 2) / rec["time_s"],
                   "hip_deg_at_touchdown": math.degrees(rec["phi_pre"] if side == "left" else -rec["phi_pre"]),
                   "hip_work_J": rec["hip_work_J"], "pre_rate_rad_s": rec["pre_rate"],
+                  "airborne_clearance_min_m": rec["clearance_m"],
                   "left_turned_deg": math.degrees(turned["left"]), "right_turned_deg": math.degrees(turned["right"])})
     side, x = landing, nxt
   return steps
