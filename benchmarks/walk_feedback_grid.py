@@ -7,8 +7,9 @@ the stance pair's slides at `push` and lifts the swing pair to `-lift`, and swap
 the swing pair is far enough ahead. The hip law is one of
   mirror:   swing angle = -stance angle + sign * lead   (swap when 2 * step apart), or
   absolute: swing angle = sign * step                   (swap within 0.03 rad of it);
-`sign` picks which way of rotating is forward. Prints each setting's displacement over the
-episode for two seeds, whether it fell, and the final axle height.
+`sign` picks which way of rotating is forward. Prints the inertias that limit the hip's push,
+then each setting's displacement over the episode for two seeds, whether it fell, and the final
+axle height.
 
 Usage: python benchmarks/walk_feedback_grid.py [--law mirror|absolute] [--seconds 8]
 """
@@ -23,6 +24,7 @@ import numpy as np
 
 import tars3d_mjx
 from tars3d_mjx import constants as c, controllers
+from tars3d_mjx import model as robot_model
 
 GRIDS = {  # (sign, step rad, lead rad, lift m, push m)
     "mirror": list(itertools.product([1.0, -1.0], [0.1, 0.2], [0.0, 0.15], [0.006, 0.014], [0.0, 0.008])),
@@ -54,6 +56,10 @@ def main():
   args = ap.parse_args()
   env = tars3d_mjx.make_env("walk")
   steps = int(args.seconds / env.dt)
+  pair = robot_model.inertia_about_axle(env.mj_model, ("leg_2", "leg_3"))
+  whole = robot_model.inertia_about_axle(env.mj_model) + env.mj_model.body_mass.sum() * c.ARC_RADIUS_M**2
+  print(f"swing pair about the axle {pair:.4f} kg m^2; whole robot about the contact {whole:.4f} kg m^2 "
+        f"(ratio {pair / whole:.2f})")
 
   def run(rng, p):
     def body(carry, _):

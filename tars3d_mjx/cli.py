@@ -53,6 +53,7 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_analytic(args) -> int:
+  import dataclasses
   import json
   from tars3d_mjx.analytic import rolling, walking
   if args.model == "roll":
@@ -68,9 +69,9 @@ def _cmd_analytic(args) -> int:
     from tars3d_mjx.analytic import hybrid_roll
     hp = hybrid_roll.HybridParams(mass_kg=args.mass, length_m=args.length, spokes=args.spokes,
                                   lead_gain=args.lead_gain)
-    j, _ = hybrid_roll.impulse_for_pre_rate(hp, args.pre_impact_rate)
-    hp = hybrid_roll.HybridParams(**{**hp.__dict__, "impulse": j})
-    hy = hybrid_roll.report(hp)
+    j, x = hybrid_roll.impulse_for_pre_rate(hp, args.pre_impact_rate)
+    hp = dataclasses.replace(hp, impulse=j)
+    hy = hybrid_roll.report(hp, x0=x)
     hy.update(impulse_Nms=j, lead_gain=args.lead_gain, cost_of_transport=hybrid_roll.cost_of_transport(hp, hy["steps"]))
     out["hybrid_cycle"] = hy
     lines += ["", f"hybrid cycle (two wheels, hip law phi = {args.lead_gain} theta, theta'- = {args.pre_impact_rate} rad/s):",

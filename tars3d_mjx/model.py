@@ -220,3 +220,24 @@ def load_model(scene: str = "flat", terrain_amplitude_m: float = 0.01, terrain_s
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
     model.geom_pos[floor, 2] = -terrain_amplitude_m
   return model
+
+
+def inertia_about_axle(mj_model: mujoco.MjModel, legs=c.LEG_BODIES) -> float:
+  """Moment of inertia (kg m^2) about the hip axle of the named legs with everything they carry
+  (foot frames), in the standing pose: the reduced gait models' wheel / leg-pair inertia."""
+  data = mujoco.MjData(mj_model)
+  mujoco.mj_forward(mj_model, data)
+  axle = data.site_xpos[mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, c.AXLE_SITE)]
+  roots = {mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, name) for name in legs}
+  leg_ids = {mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, name) for name in c.LEG_BODIES}
+  total = 0.0
+  for b in range(1, mj_model.nbody):
+    owner = b  # the leg a body belongs to: its nearest leg ancestor
+    while owner not in leg_ids and owner != 0:
+      owner = mj_model.body_parentid[owner]
+    if owner not in roots:
+      continue
+    rot = data.ximat[b].reshape(3, 3)
+    r = data.xipos[b] - axle
+    total += (rot @ np.diag(mj_model.body_inertia[b]) @ rot.T)[1, 1] + mj_model.body_mass[b] * (r[0]**2 + r[2]**2)
+  return float(total)

@@ -114,3 +114,11 @@ def test_terrain_amplitude():
     robot_model.load_model("terrain", terrain_amplitude_m=-0.01)
   with pytest.raises(ValueError, match="valid choices: flat, terrain"):
     robot_model.load_model("moon")
+
+
+def test_leg_pair_inertia_matches_the_gait_models(mj_model):
+  # The hybrid rolling model's wheel is one leg pair (L1 + L2) about the axle.
+  from tars3d_mjx.analytic import hybrid_roll
+  pair = robot_model.inertia_about_axle(mj_model, ("leg_1", "leg_2"))
+  assert pair == pytest.approx(hybrid_roll.HybridParams().wheel_inertia, rel=0.01)
+  assert robot_model.inertia_about_axle(mj_model) == pytest.approx(2 * pair, rel=1e-6)  # the pairs are alike

@@ -29,11 +29,12 @@ between -+c theta_c, far inside +-150 deg. `step_map` is the Poincare map on the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-G = 9.81
+from tars3d_mjx import constants as c
+from tars3d_mjx.analytic.rolling import G
 
 
 @dataclass(frozen=True)
@@ -43,9 +44,9 @@ class HybridParams:
   spokes: int = 8                  # paper: 2 alpha = 45 deg
   wheel_inertia: float = 0.0037    # model: one leg pair about the axle (2 x 0.00186 kg m^2, MJCF)
   lead_gain: float = 0.5           # c in phi* = c theta (the airborne wheel's lead per stance angle)
-  hip_kp: float = 50.0             # constants.HIP_KP (N m/rad)
+  hip_kp: float = c.HIP_KP         # N m/rad
   hip_kd: float = 0.5              # N m s/rad, about critical for I_w and kp
-  hip_torque_max: float = 1.4      # constants.SERVO_STALL_TORQUE_NM
+  hip_torque_max: float = c.SERVO_STALL_TORQUE_NM  # N m
   impulse: float = 0.0             # J per contact (N m s), the stance leg's extension
   dt: float = 1e-4                 # RK4 step (s); the stance lasts ~0.25 s
 
@@ -64,8 +65,8 @@ class HybridParams:
 
 def _deriv(y, p: HybridParams):
   theta, phi, w, v = y
-  c = p.lead_gain
-  tau = np.clip(p.hip_kp * (c * theta - phi) - p.hip_kd * (v - c * w), -p.hip_torque_max, p.hip_torque_max)
+  gain = p.lead_gain
+  tau = np.clip(p.hip_kp * (gain * theta - phi) - p.hip_kd * (v - gain * w), -p.hip_torque_max, p.hip_torque_max)
   ml2 = p.mass_kg * p.length_m**2
   acc = (p.mass_kg * G * p.length_m * math.sin(theta) - tau) / (ml2 + p.wheel_inertia)
   return np.array([w, v, acc, tau / p.wheel_inertia - acc]), tau
@@ -137,13 +138,16 @@ def step_map(x, p: HybridParams):
       "phi_pre": pre[1], "theta_pre": pre[0], "clearance_m": clearance}
 
 
-def fixed_point(p: HybridParams, rate0: float = 3.0, tol: float = 1e-9, iters: int = 40):
+def fixed_point(p: HybridParams, rate0: float = 3.0, tol: float = 1e-9, iters: int = 40, x0=None):
   """(x*, Floquet multipliers) of the one-step map (the left / right steps are mirror images, so
   the eight-step cycle is this step four times per wheel): Newton on P(x) - x with a
-  finite-difference Jacobian, from the rigid-law guess theta = -delta / 2, phi = c theta."""
+  finite-difference Jacobian, from x0 or else the rigid-law guess theta = -delta / 2,
+  phi = c theta at rate rate0."""
   p.check()
-  th = -2 * p.alpha / (2 + p.lead_gain)
-  x = np.array([th, rate0, p.lead_gain * th, p.lead_gain * rate0], float)
+  if x0 is None:
+    th = -2 * p.alpha / (2 + p.lead_gain)
+    x0 = [th, rate0, p.lead_gain * th, p.lead_gain * rate0]
+  x = np.array(x0, float)
   for _ in range(iters):
     px = step_map(x, p)
     if px is None:
@@ -185,8 +189,10 @@ def cycle(p: HybridParams, x, contacts: int = 8) -> list[dict]:
   return steps
 
 
-def report(p: HybridParams, rate0: float = 3.0) -> dict:
-  x, mult = fixed_point(p, rate0)
+def report(p: HybridParams, rate0: float = 3.0, x0=None) -> dict:
+  """The limit cycle's summary and its eight contacts; x0, a fixed point already found (e.g. by
+  `impulse_for_pre_rate`), saves the Newton iterations."""
+  x, mult = fixed_point(p, rate0, x0=x0)
   steps = cycle(p, x)
   return {"fixed_point": {"theta_deg": math.degrees(x[0]), "rate_post_rad_s": x[1],
                           "phi_deg": math.degrees(x[2]), "phi_rate": x[3]},
@@ -200,18 +206,18 @@ def report(p: HybridParams, rate0: float = 3.0) -> dict:
 def impulse_for_pre_rate(p: HybridParams, rate: float, bracket=(0.006, 0.012), tol: float = 1e-4) -> tuple[float, np.ndarray]:
   """(J, x*): the extension impulse whose limit cycle has pre-impact rate `rate` (the paper's
   measured 3.1 rad/s), by the secant method on the cycle's pre-impact rate (it rises with J)."""
-  def pre_rate(j):
-    q = HybridParams(**{**p.__dict__, "impulse": j})
-    x, _ = fixed_point(q)
+  def pre_rate(j, x0=None):  # each solve starts from the last cycle found
+    q = replace(p, impulse=j)
+    x, _ = fixed_point(q, x0=x0)
     return step_map(x, q)[1]["pre_rate"] - rate, x
   (j0, j1) = bracket
-  f0, _ = pre_rate(j0)
-  f1, x = pre_rate(j1)
+  f0, x = pre_rate(j0)
+  f1, x = pre_rate(j1, x)
   for _ in range(30):
     j2 = j1 - f1 * (j1 - j0) / (f1 - f0)
     j0, f0 = j1, f1
     j1 = max(j2, 1e-6)
-    f1, x = pre_rate(j1)
+    f1, x = pre_rate(j1, x)
     if abs(f1) < tol:
       return j1, x
   raise RuntimeError(f"no impulse found for a pre-impact rate of {rate} rad/s")
