@@ -119,3 +119,23 @@ def test_kinematics_match_mujoco_velocities(compiled_env):
   np.testing.assert_allclose(np.asarray(kin["ang_vel_b"]), frame @ vel[:3], atol=1e-5)
   np.testing.assert_allclose(np.asarray(kin["lin_vel_b"]), frame @ vel[3:], atol=1e-5)
   assert float(kin["yaw"]) == pytest.approx(0.6, abs=1e-5)
+
+
+@pytest.mark.parametrize("name, turned_deg, fallen", [
+    ("walk", 30, False), ("walk", 70, True), ("walk", 180, False),  # 180: the symmetric block upside down
+    ("roll", 70, False), ("roll", 135, False)])
+def test_walk_falls_when_it_goes_over_its_feet_roll_does_not(compiled_env, name, turned_deg, fallen):
+  """Turning the whole robot about its axle (the hip axis, world y at rest) is rolling: a fall for
+  `walk` once the mean leg axis passes 60 deg from vertical, the point of `roll`."""
+  from mujoco import mjx
+  env, _, _ = compiled_env(name)
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = np.asarray(env._init_qpos)
+  d.qpos[2] = 0.3  # well above the axle-height limit
+  half = np.radians(turned_deg) / 2
+  d.qpos[3:7] = [np.cos(half), 0.0, np.sin(half), 0.0]
+  mujoco.mj_forward(m, d)
+  kin = env._kinematics(mjx.put_data(m, d, impl="jax"))
+  assert abs(float(kin["roll"])) < 1e-6  # the axle stays level: only the leg-axis rule can fire
+  assert bool(env._fallen(kin)) is fallen

@@ -54,6 +54,11 @@ def default_config() -> ml_collections.ConfigDict:
       "termination": {
           "min_axle_height_m": 0.08,   # below: lying down
           "max_axle_tilt_deg": 35.0,   # beyond: tipped over sideways
+          # Below: the mean leg axis tilted past 60 deg, i.e. the walker went over its feet. Without
+          # it a `walk` policy learns to roll end over end (a GPU run did: 10 turns in 10 s at
+          # 1 m/s, legs passing through horizontal), which the axle height and tilt never catch.
+          # The roll task, which turns about the axle by design, sets it to 0 (off).
+          "min_up_proj": 0.5,
       },
       "noise": {
           "init_joint_rad": 0.05,   # uniform +- on hips at reset
@@ -187,7 +192,8 @@ class Tars3dEnv(Env):
     t = self._config.termination
     low = kin["centre"][2] < t.min_axle_height_m + self._ground_offset()
     tipped = jnp.abs(kin["roll"]) > math.radians(t.max_axle_tilt_deg)
-    return low | tipped
+    over = self._up_projection(kin) < t.min_up_proj
+    return low | tipped | over
 
   def _ground_offset(self) -> float:
     # On rough ground the axle may sit up to one amplitude lower than on the flat.

@@ -20,6 +20,7 @@ def roll_config():
   cfg.task.initial_hips_rad = tuple(c.ROLL_HIPS_RAD)
   cfg.task.locked_hips = ((0, c.ROLL_OUTER_HIP_RAD), (2, c.ROLL_OUTER_HIP_RAD))
   cfg.reward.scales.spin = 0.1
+  cfg.termination.min_up_proj = 0.0  # up_proj is the axle's tilt here, which max_axle_tilt_deg bounds
   return cfg
 
 
