@@ -1,10 +1,13 @@
 """PPO training throughput: Brax `ppo.train` on a TARS3D env against Brax's own MJX `ant`.
 
 Both runs use the same PPO settings (the full GPU config of `tars3d_mjx.training.ppo_config`,
-with `num_envs` varied), the same network factory and the same `ppo.train`; only the env
-differs. Throughput is Brax's own `training/sps` of the last training epoch (env steps per
-second of training, excluding evaluation and the compile of the first epoch). Prints a table
-and writes JSON.
+with `num_envs` varied and the batch fitted to it as `tars3d train` does), the same network
+factory and the same `ppo.train`; only the env differs. Throughput is the mean of Brax's own `training/sps`
+(env steps per second of training) over the epochs after the second: the first two epochs
+compile (the second again, for the weak types of the state the first returns; on the 2-core CPU
+they ran 10 steps/s, the third 5,600), which made an H100 figure from the last of two epochs
+(ant, 2048 envs: 76,860 steps/s) meaningless. Brax's evaluations are off (`run_evals=False`): each is 1000 sequential steps, about
+30 s on an H100, and they are not training. Prints a table and writes JSON.
 
 Usage: python benchmarks/ppo_throughput.py [--tasks roll walk] [--num-envs 2048 8192] [--json out.json]
 """
@@ -18,10 +21,13 @@ import time
 import jax
 
 
-def run_one(env, num_envs: int, epochs: int, full: bool = True) -> dict:
+def run_one(env, num_envs: int, epochs: int, updates: int, full: bool = True) -> dict:
   from brax.training.agents.ppo import train as ppo_train
   from tars3d_mjx import training
   cfg = training.ppo_config("roll", full=full)
+  cfg.num_envs = num_envs
+  training.fit_batch_to_envs(cfg)
+  training.check_batch(cfg, jax.local_device_count())
   per_step = cfg.batch_size * cfg.unroll_length * cfg.num_minibatches
   sps, times = [], []
   t0 = time.time()
@@ -32,7 +38,7 @@ def run_one(env, num_envs: int, epochs: int, full: bool = True) -> dict:
       sps.append(float(metrics["training/sps"]))
 
   ppo_train.train(
-      environment=env, num_timesteps=epochs * per_step * 2, num_evals=epochs + 1,
+      environment=env, num_timesteps=epochs * updates * per_step, num_evals=epochs + 1,
       episode_length=cfg.episode_length, num_envs=num_envs, num_eval_envs=cfg.num_eval_envs,
       unroll_length=cfg.unroll_length, batch_size=cfg.batch_size, num_minibatches=cfg.num_minibatches,
       num_updates_per_batch=cfg.num_updates_per_batch, learning_rate=cfg.learning_rate,
@@ -40,38 +46,42 @@ def run_one(env, num_envs: int, epochs: int, full: bool = True) -> dict:
       gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clipping_epsilon, max_grad_norm=cfg.max_grad_norm,
       normalize_observations=True, learning_rate_schedule=cfg.learning_rate_schedule,
       desired_kl=cfg.desired_kl, network_factory=training.make_network_factory(cfg),
-      seed=0, progress_fn=progress, log_training_metrics=False)
-  return {"num_envs": num_envs, "steps_per_s": sps[-1], "all_epoch_sps": sps,
-          "first_epoch_end_s": times[1][1] if len(times) > 1 else None, "total_s": time.time() - t0}
+      seed=0, progress_fn=progress, log_training_metrics=False, run_evals=False)
+  return {"num_envs": num_envs, "batch_size": cfg.batch_size, "num_minibatches": cfg.num_minibatches,
+          "steps_per_s": sum(sps[2:]) / len(sps[2:]), "all_epoch_sps": sps,
+          "first_epoch_end_s": times[0][1] if times else None, "total_s": time.time() - t0}
 
 
 def main() -> None:
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--tasks", nargs="+", default=["roll"])
   parser.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192])
-  parser.add_argument("--epochs", type=int, default=2, help="timed epochs after the first (2 PPO updates each)")
+  parser.add_argument("--epochs", type=int, default=4, help="epochs; those after the second are timed")
+  parser.add_argument("--updates", type=int, default=10, help="PPO updates per epoch")
   parser.add_argument("--tiny", action="store_true", help="the tiny CPU PPO config (a smoke run)")
   parser.add_argument("--json")
   args = parser.parse_args()
+  if args.epochs < 3:
+    parser.error(f"--epochs {args.epochs}: at least 3 (the first two compile)")
   import tars3d_mjx
   from brax import envs as brax_envs
   from tars3d_mjx import compat
   compat.install()
   rows = []
   for n in args.num_envs:
-    ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, not args.tiny)
+    ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, args.updates, not args.tiny)
     rows.append({"env": "ant", **ant})
     print(f"ant {n}: {ant['steps_per_s']:,.0f} steps/s", flush=True)
     for task in args.tasks:
-      r = run_one(tars3d_mjx.make_env(task), n, args.epochs, not args.tiny)
+      r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, not args.tiny)
       rows.append({"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]})
       print(f"{task} {n}: {r['steps_per_s']:,.0f} steps/s", flush=True)
   device = str(jax.devices()[0].device_kind)
   print(f"\nPPO env steps/s, {device}, jax {jax.__version__}")
-  print(f"| env | envs | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: |")
+  print(f"| env | envs | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: |")
   for r in rows:
     ratio = f"**{r['ratio_to_ant']:.2f}**" if "ratio_to_ant" in r else ""
-    print(f"| {r['env']} | {r['num_envs']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |")
+    print(f"| {r['env']} | {r['num_envs']} | {r['batch_size']} x {r['num_minibatches']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |")
   if args.json:
     from tars3d_mjx.io import atomic_write_text
     atomic_write_text(args.json, json.dumps({"device": device, "jax": jax.__version__, "rows": rows}, indent=2))

@@ -41,9 +41,14 @@ NETWORK_LAYERS = (400, 200, 100)  # the paper's MLP, ELU, for policy and value
 
 def ppo_config(task: str, full: bool) -> ml_collections.ConfigDict:
   """PPO settings for `task`: the full 2048-env GPU config, or a tiny CPU smoke config."""
+  # The full config makes 32 gradient steps (8 minibatches x 4 passes) per 41k samples (one
+  # 20-step unroll of 2048 envs). On an H100 (benchmarks/RESULTS.md, 2026-12-14) it rolled at
+  # 0.53 m/s after 10M steps and 0.77 m/s after 50M (7.2 min with compilation), where batch 1024 x
+  # 32 minibatches (128 gradient steps per 655k samples) was at 0.16 m/s after 15.7M. Brax's
+  # evaluation is 1000 sequential steps (~30 s on the card), hence few evaluations.
   cfg = ml_collections.ConfigDict({
-      "num_timesteps": 60_000_000, "num_envs": 2048, "num_evals": 11, "num_eval_envs": 128,
-      "episode_length": 1000, "unroll_length": 20, "batch_size": 1024, "num_minibatches": 32,
+      "num_timesteps": 50_000_000, "num_envs": 2048, "num_evals": 6, "num_eval_envs": 64,
+      "episode_length": 1000, "unroll_length": 20, "batch_size": 256, "num_minibatches": 8,
       "num_updates_per_batch": 4, "learning_rate": 3e-4, "entropy_cost": 5e-3,
       "discounting": 0.97, "reward_scaling": 1.0, "gae_lambda": 0.95, "clipping_epsilon": 0.2,
       "max_grad_norm": 1.0, "normalize_observations": True,
@@ -53,12 +58,32 @@ def ppo_config(task: str, full: bool) -> ml_collections.ConfigDict:
       "seed": 0,
   })
   if task == "walk":
-    cfg.num_timesteps = 100_000_000
+    cfg.update({"num_timesteps": 70_000_000, "num_evals": 8})
   if not full:
     cfg.update({"num_timesteps": 2 * 8 * 10 * 2, "num_envs": 8, "num_evals": 3, "num_eval_envs": 4,
                 "episode_length": 50, "unroll_length": 10, "batch_size": 8, "num_minibatches": 2,
                 "num_updates_per_batch": 1, "policy_layers": (32, 32), "value_layers": (32, 32)})
   return cfg
+
+
+def check_batch(cfg, num_devices: int = 1) -> None:
+  """Fail before compilation where Brax's PPO would assert: each update is a whole number of
+  unrolls of all envs, and the envs split evenly over the devices."""
+  samples = cfg.batch_size * cfg.num_minibatches
+  if samples % cfg.num_envs:
+    raise ValueError(
+        f"PPO config: batch_size x num_minibatches = {cfg.batch_size} x {cfg.num_minibatches} = {samples} "
+        f"is not a multiple of num_envs = {cfg.num_envs}; e.g. batch_size={max(cfg.num_envs // cfg.num_minibatches, 1)} "
+        f"gives one {cfg.unroll_length}-step unroll of every env per update")
+  if cfg.num_envs % num_devices:
+    raise ValueError(f"PPO config: num_envs = {cfg.num_envs} does not split over {num_devices} devices")
+
+
+def fit_batch_to_envs(cfg) -> None:
+  """With `num_envs` changed and `batch_size` left to its default, keep the default's shape: each
+  update one unroll of every env, in `num_minibatches` minibatches (e.g. 8192 envs: 1024 x 8)."""
+  if (cfg.batch_size * cfg.num_minibatches) % cfg.num_envs and cfg.num_envs % cfg.num_minibatches == 0:
+    cfg.batch_size = cfg.num_envs // cfg.num_minibatches
 
 
 def steps_per_epoch(cfg) -> int:
@@ -264,6 +289,8 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
       full = jax.default_backend() == "gpu"
     env_cfg = apply_overrides(tars3d_mjx.default_config(task), env_overrides, what=f"{task} env config")
     ppo_cfg = apply_overrides(ppo_config(task, full), ppo_overrides, what="PPO config")
+    if "batch_size" not in (ppo_overrides or {}):
+      fit_batch_to_envs(ppo_cfg)
     env_cfg.episode_length = ppo_cfg.episode_length
     env = tars3d_mjx.make_env(task, config=env_cfg)
     if checkpoint_steps(run_dir):
@@ -284,6 +311,7 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     return {"step": done_steps, "total_steps": total_steps, "resumed_from": None, "metrics": {}}
 
   num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
+  check_batch(ppo_cfg, num_devices * jax.process_count())
   tap = _StateTap(resume_tree, num_devices)
   logger = _RunLogger(run_dir, total_steps, done_steps, progress) if is_main else _NullLogger()
   resumed_step = done_steps

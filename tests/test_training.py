@@ -39,6 +39,26 @@ def test_bad_overrides_fail_before_compiling(tmp_path):
   with pytest.raises(ValueError, match=r"unknown env 'hop'"):
     training.train("hop", tmp_path / "r", full=False, progress=False)
 
+  with pytest.raises(ValueError, match=r"256 x 8 = 2048 is not a multiple of num_envs = 8192; e.g. batch_size=1024"):
+    training.train("roll", tmp_path / "r", ppo_overrides={"num_envs": 8192, "batch_size": 256}, full=True,
+                   progress=False)
+
+
+def test_full_config_batch_follows_num_envs():
+  """The full config's update is one 20-step unroll of every env in 8 minibatches (32 gradient
+  steps per 41k samples at 2048 envs); another env count keeps that shape unless batch_size is set."""
+  cfg = training.ppo_config("roll", full=True)
+  assert (cfg.num_envs, cfg.batch_size * cfg.num_minibatches) == (2048, 2048)
+  training.check_batch(cfg)
+  for num_envs, batch in ((8192, 1024), (4096, 512), (2048, 256), (1024, 256)):  # 1024: two unrolls
+    cfg = training.ppo_config("roll", full=True)
+    cfg.num_envs = num_envs
+    training.fit_batch_to_envs(cfg)
+    assert cfg.batch_size == batch
+    training.check_batch(cfg, num_devices=2)
+  with pytest.raises(ValueError, match=r"num_envs = 1024 does not split over 3 devices"):
+    training.check_batch(cfg, num_devices=3)
+
 
 def test_kill_resume_and_eval(tmp_path):
   """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes."""
