@@ -31,10 +31,21 @@ def load_policy(run_dir, step: int | None = None):
   return env, (lambda obs: policy(obs, jax.random.PRNGKey(0))[0]), step
 
 
+def axle_turns(pitch, alive):
+  """Net turns about the axle per episode from the IMU leg's pitch [steps + 1, episodes] (rad,
+  wrapped to (-pi, pi]) and a mask [steps, episodes] of the steps that count (the episode still
+  alive before the step): the unwrapped change of pitch over those steps / 2 pi."""
+  pitch, alive = np.asarray(pitch), np.asarray(alive)
+  step = np.mod(np.diff(pitch, axis=0) + np.pi, 2 * np.pi) - np.pi  # each step's change, < pi
+  return (step * alive).sum(0) / (2 * np.pi)
+
+
 def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -> dict:
   """Run `episodes` parallel deterministic episodes; an episode ends at its first fall."""
   steps = int(round(seconds / env.dt))
   act_ids = np.arange(len(c.ACTUATED_JOINTS))
+
+  pitch_of = jax.vmap(lambda d: env._kinematics(d)["pitch"])  # IMU leg's turn about the axle
 
   def run(rng):
     state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
@@ -47,14 +58,14 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -
       work = work + alive * power * env.dt
       centre = jax.vmap(lambda d: d.site_xpos[env._axle_site])(s.pipeline_state)
       alive = alive * (1.0 - s.done)
-      return (s, alive, work), (centre, alive, s.obs[:, 6])
+      return (s, alive, work), (centre, alive, pitch_of(s.pipeline_state))
 
+    pitch0 = pitch_of(state.pipeline_state)
     init = (state, jnp.ones(episodes), jnp.zeros(episodes))
-    (state, alive, work), (centre, alive_t, _) = jax.lax.scan(body, init, None, length=steps)
-    return start, centre, alive_t, work
+    (_, _, work), (centre, alive_t, pitch) = jax.lax.scan(body, init, None, length=steps)
+    return start, centre, alive_t, work, jnp.concatenate([pitch0[None], pitch])
 
-  start, centre, alive_t, work = jax.jit(run)(jax.random.PRNGKey(seed))
-  start, centre, alive_t, work = map(np.asarray, (start, centre, alive_t, work))
+  start, centre, alive_t, work, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
   length = alive_t.sum(0)  # control steps survived
   last = np.clip(length.astype(int) - 1, 0, steps - 1)
   end = centre[last, np.arange(episodes)]
@@ -75,6 +86,9 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -
       "heading_drift_deg": float(np.abs(drift).mean()),
       "cost_of_transport": float(np.median(cot)),
       "episode_length_s": float((length * env.dt).mean()),
+      # Net turns of the body about the axle per episode: ~0 for a walker, many for a roller
+      # (a `walk` policy once scored 0.99 m/s by rolling 10 turns in 10 s).
+      "axle_turns": float(np.abs(axle_turns(pitch, np.concatenate([np.ones((1, episodes)), alive_t[:-1]]))).mean()),
   }
 
 
@@ -103,5 +117,6 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
 
 
 def format_metrics(m: dict) -> str:
-  keys = ("step", "forward_speed_m_s", "fall_rate", "heading_drift_deg", "cost_of_transport", "episode_length_s")
+  keys = ("step", "forward_speed_m_s", "fall_rate", "heading_drift_deg", "cost_of_transport", "episode_length_s",
+          "axle_turns")
   return "\n".join(f"{k:<20} {m[k]:.4g}" if isinstance(m[k], float) else f"{k:<20} {m[k]}" for k in keys)

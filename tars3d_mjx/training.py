@@ -237,9 +237,24 @@ def _tuples(value):
   return value
 
 
+# Env config keys added after runs were saved, with the value that reproduces how those runs were
+# trained (the behaviour before the key existed). A saved config without them gets these.
+ADDED_ENV_KEYS = {
+    "termination.min_up_proj": 0.0,  # walk's "went over its feet" fall; runs before it had none
+}
+
+
 def env_from_run(run: dict):
+  """The env a run was trained in, from its saved config alone."""
   import tars3d_mjx
   env_cfg = ml_collections.ConfigDict(_tuples(run["env_config"]))
+  for dotted, value in ADDED_ENV_KEYS.items():
+    *parents, leaf = dotted.split(".")
+    node = env_cfg
+    for key in parents:
+      node = node[key]
+    if leaf not in node:
+      node[leaf] = value
   return tars3d_mjx.make_env(run["task"], config=env_cfg)
 
 

@@ -13,6 +13,8 @@ import pytest
 
 from tars3d_mjx import compat, evaluate, training
 
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
@@ -60,6 +62,18 @@ def test_full_config_batch_follows_num_envs():
     training.check_batch(cfg, num_devices=3)
 
 
+@pytest.mark.parametrize("run", ["rollC", "walkC_rolls"])
+def test_runs_saved_before_a_key_existed_load_as_trained(run):
+  """The recorded H100 runs were saved before `termination.min_up_proj`: their envs rebuild
+  without it (walk: no leg-axis fall, as trained), and today's defaults have it."""
+  saved = training.read_run_config(REPO / "benchmarks/gpu/runs_2026-12-14_h100_s4" / run)
+  assert "min_up_proj" not in saved["env_config"]["termination"]
+  env = training.env_from_run(saved)
+  assert env.config.termination.min_up_proj == 0.0
+  import tars3d_mjx
+  assert tars3d_mjx.default_config(saved["task"]).termination.min_up_proj == (0.5 if saved["task"] == "walk" else 0.0)
+
+
 def test_kill_resume_and_eval(tmp_path):
   """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes."""
   run_dir = tmp_path / "run"
@@ -99,4 +113,4 @@ def test_kill_resume_and_eval(tmp_path):
 
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2)
   assert metrics["step"] == 480
-  assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0
+  assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0

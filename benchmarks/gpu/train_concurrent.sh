@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Several `tars3d train` runs side by side on ONE GPU (2048 envs leave an H100 under-used), each
 # stopped after TRAIN_S seconds of wall time (compilation included); then each run's latest
-# complete checkpoint is evaluated (10 s episodes), exported, and, for roll runs, filmed.
+# complete checkpoint is evaluated (10 s episodes), exported and filmed.
 # Usage (on the GPU machine, after the wheel install): bash benchmarks/gpu/train_concurrent.sh \
 #   NAME "TASK ARGS..." [NAME "TASK ARGS..." ...]
 # Env: TRAIN_S (default 430), EVAL_S (default 120), OUT (results folder).
@@ -19,8 +19,7 @@ while [ $# -ge 2 ]; do
 done
 wait
 for name in "${names[@]}"; do
-  task=$(python3 -c "import json; print(json.load(open('runs/$name/config.json'))['task'])")
-  video=""; [ "$task" = walk ] || video="--video $OUT/$name.gif"  # no ffmpeg there: GIF
+  video="--video $OUT/$name.gif"  # no ffmpeg there: GIF. Every task: a replay showed a "walk" run rolling
   ( timeout "$EVAL_S" python3 -m tars3d_mjx.cli eval runs/$name --episodes 32 --json runs/$name/eval.json $video
     timeout 60 python3 -m tars3d_mjx.cli export runs/$name -o runs/$name/policy.npz ) > "$OUT/$name.eval.log" 2>&1 &
 done
