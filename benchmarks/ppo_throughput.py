@@ -9,7 +9,7 @@ they ran 10 steps/s, the third 5,600), which made an H100 figure from the last o
 (ant, 2048 envs: 76,860 steps/s) meaningless. Brax's evaluations are off (`run_evals=False`): each is 1000 sequential steps, about
 30 s on an H100, and they are not training. Prints a table and writes JSON.
 
-Usage: python benchmarks/ppo_throughput.py [--tasks roll walk] [--num-envs 2048 8192] [--json out.json]
+Usage: python benchmarks/ppo_throughput.py [--tasks roll walk] [--num-envs 2048 8192] [--devices 1 2 4 8] [--json out.json]
 """
 
 from __future__ import annotations
@@ -21,13 +21,14 @@ import time
 import jax
 
 
-def run_one(env, num_envs: int, epochs: int, updates: int, full: bool = True) -> dict:
+def run_one(env, num_envs: int, epochs: int, updates: int, full: bool = True, devices: int = 0) -> dict:
   from brax.training.agents.ppo import train as ppo_train
   from tars3d_mjx import training
   cfg = training.ppo_config("roll", full=full)
   cfg.num_envs = num_envs
   training.fit_batch_to_envs(cfg)
-  training.check_batch(cfg, jax.local_device_count())
+  devices = devices or jax.local_device_count()
+  training.check_batch(cfg, devices)
   per_step = cfg.batch_size * cfg.unroll_length * cfg.num_minibatches
   sps, times = [], []
   t0 = time.time()
@@ -46,8 +47,8 @@ def run_one(env, num_envs: int, epochs: int, updates: int, full: bool = True) ->
       gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clipping_epsilon, max_grad_norm=cfg.max_grad_norm,
       normalize_observations=True, learning_rate_schedule=cfg.learning_rate_schedule,
       desired_kl=cfg.desired_kl, network_factory=training.make_network_factory(cfg),
-      seed=0, progress_fn=progress, log_training_metrics=False, run_evals=False)
-  return {"num_envs": num_envs, "batch_size": cfg.batch_size, "num_minibatches": cfg.num_minibatches,
+      seed=0, progress_fn=progress, log_training_metrics=False, run_evals=False, max_devices_per_host=devices)
+  return {"num_envs": num_envs, "devices": devices, "batch_size": cfg.batch_size, "num_minibatches": cfg.num_minibatches,
           "steps_per_s": sum(sps[2:]) / len(sps[2:]), "all_epoch_sps": sps,
           "first_epoch_end_s": times[0][1] if times else None, "total_s": time.time() - t0}
 
@@ -58,6 +59,8 @@ def main() -> None:
   parser.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192])
   parser.add_argument("--epochs", type=int, default=4, help="epochs; those after the second are timed")
   parser.add_argument("--updates", type=int, default=10, help="PPO updates per epoch")
+  parser.add_argument("--devices", type=int, nargs="+", default=[0],
+                      help="local devices to train on (Brax's max_devices_per_host; 0: all), e.g. 1 2 4 8 for scaling")
   parser.add_argument("--tiny", action="store_true", help="the tiny CPU PPO config (a smoke run)")
   parser.add_argument("--json")
   args = parser.parse_args()
@@ -68,20 +71,23 @@ def main() -> None:
   from tars3d_mjx import compat
   compat.install()
   rows = []
-  for n in args.num_envs:
-    ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, args.updates, not args.tiny)
-    rows.append({"env": "ant", **ant})
-    print(f"ant {n}: {ant['steps_per_s']:,.0f} steps/s", flush=True)
-    for task in args.tasks:
-      r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, not args.tiny)
-      rows.append({"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]})
-      print(f"{task} {n}: {r['steps_per_s']:,.0f} steps/s", flush=True)
+  for devices in args.devices:
+    if devices > jax.local_device_count():
+      parser.error(f"--devices {devices}: this host has {jax.local_device_count()}")
+    for n in args.num_envs:
+      ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, args.updates, not args.tiny, devices)
+      rows.append({"env": "ant", **ant})
+      print(f"ant {n} envs, {ant['devices']} devices: {ant['steps_per_s']:,.0f} steps/s", flush=True)
+      for task in args.tasks:
+        r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, not args.tiny, devices)
+        rows.append({"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]})
+        print(f"{task} {n} envs, {r['devices']} devices: {r['steps_per_s']:,.0f} steps/s", flush=True)
   device = str(jax.devices()[0].device_kind)
   print(f"\nPPO env steps/s, {device}, jax {jax.__version__}")
-  print(f"| env | envs | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: |")
+  print(f"| env | envs | devices | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
   for r in rows:
     ratio = f"**{r['ratio_to_ant']:.2f}**" if "ratio_to_ant" in r else ""
-    print(f"| {r['env']} | {r['num_envs']} | {r['batch_size']} x {r['num_minibatches']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |")
+    print(f"| {r['env']} | {r['num_envs']} | {r['devices']} | {r['batch_size']} x {r['num_minibatches']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |")
   if args.json:
     from tars3d_mjx.io import atomic_write_text
     atomic_write_text(args.json, json.dumps({"device": device, "jax": jax.__version__, "rows": rows}, indent=2))

@@ -114,3 +114,19 @@ def test_kill_resume_and_eval(tmp_path):
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2)
   assert metrics["step"] == 480
   assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
+
+
+def test_time_to_rolling_reads_the_recorded_h100_run(capsys):
+  import importlib.util
+  spec = importlib.util.spec_from_file_location("time_to_rolling", REPO / "benchmarks" / "time_to_rolling.py")
+  ttr = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(ttr)
+  records = [{"step": 0, "wall_s": 70.0, "eval/episode_forward_speed": 4.0, "eval/avg_episode_length": 1000.0},
+             {"step": 10, "wall_s": 90.0, "eval/episode_forward_speed": 300.0, "eval/avg_episode_length": 500.0},  # fast, but falls
+             {"step": 20, "wall_s": 99.0},  # a training record
+             {"step": 30, "wall_s": 120.0, "eval/episode_forward_speed": 460.0, "eval/avg_episode_length": 1000.0}]
+  hit = ttr.first_at_bar(records, 0.45, 0.95, 1000)
+  assert (hit["step"], hit["wall_s"]) == (30, 120.0) and hit["speed_m_s"] == pytest.approx(0.46)
+  assert ttr.first_at_bar(records, 0.5, 0.95, 1000) is None
+  ttr.main([str(REPO / "benchmarks/gpu/runs_2026-12-14_h100_s4/rollC")])
+  assert "| 0.527 m/s | 10,035,200 | 188 |" in capsys.readouterr().out
