@@ -2,12 +2,13 @@
 
 Both runs use the same PPO settings (the full GPU config of `tars3d_mjx.training.ppo_config`,
 with `num_envs` varied and the batch fitted to it as `tars3d train` does), the same network
-factory and the same `ppo.train`; only the env differs. Throughput is the mean of Brax's own `training/sps`
-(env steps per second of training) over the epochs after the second: the first two epochs
-compile (the second again, for the weak types of the state the first returns; on the 2-core CPU
-they ran 10 steps/s, the third 5,600), which made an H100 figure from the last of two epochs
-(ant, 2048 envs: 76,860 steps/s) meaningless. Brax's evaluations are off (`run_evals=False`): each is 1000 sequential steps, about
-30 s on an H100, and they are not training. Prints a table and writes JSON.
+factory and the same `ppo.train`; only the env differs. Throughput is the mean of Brax's own
+`training/sps` (env steps per second of training) over the epochs after the second: the first
+two epochs compile (the second again, for the weak types of the state the first returns; on the
+2-core CPU they ran 10 steps/s, the third 5,600), which made an H100 figure from the last of two
+epochs (ant, 2048 envs: 76,860 steps/s) meaningless. Brax's evaluations are off
+(`run_evals=False`): each is 1000 sequential steps, about 30 s on an H100, and they are not
+training. Prints a table and writes JSON.
 
 Usage: python benchmarks/ppo_throughput.py [--tasks roll walk] [--num-envs 2048 8192] [--devices 1 2 4 8] [--json out.json]
 """

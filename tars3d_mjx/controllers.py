@@ -15,7 +15,7 @@ from __future__ import annotations
 
 
 from tars3d_mjx import constants as c
-from tars3d_mjx.observation import OBS_SLICES
+from tars3d_mjx.observation import OBS_SLICES, base_pitch
 
 N_HIPS = len(c.HIP_JOINTS)
 
@@ -25,7 +25,7 @@ def leg_angles(xp, obs):
 
   L1's is the IMU pitch; each hip adds its angle along the chain L1 -> L2 -> L3 -> L4.
   """
-  pitch = xp.arctan2(obs[..., OBS_SLICES["base_pitch_sin"]], obs[..., OBS_SLICES["base_pitch_cos"]])
+  pitch = base_pitch(xp, obs)[..., None]
   hips = obs[..., OBS_SLICES["dof_pos"]][..., :N_HIPS] * c.HIP_RANGE_RAD  # hip ranges are symmetric
   return xp.concatenate([pitch, pitch + xp.cumsum(hips, axis=-1)], axis=-1)
 

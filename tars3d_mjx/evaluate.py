@@ -11,6 +11,7 @@ import numpy as np
 
 from tars3d_mjx import constants as c
 from tars3d_mjx import training
+from tars3d_mjx.observation import base_pitch
 
 
 def load_policy(run_dir, step: int | None = None):
@@ -45,8 +46,6 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -
   steps = int(round(seconds / env.dt))
   act_ids = np.arange(len(c.ACTUATED_JOINTS))
 
-  pitch_of = jax.vmap(lambda d: env._kinematics(d)["pitch"])  # IMU leg's turn about the axle
-
   def run(rng):
     state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
     start = jax.vmap(lambda d: d.site_xpos[env._axle_site])(state.pipeline_state)
@@ -58,12 +57,11 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -
       work = work + alive * power * env.dt
       centre = jax.vmap(lambda d: d.site_xpos[env._axle_site])(s.pipeline_state)
       alive = alive * (1.0 - s.done)
-      return (s, alive, work), (centre, alive, pitch_of(s.pipeline_state))
+      return (s, alive, work), (centre, alive, base_pitch(jnp, s.obs))  # the IMU leg's turn about the axle
 
-    pitch0 = pitch_of(state.pipeline_state)
     init = (state, jnp.ones(episodes), jnp.zeros(episodes))
     (_, _, work), (centre, alive_t, pitch) = jax.lax.scan(body, init, None, length=steps)
-    return start, centre, alive_t, work, jnp.concatenate([pitch0[None], pitch])
+    return start, centre, alive_t, work, jnp.concatenate([base_pitch(jnp, state.obs)[None], pitch])
 
   start, centre, alive_t, work, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
   length = alive_t.sum(0)  # control steps survived

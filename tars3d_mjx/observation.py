@@ -82,6 +82,12 @@ def build_observation(xp, inputs: ObservationInputs, angular_velocity_scale: flo
   return xp.concatenate(parts, axis=-1)
 
 
+def base_pitch(xp, obs):
+  """The IMU leg's rotation about the axle (rad, in (-pi, pi]), read back from observations
+  [..., OBS_SIZE]."""
+  return xp.arctan2(obs[..., OBS_SLICES["base_pitch_sin"]], obs[..., OBS_SLICES["base_pitch_cos"]])[..., 0]
+
+
 def unscale(xp, q, lower, upper):
   """Joint positions mapped from [lower, upper] to [-1, 1] (IsaacLab `unscale`)."""
   return (2.0 * q - upper - lower) / (upper - lower)
