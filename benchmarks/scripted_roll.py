@@ -4,7 +4,7 @@ Measures speed, falls and cost of transport over parallel 10 s episodes, then co
 axle (CoM) height over one spoke cycle with the analytic model's l cos(theta), after phase
 alignment, and saves a plot. Prints a table; writes JSON and PNG.
 
-Usage: python benchmarks/scripted_roll.py [--episodes 8] [--out benchmarks/scripted_roll]
+Usage: python benchmarks/scripted_roll.py [--episodes 8] [--out benchmarks/scripted_roll] [--set physics.integrator=euler ...]
 """
 
 import argparse
@@ -50,8 +50,10 @@ def main():
   parser = argparse.ArgumentParser()
   parser.add_argument("--episodes", type=int, default=8)
   parser.add_argument("--out", default="benchmarks/scripted_roll")
+  parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="roll env config overrides")
   args = parser.parse_args()
-  env = tars3d_mjx.make_env("roll")
+  from tars3d_mjx.config import parse_assignments
+  env = tars3d_mjx.make_env("roll", parse_assignments(args.set))
   metrics = evaluate.rollout_metrics(env, lambda obs: controllers.wheel_roll_action(jnp, obs), args.episodes, 10.0)
   mid, sim, model, rms = com_cycle_comparison(env)
   w = metrics["forward_speed_m_s"] / c.ARC_RADIUS_M
