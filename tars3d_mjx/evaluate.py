@@ -41,8 +41,12 @@ def axle_turns(pitch, alive):
   return (step * alive).sum(0) / (2 * np.pi)
 
 
-def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -> dict:
-  """Run `episodes` parallel deterministic episodes; an episode ends at its first fall."""
+def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, memory=None) -> dict:
+  """Run `episodes` parallel deterministic episodes; an episode ends at its first fall.
+
+  `policy(obs) -> action`; with `memory` (a controller's initial state for one episode, e.g. which
+  leg pair stands) it is `policy(obs, memory) -> (action, memory)`, batched over the episodes.
+  """
   steps = int(round(seconds / env.dt))
   act_ids = np.arange(len(c.ACTUATED_JOINTS))
 
@@ -51,16 +55,21 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -
     start = jax.vmap(lambda d: d.site_xpos[env._axle_site])(state.pipeline_state)
 
     def body(carry, _):
-      s, alive, work = carry
-      s = jax.vmap(env.step)(s, policy(s.obs))
+      s, alive, work, mem = carry
+      if memory is None:
+        action = policy(s.obs)
+      else:
+        action, mem = policy(s.obs, mem)
+      s = jax.vmap(env.step)(s, action)
       power = jnp.abs(s.pipeline_state.actuator_force[:, act_ids] * s.pipeline_state.qvel[:, env._qvel_idx]).sum(-1)
       work = work + alive * power * env.dt
       centre = jax.vmap(lambda d: d.site_xpos[env._axle_site])(s.pipeline_state)
       alive = alive * (1.0 - s.done)
-      return (s, alive, work), (centre, alive, base_pitch(jnp, s.obs))  # the IMU leg's turn about the axle
+      return (s, alive, work, mem), (centre, alive, base_pitch(jnp, s.obs))  # the IMU leg's turn about the axle
 
-    init = (state, jnp.ones(episodes), jnp.zeros(episodes))
-    (_, _, work), (centre, alive_t, pitch) = jax.lax.scan(body, init, None, length=steps)
+    mem0 = None if memory is None else jax.tree_util.tree_map(lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
+    init = (state, jnp.ones(episodes), jnp.zeros(episodes), mem0)
+    (_, _, work, _), (centre, alive_t, pitch) = jax.lax.scan(body, init, None, length=steps)
     return start, centre, alive_t, work, jnp.concatenate([base_pitch(jnp, state.obs)[None], pitch])
 
   start, centre, alive_t, work, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
@@ -117,4 +126,4 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
 def format_metrics(m: dict) -> str:
   keys = ("step", "forward_speed_m_s", "fall_rate", "heading_drift_deg", "cost_of_transport", "episode_length_s",
           "axle_turns")
-  return "\n".join(f"{k:<20} {m[k]:.4g}" if isinstance(m[k], float) else f"{k:<20} {m[k]}" for k in keys)
+  return "\n".join(f"{k:<20} {m[k]:.4g}" if isinstance(m[k], float) else f"{k:<20} {m[k]}" for k in keys if k in m)
