@@ -29,7 +29,7 @@ from tars3d_mjx.io import atomic_write_text
 
 CHUNK = 24  # settings per jitted call: one call over hundreds of rollouts stalled XLA's CPU runtime
 # Searched fields and their bounds (sign stays at the default's -1: the grids found +1 walks nowhere).
-BOUNDS = {"step": (0.08, 0.4), "ahead": (0.0, 1.0), "lead": (-0.15, 0.15), "swing_gain": (0.5, 1.5), "lift": (0.0, 0.015),
+BOUNDS = {"step": (0.08, 0.7), "ahead": (0.0, 1.0), "lead": (-0.15, 0.15), "swing_gain": (0.5, 1.5), "lift": (0.0, 0.015),
           "push": (0.0, 0.016), "push0": (-0.012, 0.012)}
 NAMES = tuple(BOUNDS)
 LOW, HIGH = (np.array([BOUNDS[n][i] for n in NAMES]) for i in (0, 1))
@@ -62,14 +62,16 @@ def main():
     x0 = s0.pipeline_state.site_xpos[env._axle_site, 0]
 
     def body(carry, _):
-      s, stance_outer, alive, last_x = carry
-      a, stance_outer = controllers.compass_walk_action(jnp, s.obs, stance_outer, p)
+      s, stance_outer, alive, last_x, swaps = carry
+      a, new_stance = controllers.compass_walk_action(jnp, s.obs, stance_outer, p)
+      swaps = swaps + alive * (new_stance != stance_outer)
       s = env.step(s, a)
       alive = alive * (1.0 - s.done)
       last_x = jnp.where(alive > 0, s.pipeline_state.site_xpos[env._axle_site, 0], last_x)
-      return (s, stance_outer, alive, last_x), None
-    (_, _, alive, last_x), _ = jax.lax.scan(body, (s0, jnp.array(True), jnp.ones(()), x0), None, length=steps)
-    return last_x - x0, 1.0 - alive
+      return (s, new_stance, alive, last_x, swaps), None
+    init = (s0, jnp.array(True), jnp.ones(()), x0, jnp.zeros(()))
+    (_, _, alive, last_x, swaps), _ = jax.lax.scan(body, init, None, length=steps)
+    return last_x - x0, 1.0 - alive, swaps
 
   batch = jax.jit(jax.vmap(jax.vmap(run, in_axes=(None, 0)), in_axes=(0, None)))  # [seeds, settings]
   rng = np.random.default_rng(0)
@@ -87,7 +89,7 @@ def main():
     xs[0] = mean  # the current mean is always re-scored on the new starts
     key, sub = jax.random.split(key)
     seeds = jax.random.split(sub, args.seeds)
-    dx, fell = (np.concatenate(parts, 1) for parts in zip(*[
+    dx, fell, _ = (np.concatenate(parts, 1) for parts in zip(*[
         map(np.asarray, batch(seeds, jnp.asarray(xs[i:i + CHUNK], jnp.float32))) for i in range(0, len(xs), CHUNK)]))
     score = dx.mean(0) - 0.5 * dx.std(0) - 0.3 * fell.mean(0)
     order = np.argsort(-score)
@@ -104,8 +106,13 @@ def main():
   metrics = evaluate.rollout_metrics(
       env, jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, final)), args.validate,
       args.seconds, seed=12345, memory=jnp.array(True))
+  # Pair swaps per second of walking: a compass gait swaps a few times a second; a rule that
+  # flips the pairs back and forth shows up here as tens.
+  _, _, swaps = map(np.asarray, batch(jax.random.split(jax.random.PRNGKey(12345), args.validate),
+                                      jnp.asarray(mean[None], jnp.float32)))
+  metrics["swaps_per_s"] = float(swaps.sum() / (metrics["episode_length_s"] * args.validate))
   print(f"\nvalidation: the final mean on {args.validate} new starts, {args.seconds} s each")
-  print(evaluate.format_metrics(metrics))
+  print(evaluate.format_metrics(metrics) + f"\nswaps_per_s          {metrics['swaps_per_s']:.3g}")
   atomic_write_text(args.json, json.dumps({
       "args": vars(args), "bounds": BOUNDS, "final_params": final._asdict() | dict(zip(NAMES, map(float, mean))),
       "validation": metrics, "history": history, "seconds_total": time.time() - t0}, indent=2))
