@@ -9,6 +9,10 @@ leads the contact and gravity torques the wheel forward (the CoG shift of the pa
 gait). Legs in between return to the middle so that a leading plate is never extended when it
 lands. The defaults come from small grids over phase, zone widths and shift (recorded in
 benchmarks/RESULTS.md); the slides are rate-limited by the env like any action.
+
+`compass_walk_action`: the curved-foot compass walk, the outer and inner pairs as the two legs.
+It keeps one bit of state (which pair stands). It does not walk yet: with the settings found so
+far it stands or falls (benchmarks/RESULTS.md, "Scripted curved-foot walking").
 """
 
 from __future__ import annotations
