@@ -30,8 +30,12 @@ def _cmd_train(args) -> int:
       ppo[key] = value
   if args.resume:
     out, resume = args.resume, True
-    if args.set or ppo:
-      raise SystemExit("--resume continues a run with its saved config; drop --set/--ppo/--num-envs/--timesteps/--seed")
+    if args.set:
+      raise SystemExit("--resume continues a run with its saved env config; drop --set")
+    try:
+      training.check_resume_overrides(ppo)
+    except ValueError as e:
+      raise SystemExit(f"--resume: {e}") from None
   else:
     out, resume = args.out or f"runs/{args.task}", False
   full = {"auto": None, "full": True, "tiny": False}[args.size]
@@ -164,7 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--size", choices=("auto", "full", "tiny"), default="auto",
                  help="auto: the full 2048-env config on a GPU, a tiny one on a CPU")
   p.add_argument("--out", help="run directory (default runs/TASK)")
-  p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint")
+  p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint "
+                 "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99)")
   p.set_defaults(fn=_cmd_train)
 
   p = sub.add_parser("eval", help="deterministic rollouts of a run's latest checkpoint")

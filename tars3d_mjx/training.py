@@ -66,6 +66,20 @@ def ppo_config(task: str, full: bool) -> ml_collections.ConfigDict:
   return cfg
 
 
+# PPO settings a resumed run may change: none changes a shape in the saved state or the epoch
+# length (num_timesteps, num_envs, batch sizes, networks would). E.g. a run trained with a short
+# horizon that moves but falls, continued with discounting 0.99 so that it learns not to.
+RESUME_PPO_KEYS = ("discounting", "entropy_cost", "gae_lambda", "clipping_epsilon", "desired_kl",
+                   "max_grad_norm", "reward_scaling")
+
+
+def check_resume_overrides(overrides) -> None:
+  bad = sorted(set(overrides or {}) - set(RESUME_PPO_KEYS))
+  if bad:
+    raise ValueError(f"PPO settings {', '.join(bad)} cannot change on resume (they change the saved state's "
+                     f"shapes or the epoch length); those that can: {', '.join(RESUME_PPO_KEYS)}")
+
+
 def check_batch(cfg, num_devices: int = 1) -> None:
   """Fail before compilation where Brax's PPO would assert: each update is a whole number of
   unrolls of all envs, and the envs split evenly over the devices."""
@@ -216,8 +230,11 @@ def make_network_factory(cfg):
                            value_hidden_layer_sizes=tuple(cfg.value_layers), activation=nn.elu)
 
 
-def write_run_config(run_dir, task: str, env_cfg, ppo_cfg) -> None:
+def write_run_config(run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None) -> None:
+  """config.json; `resume_overrides` lists the PPO settings changed on each resume, with its step."""
   payload = {"task": task, "env_config": env_cfg.to_dict(), "ppo_config": ppo_cfg.to_dict()}
+  if resume_overrides:
+    payload["resume_overrides"] = resume_overrides
   atomic_write_text(pathlib.Path(run_dir) / CONFIG_FILE, json.dumps(payload, indent=2, default=list))
 
 
@@ -294,11 +311,21 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   is_main = jax.process_index() == 0  # in a multi-host run only process 0 writes files
   run_dir = pathlib.Path(run_dir)
   if resume:
+    check_resume_overrides(ppo_overrides)
+    if env_overrides:
+      raise ValueError("a resumed run keeps its env config; drop the env overrides")
     run = read_run_config(run_dir)
     task = run["task"]
     ppo_cfg = ml_collections.ConfigDict(_tuples(run["ppo_config"]))
     env = env_from_run(run)
     env_cfg = env.config
+    if ppo_overrides and is_main:
+      ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
+      history = run.get("resume_overrides", []) + [{"from_step": (checkpoint_steps(run_dir) or [0])[-1],
+                                                     "ppo": dict(ppo_overrides)}]
+      write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=history)
+    elif ppo_overrides:
+      ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
   else:
     if full is None:
       full = jax.default_backend() == "gpu"

@@ -100,7 +100,11 @@ def test_kill_resume_and_eval(tmp_path):
 
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   assert before and all(r["num_devices"] == 2 for r in before)
-  summary = training.train("roll", run_dir, resume=True, progress=False)
+  # Resumed with a longer horizon: a setting that keeps the saved state's shapes may change.
+  summary = training.train("roll", run_dir, ppo_overrides={"discounting": 0.99}, resume=True, progress=False)
+  run = training.read_run_config(run_dir)
+  assert run["ppo_config"]["discounting"] == 0.99
+  assert run["resume_overrides"] == [{"from_step": steps[-1], "ppo": {"discounting": 0.99}}]
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]
   assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
@@ -130,3 +134,11 @@ def test_time_to_rolling_reads_the_recorded_h100_run(capsys):
   assert ttr.first_at_bar(records, 0.5, 0.95, 1000) is None
   ttr.main([str(REPO / "benchmarks/gpu/runs_2026-12-14_h100_s4/rollC")])
   assert "| 0.527 m/s | 10,035,200 | 188 |" in capsys.readouterr().out
+
+
+def test_resume_refuses_settings_that_change_the_state(tmp_path, capsys):
+  from tars3d_mjx import cli
+  with pytest.raises(SystemExit, match=r"num_envs cannot change on resume.*those that can: discounting"):
+    cli.main(["train", "--resume", str(tmp_path), "--ppo", "num_envs=4"])
+  with pytest.raises(SystemExit, match=r"num_timesteps cannot change on resume"):
+    cli.main(["train", "--resume", str(tmp_path), "--timesteps", "1000"])

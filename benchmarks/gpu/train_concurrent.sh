@@ -39,3 +39,5 @@ for name in sys.argv[2:]:
     import shutil; shutil.rmtree(old.parent)
 PY
 tar czf "$OUT/runs.tar.gz" runs
+# At most 8 files come back from the GPU machine: the logs travel as one file.
+for f in "$OUT"/*.log; do echo "== $(basename "$f")"; tail -c 4000 "$f"; done > "$OUT/logs.txt" && rm -f "$OUT"/*.log
