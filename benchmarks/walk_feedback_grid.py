@@ -7,7 +7,8 @@ the stance pair's slides at `push` and lifts the swing pair to `-lift`, and swap
 the swing pair is far enough ahead. The hip law is one of
   mirror:   swing angle = -stance angle + sign * lead   (swap when 2 * step apart), or
   absolute: swing angle = sign * step                   (swap within 0.03 rad of it),
-  cog:      swing angle = -stance angle + sign * lead, the stance frames following the stance
+  cog:      `controllers.compass_walk_action` under its first swap rule: swing angle = -stance
+            angle + sign * lead, the stance frames following the stance
             angle (push * clip(sign * angle / step), retracted while the foot is ahead, extended
             once behind: the scripted roll's CoG shift), swap when sign * stance angle > step
             (`cog_fine`: a finer grid around the best `cog` settings);
@@ -42,26 +43,22 @@ GRIDS = {  # (sign, step rad, lead rad, lift m, push m)
 
 def walk_action(obs, stance_outer, p, law):
   sign, step, lead, lift, push = p
+  if law.startswith("cog"):
+    # The package's compass walk under its first swap rule (no swing-pair condition: ahead = -inf).
+    return controllers.compass_walk_action(
+        jnp, obs, stance_outer, controllers.CompassWalkParams(sign, step, -jnp.inf, lead, 1.0, lift, push, 0.0))
   beta = controllers.leg_angles(jnp, obs)
   b_out, b_in = 0.5 * (beta[0] + beta[3]), 0.5 * (beta[1] + beta[2])
   b_st, b_sw = jnp.where(stance_outer, b_out, b_in), jnp.where(stance_outer, b_in, b_out)
-  cog = law.startswith("cog")
-  if cog:
-    swap = sign * b_st > step
-  else:
-    swap = sign * (b_sw - b_st) > 2 * step if law == "mirror" else sign * b_sw > step - 0.03
+  swap = sign * (b_sw - b_st) > 2 * step if law == "mirror" else sign * b_sw > step - 0.03
   stance_outer = jnp.where(swap, ~stance_outer, stance_outer)
   b_st = jnp.where(stance_outer, b_out, b_in)
-  target = -b_st + sign * lead if law == "mirror" or cog else sign * step + 0.0 * b_st
+  target = -b_st + sign * lead if law == "mirror" else sign * step + 0.0 * b_st
   phi = jnp.where(stance_outer, target - b_out, b_in - target)
   hips = jnp.stack([phi, 0.0 * phi, -phi]) / c.HIP_RANGE_RAD
   outer = jnp.array([1.0, 0.0, 0.0, 1.0])
   in_stance = jnp.where(stance_outer, outer, 1 - outer)
-  # cog: the stance pair's frames follow its angle (retracted while its foot is ahead, extended
-  # once behind), so the contact stays behind the CoM and gravity drives the walker on, as the
-  # slides drive the scripted roll; the other laws hold the stance frames at a fixed `push`.
-  stance_slide = push * jnp.clip(sign * b_st / step, -1.0, 1.0) if cog else push
-  slide = in_stance * stance_slide - (1 - in_stance) * lift
+  slide = in_stance * push - (1 - in_stance) * lift  # stance frames held at a fixed `push`
   return jnp.concatenate([hips, controllers.slide_to_action(slide)]), stance_outer
 
 

@@ -319,13 +319,12 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     ppo_cfg = ml_collections.ConfigDict(_tuples(run["ppo_config"]))
     env = env_from_run(run)
     env_cfg = env.config
-    if ppo_overrides and is_main:
+    if ppo_overrides:
       ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
-      history = run.get("resume_overrides", []) + [{"from_step": (checkpoint_steps(run_dir) or [0])[-1],
-                                                     "ppo": dict(ppo_overrides)}]
-      write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=history)
-    elif ppo_overrides:
-      ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
+      if is_main:
+        history = run.get("resume_overrides", []) + [{"from_step": (checkpoint_steps(run_dir) or [0])[-1],
+                                                       "ppo": dict(ppo_overrides)}]
+        write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=history)
   else:
     if full is None:
       full = jax.default_backend() == "gpu"
