@@ -10,9 +10,9 @@ gait). Legs in between return to the middle so that a leading plate is never ext
 lands. The defaults come from small grids over phase, zone widths and shift (recorded in
 benchmarks/RESULTS.md); the slides are rate-limited by the env like any action.
 
-`compass_walk_action`: the curved-foot compass walk, the outer and inner pairs as the two legs.
-It keeps one bit of state (which pair stands). It does not walk yet: with the settings found so
-far it stands or falls (benchmarks/RESULTS.md, "Scripted curved-foot walking").
+`compass_walk_action`: the curved-foot compass walk, the outer and inner pairs as the two legs
+(state: `CompassWalkMemory`, which pair stands). Measured in the MJX `walk` env in
+benchmarks/RESULTS.md, "Scripted curved-foot walking".
 """
 
 from __future__ import annotations
@@ -60,42 +60,98 @@ def wheel_roll_action(xp, obs, shift_m=0.015, phase_rad=0.0, stance_sin=0.6,
 
 # ------------------------------------------------------------------ curved-foot compass walk
 class CompassWalkParams(NamedTuple):
-  """The scripted compass walk's settings (see `compass_walk_action`); angles rad, slides m."""
-  sign: float = -1.0        # which way of turning about the axle is forward (+x)
-  step: float = 0.2         # the pairs swap once the stance pair has turned this far past vertical ...
-  ahead: float = 0.5        # ... and the swing pair is at least ahead * step ahead of vertical
-  lead: float = 0.0         # the swing pair's target: -swing_gain * stance angle + sign * lead
-  swing_gain: float = 1.0   # 1: the swing pair mirrors the stance pair (the compass gait)
-  lift: float = 0.005       # the swing pair's frames retract this far, so its soles clear the floor
-  push: float = 0.013       # the stance frames' extension at the swap angle ...
-  push0: float = 0.0        # ... about this offset at vertical
+  """The scripted compass walk's settings (see `compass_walk_action`); angles rad, lengths m.
+
+  "Extension" is how far a pair's frames push its bottom soles out from the axle: a slide of -e
+  (a positive slide shortens the bottom spoke, constants.py)."""
+  swap_angle: float = 0.33  # the pairs swap once the stance foot is this far behind vertical ...
+  ahead: float = 0.5        # ... and the swing foot at least ahead * swap_angle in front
+  together: float = 0.1     # for this much stance turn after a swap and before the next, the
+                            # pairs turn as one (no scissor: the swing lifts and lands)
+  lift: float = 0.01        # the swing pair's soles retract this far (clears the servo sag)
+  lower_at: float = -0.6    # the swing lands once the scissor is past this fraction (-1 = end)
+  extend: float = 0.0       # the stance soles' extension with the foot ahead ...
+  push: float = 0.012       # ... plus up to this much more as the foot goes behind (the CoG pump)
+  speed: float = 0.18       # the pump's set speed (m/s): full push below speed - band, none at it,
+  band: float = 0.1         # and the same extension with the foot ahead (a brake) above it
+  retract: float = 0.3      # below speed, the stance soles retract by up to retract * push while
+                            # the foot is ahead (that moves the arc's centre behind the axle too)
+  lag_s: float = 0.045      # hips aim at the stance angle this far ahead (servo lag kv / kp)
+  start_tol: float = 0.05   # at the start, the rear pair extends once the split is this close
+  start_gain: float = 0.1   # m/rad: extension that keeps the start split even about vertical
 
 
-def compass_walk_action(xp, obs, stance_outer, p: CompassWalkParams = CompassWalkParams()):
-  """([..., 7] actions, new stance_outer) of the curved-foot compass walk.
+class CompassWalkMemory(NamedTuple):
+  """What the compass walk remembers between control steps."""
+  stance_outer: object  # bool: the outer pair (L1, L4) stands
+  walking: object       # bool: past the first swap (before it: the start)
+  last_stance: object   # the stance foot's angle at the last step (rad), for its rate
+
+
+def compass_walk_memory(xp=None) -> CompassWalkMemory:
+  """The state at an episode's start: the inner pair will stand first (it ends up behind)."""
+  xp = xp or __import__("numpy")
+  return CompassWalkMemory(xp.asarray(False), xp.asarray(False), xp.asarray(0.0))
+
+
+def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = CompassWalkParams(), dt=c.CONTROL_DT_S):
+  """([..., 7] actions, new memory) of the curved-foot compass walk.
 
   The outer pair (L1, L4) and the inner pair (L2, L3) are the two legs of a compass walker
-  (hips q1 = phi, q2 = 0, q3 = -phi); `stance_outer` ([...] bool) says which pair stands. The
-  stance frames follow the stance angle, retracted while the foot is ahead of the axle and
-  extended once it is behind, so that the contact stays behind the centre of mass and gravity
-  drives the walker on (the CoG shift of the scripted roll; the level-ground lengthening of the
-  Asano walker). The swing pair mirrors the stance pair with its frames lifted; the pairs swap
-  when the stance pair has turned `step` past vertical with the swing pair planted ahead.
+  (hips q1 = inner - outer, q2 = 0, q3 = outer - inner). With the soles centred on the axle the
+  stance pair is a rocker with the contact under the axle, so a stance needs no impact and the
+  robot's momentum carries it; the hips only move the swing pair from behind to ahead:
+  * swing target (foot angle, + ahead) as a cubic of the stance angle s = phi / (swap - together):
+    f(s) = -(2 swap + together) s + swap s^3 for |s| < 1, which starts and ends at the slope +1
+    of the pairs turning together (so the hips reverse the swing smoothly, with no jerk at the
+    swap) and meets the swing at -swap - together / +swap + together at the ends; beyond them
+    the pairs turn as one while the swing lifts or lands.
+  * slides: the swing soles retract by `lift` through the scissor and land once it is past
+    `lower_at`; the stance soles extend by `extend + push * g * clip(-s, 0, 1)`, so that, once
+    the foot is behind, the arc's centre (and the contact under it) is behind the centre of mass
+    and gravity drives the robot on: the CoG shift of the scripted roll, and the level-ground
+    lengthening of the Asano walker. g = clip((speed - v) / band, 0, 1) holds the speed; above
+    `speed` the soles extend while the foot is ahead instead, and gravity brakes.
+  * the pairs swap when the stance foot is `swap_angle` behind vertical and the swing foot
+    `ahead * swap_angle` in front (both soles under the axle then: the span is 22.5 deg).
+  * start: from the env's reset (all legs vertical), the hips split the pairs by
+    2 swap - together with the outer pair in front (all soles at `extend`: with the rear pair
+    extended at once, the front pair swings past its sole and props the robot on its corner);
+    once split, the inner (rear) pair extends by `extend + push` and the robot rolls forward on
+    it until the first swap, where the walk begins.
   """
-  beta = leg_angles(xp, obs)
-  b_out, b_in = 0.5 * (beta[..., 0] + beta[..., 3]), 0.5 * (beta[..., 1] + beta[..., 2])
-  b_st = xp.where(stance_outer, b_out, b_in)
-  b_sw = xp.where(stance_outer, b_in, b_out)
-  # Without the swing pair's condition the pairs swap back and forth every step once both lean
-  # past `step` (seen in the sim: 900 swaps in 10 s, standing still).
-  swap = (p.sign * b_st > p.step) & (p.sign * b_sw < -p.ahead * p.step)
+  phi = -leg_angles(xp, obs)  # each leg's foot angle, + ahead of the axle
+  p_out, p_in = 0.5 * (phi[..., 0] + phi[..., 3]), 0.5 * (phi[..., 1] + phi[..., 2])
+  span = p.swap_angle - p.together
+  split = p.swap_angle - 0.5 * p.together
+  stance_outer = mem.stance_outer
+  p_st, p_sw = xp.where(stance_outer, p_out, p_in), xp.where(stance_outer, p_in, p_out)
+  swap = (p_st <= -p.swap_angle) & (p_sw >= p.ahead * p.swap_angle)
+  walking = mem.walking | swap  # the start ends with the first swap
   stance_outer = xp.where(swap, ~stance_outer, stance_outer)
-  b_st = xp.where(stance_outer, b_out, b_in)
-  target = -p.swing_gain * b_st + p.sign * p.lead
-  phi = xp.where(stance_outer, target - b_out, b_in - target)
-  hips = xp.stack([phi, 0.0 * phi, -phi], axis=-1) / c.HIP_RANGE_RAD
+  p_st = xp.where(stance_outer, p_out, p_in)
+  rate = xp.where(swap | ~mem.walking, 0.0, (p_st - mem.last_stance) / dt)
+  s = (p_st + rate * p.lag_s) / span
+  cubic = -(2.0 * p.swap_angle + p.together) * s + p.swap_angle * s ** 3
+  ends = span * s - 2.0 * p.swap_angle * xp.sign(s)  # turning together beyond the scissor
+  f = xp.where(xp.abs(s) < 1.0, cubic, ends)
+  # Before the walk: hold the start split (outer pair ahead), the rear (inner) pair extended.
+  rel = xp.where(walking, xp.where(stance_outer, f - p_st, p_st - f), -2.0 * split)  # inner - outer foot angle
+  q1 = -rel  # leg angle theta = -phi: q1 = theta_inner - theta_outer
+  hips = xp.stack([q1, 0.0 * q1, -q1], axis=-1) / c.HIP_RANGE_RAD
+  sw_ext = xp.where(s > p.lower_at, -p.lift, p.extend)
+  v = obs[..., OBS_SLICES["lin_vel"]][..., 0]  # the axle's forward speed
+  gain = xp.clip((p.speed - v) / p.band, -1.0, 1.0)
+  st_ext = p.extend + p.push * xp.where(gain > 0.0, gain * xp.clip(-s, -p.retract, 1.0), -gain * xp.clip(s, 0.0, 1.0))
+  # The start: the hips turn whichever pair is unloaded, so the split is kept even by loading
+  # (extending) the pair that is ahead of its place and unloading the other.
+  asym = p_out + p_in  # 0 when split evenly about vertical
+  even = xp.clip(p.start_gain * asym, -p.lift, p.lift)
+  split_reached = (xp.abs((p_out - p_in) - 2.0 * split) < p.start_tol) & (xp.abs(asym) < p.start_tol)
+  st_ext = xp.where(walking, st_ext, p.extend - even + p.push * split_reached)  # the inner pair
+  sw_ext = xp.where(walking, sw_ext, p.extend + even)
   outer = xp.asarray([1.0, 0.0, 0.0, 1.0])
   in_stance = xp.where(stance_outer[..., None], outer, 1.0 - outer)
-  stance_slide = p.push0 + p.push * xp.clip(p.sign * b_st / p.step, -1.0, 1.0)
-  slide = in_stance * stance_slide[..., None] - (1.0 - in_stance) * p.lift
-  return xp.concatenate([hips, slide_to_action(slide)], axis=-1), stance_outer
+  ext = in_stance * st_ext[..., None] + (1.0 - in_stance) * sw_ext[..., None]
+  action = xp.concatenate([hips, slide_to_action(-ext)], axis=-1)
+  return action, CompassWalkMemory(stance_outer, walking, p_st)
