@@ -1,7 +1,7 @@
 """Cross-entropy search over the scripted compass walk's settings in the MJX `walk` env.
 
-The controller is `controllers.compass_walk_action` (the `cog` law of walk_feedback_grid.py, with
-the swing pair's gain and the stance frames' offset free as well). Each generation samples
+The controller is `controllers.compass_walk_action` (cubic scissor hips, speed-held CoG pump,
+a start from the env's all-vertical reset). Each generation samples
 `--population` settings around the current mean, runs each from `--seeds` fresh random starts
 (the env's reset noise) for `--seconds`, and scores it by robust progress:
     score = mean(dx) - std(dx) / 2 - 0.3 m x (fraction of starts that fell),
@@ -28,9 +28,10 @@ from tars3d_mjx import controllers, evaluate
 from tars3d_mjx.io import atomic_write_text
 
 CHUNK = 24  # settings per jitted call: one call over hundreds of rollouts stalled XLA's CPU runtime
-# Searched fields and their bounds (sign stays at the default's -1: the grids found +1 walks nowhere).
-BOUNDS = {"step": (0.08, 0.7), "ahead": (0.0, 1.0), "lead": (-0.15, 0.15), "swing_gain": (0.5, 1.5), "lift": (0.0, 0.015),
-          "push": (0.0, 0.016), "push0": (-0.012, 0.012)}
+# Searched fields and their bounds (the others keep their defaults: `speed` is the set point, not
+# a setting to win by; `lag_s` is the servo's kv / kp).
+BOUNDS = {"swap_angle": (0.25, 0.38), "together": (0.03, 0.15), "lift": (0.004, 0.014), "lower_at": (-0.9, -0.2),
+          "push": (0.004, 0.016), "retract": (0.0, 0.6), "start_gain": (0.02, 0.3)}
 NAMES = tuple(BOUNDS)
 LOW, HIGH = (np.array([BOUNDS[n][i] for n in NAMES]) for i in (0, 1))
 
@@ -62,14 +63,14 @@ def main():
     x0 = s0.pipeline_state.site_xpos[env._axle_site, 0]
 
     def body(carry, _):
-      s, stance_outer, alive, last_x, swaps = carry
-      a, new_stance = controllers.compass_walk_action(jnp, s.obs, stance_outer, p)
-      swaps = swaps + alive * (new_stance != stance_outer)
+      s, mem, alive, last_x, swaps = carry
+      a, new = controllers.compass_walk_action(jnp, s.obs, mem, p)
+      swaps = swaps + alive * (new.stance_outer != mem.stance_outer)
       s = env.step(s, a)
       alive = alive * (1.0 - s.done)
       last_x = jnp.where(alive > 0, s.pipeline_state.site_xpos[env._axle_site, 0], last_x)
-      return (s, new_stance, alive, last_x, swaps), None
-    init = (s0, jnp.array(True), jnp.ones(()), x0, jnp.zeros(()))
+      return (s, new, alive, last_x, swaps), None
+    init = (s0, controllers.compass_walk_memory(jnp), jnp.ones(()), x0, jnp.zeros(()))
     (_, _, alive, last_x, swaps), _ = jax.lax.scan(body, init, None, length=steps)
     return last_x - x0, 1.0 - alive, swaps
 
@@ -105,9 +106,9 @@ def main():
   final = to_params(mean)
   metrics = evaluate.rollout_metrics(
       env, jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, final)), args.validate,
-      args.seconds, seed=12345, memory=jnp.array(True))
-  # Pair swaps per second of walking: a compass gait swaps a few times a second; a rule that
-  # flips the pairs back and forth shows up here as tens.
+      args.seconds, seed=12345, memory=controllers.compass_walk_memory(jnp))
+  # Pair swaps per second: a compass gait swaps about twice a second; a rule that flips the pairs
+  # back and forth shows up here as tens.
   _, _, swaps = map(np.asarray, batch(jax.random.split(jax.random.PRNGKey(12345), args.validate),
                                       jnp.asarray(mean[None], jnp.float32)))
   metrics["swaps_per_s"] = float(swaps.sum() / (metrics["episode_length_s"] * args.validate))

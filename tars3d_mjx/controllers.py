@@ -62,23 +62,27 @@ def wheel_roll_action(xp, obs, shift_m=0.015, phase_rad=0.0, stance_sin=0.6,
 class CompassWalkParams(NamedTuple):
   """The scripted compass walk's settings (see `compass_walk_action`); angles rad, lengths m.
 
+  The defaults are the rounded final mean of a 4-generation cross-entropy search from hand-set
+  values (benchmarks/walk_search.json; `speed`, `band`, `lag_s`, `ahead`, `extend`, `start_tol`
+  were not searched).
+
   "Extension" is how far a pair's frames push its bottom soles out from the axle: a slide of -e
   (a positive slide shortens the bottom spoke, constants.py)."""
-  swap_angle: float = 0.33  # the pairs swap once the stance foot is this far behind vertical ...
+  swap_angle: float = 0.34  # the pairs swap once the stance foot is this far behind vertical ...
   ahead: float = 0.5        # ... and the swing foot at least ahead * swap_angle in front
-  together: float = 0.1     # for this much stance turn after a swap and before the next, the
+  together: float = 0.105   # for this much stance turn after a swap and before the next, the
                             # pairs turn as one (no scissor: the swing lifts and lands)
-  lift: float = 0.01        # the swing pair's soles retract this far (clears the servo sag)
-  lower_at: float = -0.6    # the swing lands once the scissor is past this fraction (-1 = end)
+  lift: float = 0.0084      # the swing pair's soles retract this far (clears the servo sag)
+  lower_at: float = -0.67   # the swing lands once the scissor is past this fraction (-1 = end)
   extend: float = 0.0       # the stance soles' extension with the foot ahead ...
-  push: float = 0.012       # ... plus up to this much more as the foot goes behind (the CoG pump)
+  push: float = 0.0119      # ... plus up to this much more as the foot goes behind (the CoG pump)
   speed: float = 0.18       # the pump's set speed (m/s): full push below speed - band, none at it,
   band: float = 0.1         # and the same extension with the foot ahead (a brake) above it
-  retract: float = 0.3      # below speed, the stance soles retract by up to retract * push while
+  retract: float = 0.23     # below speed, the stance soles retract by up to retract * push while
                             # the foot is ahead (that moves the arc's centre behind the axle too)
   lag_s: float = 0.045      # hips aim at the stance angle this far ahead (servo lag kv / kp)
   start_tol: float = 0.05   # at the start, the rear pair extends once the split is this close
-  start_gain: float = 0.1   # m/rad: extension that keeps the start split even about vertical
+  start_gain: float = 0.058 # m/rad: extension that keeps the start split even about vertical
 
 
 class CompassWalkMemory(NamedTuple):
@@ -118,7 +122,10 @@ def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = 
     2 swap - together with the outer pair in front (all soles at `extend`: with the rear pair
     extended at once, the front pair swings past its sole and props the robot on its corner);
     once split, the inner (rear) pair extends by `extend + push` and the robot rolls forward on
-    it until the first swap, where the walk begins.
+    it until the first swap, where the walk begins. This start can stall: the soles are
+    polygons (constants.ARC_SEGMENTS), and a robot standing on a face tips only once its CoM is
+    half a face (~8 mm) past the face's middle, more than the pump's offset (push x sin(split),
+    at most ~6 mm); a stalled start stands still.
   """
   phi = -leg_angles(xp, obs)  # each leg's foot angle, + ahead of the axle
   p_out, p_in = 0.5 * (phi[..., 0] + phi[..., 3]), 0.5 * (phi[..., 1] + phi[..., 2])

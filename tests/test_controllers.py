@@ -1,6 +1,7 @@
 """The scripted compass walk's logic, on numpy observations (no physics)."""
 
 import numpy as np
+import pytest
 
 from tars3d_mjx import constants as c
 from tars3d_mjx import controllers
@@ -23,37 +24,95 @@ def _slides_m(action):
   return (action[3:] * (hi - lo) + (lo + hi)) / 2
 
 
-def test_compass_walk_mirrors_the_swing_pair_and_lifts_it():
-  p = controllers.CompassWalkParams(sign=-1.0, step=0.2, lead=0.0, swing_gain=1.0, lift=0.005, push=0.012, push0=0.0)
-  # Outer pair (L1, L4) at -0.1 rad (halfway to the swap, forward is -), inner pair (L2, L3) at +0.1.
-  obs = _obs(-0.1, [0.2, 0.0, -0.2])
-  a, stance_outer = controllers.compass_walk_action(np, obs, np.array(True), p)
-  assert bool(stance_outer)  # -0.1 rad has not passed the 0.2 rad swap angle
-  # The inner pair's target mirrors the stance pair: +0.1 rad, where it already is: hips unchanged.
-  np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [0.2, 0.0, -0.2], atol=1e-12)
-  slides = _slides_m(a)
-  # Stance frames (L1, L4) at push * (sign * angle / step) = 0.012 * 0.5; swing frames lifted.
-  np.testing.assert_allclose(slides, [0.006, -0.005, -0.005, 0.006], atol=1e-12)
+def _ext_m(action):
+  """The bottom soles' extension of each leg (m): minus the slide (a positive slide shortens
+  the bottom spoke)."""
+  return -_slides_m(action)
 
 
-def test_compass_walk_swaps_pairs_past_the_step_angle():
-  p = controllers.CompassWalkParams(step=0.2)
-  obs = _obs(-0.25, [0.45, 0.0, -0.45])  # outer stance pair 0.25 rad past vertical, inner at +0.2
-  a, stance_outer = controllers.compass_walk_action(np, obs, np.array(True), p)
-  assert not bool(stance_outer)  # the inner pair now stands
-  slides = _slides_m(a)
-  assert slides[0] < 0 and slides[3] < 0  # the outer pair lifts its frames to swing
-  # The outer pair swings to mirror the inner (stance) pair's +0.2 rad: to -0.2 rad.
-  beta_in = -0.25 + 0.45
-  phi = a[0] * c.HIP_RANGE_RAD  # new q1 = inner - outer target
-  np.testing.assert_allclose(-0.25 + 0.45 - phi, -beta_in, atol=1e-12)
+def _walk_obs(p_out, p_in, v=0.0):
+  """Outer pair's foot `p_out` and inner pair's `p_in` ahead of the axle (rad); forward speed v."""
+  obs = _obs(-p_out, [p_out - p_in, 0.0, p_in - p_out])  # leg angle = -foot angle
+  obs[OBS_SLICES["lin_vel"]] = [v, 0.0, 0.0]
+  return obs
 
 
-def test_compass_walk_does_not_swap_while_the_swing_pair_is_behind():
-  # Both pairs leaning 0.3 rad forward-past-vertical: the old swap rule flipped the pairs every step.
-  p = controllers.CompassWalkParams(step=0.2, ahead=0.5)
-  obs = _obs(-0.3, [0.0, 0.0, 0.0])
-  stance = np.array(True)
-  for _ in range(3):
-    _, stance = controllers.compass_walk_action(np, obs, stance, p)
-    assert bool(stance)
+def _walking(stance_outer, last):
+  return controllers.CompassWalkMemory(np.array(stance_outer), np.array(True), np.array(last))
+
+
+def test_a_positive_slide_shortens_the_bottom_spoke():
+  # The convention the compass walk's slides rest on, read off the model itself.
+  import mujoco
+  from tars3d_mjx import model as robot_model
+  m = robot_model.load_model("flat")
+  foot = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "foot_1_bottom")
+  slide = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "slide_1")]
+  z = []
+  for q in (0.0, 0.01):
+    d = mujoco.MjData(m)
+    d.qpos[slide] = q
+    mujoco.mj_forward(m, d)
+    z.append(d.geom_xpos[foot][2])
+  assert z[1] - z[0] == pytest.approx(0.01, abs=1e-9)  # the bottom sole rises: shorter spoke
+
+
+def test_compass_walk_mid_stance_lifts_the_swing_and_pumps_the_stance():
+  p = controllers.CompassWalkParams()
+  span = p.swap_angle - p.together
+  p_st = -0.5 * span  # the outer stance foot half-way behind: s = -0.5
+  f = -(2 * p.swap_angle + p.together) * -0.5 + p.swap_angle * (-0.5) ** 3  # the cubic's swing target
+  obs = _walk_obs(p_st, f, v=0.0)
+  a, mem = controllers.compass_walk_action(np, obs, _walking(True, p_st), p)
+  assert bool(mem.stance_outer) and bool(mem.walking)
+  np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [p_st - f, 0.0, f - p_st], atol=1e-12)  # already there
+  # At rest the pump is fully on: stance soles extended by extend + push * 0.5; swing soles up.
+  np.testing.assert_allclose(_ext_m(a), [p.extend + 0.5 * p.push, -p.lift, -p.lift, p.extend + 0.5 * p.push], atol=1e-12)
+  # At the set speed the pump is off; above it the soles extend only while the foot is ahead.
+  a, _ = controllers.compass_walk_action(np, _walk_obs(p_st, f, v=p.speed), _walking(True, p_st), p)
+  np.testing.assert_allclose(_ext_m(a)[[0, 3]], p.extend, atol=1e-12)
+  a, _ = controllers.compass_walk_action(np, _walk_obs(-p_st, -f, v=p.speed + p.band), _walking(True, -p_st), p)
+  np.testing.assert_allclose(_ext_m(a)[[0, 3]], p.extend + 0.5 * p.push, atol=1e-12)
+
+
+def test_compass_walk_hip_targets_are_continuous_through_a_swap():
+  p = controllers.CompassWalkParams()
+  eps = 1e-4
+  # Just before the swap: outer stance foot at -swap + eps, inner swing foot at +swap - eps.
+  before, mem = controllers.compass_walk_action(np, _walk_obs(-p.swap_angle + eps, p.swap_angle - eps),
+                                                _walking(True, -p.swap_angle + eps), p)
+  assert bool(mem.stance_outer)
+  after, mem = controllers.compass_walk_action(np, _walk_obs(-p.swap_angle - eps, p.swap_angle + eps),
+                                               _walking(True, -p.swap_angle - eps), p)
+  assert not bool(mem.stance_outer)  # swapped: the inner pair stands
+  np.testing.assert_allclose(after[:3], before[:3], atol=1e-3)  # the hips do not jump
+  # ... and past the scissor the split is held at 2 swap_angle: the pairs turn as one.
+  np.testing.assert_allclose(after[0] * c.HIP_RANGE_RAD, -2 * p.swap_angle, atol=1e-12)
+
+
+def test_compass_walk_swaps_only_with_the_swing_pair_ahead():
+  p = controllers.CompassWalkParams()
+  # Both pairs behind (the old rule's chatter): no swap.
+  _, mem = controllers.compass_walk_action(np, _walk_obs(-0.4, -0.35), _walking(True, -0.4), p)
+  assert bool(mem.stance_outer)
+  # Stance behind the swap angle, swing planted ahead: swap.
+  _, mem = controllers.compass_walk_action(np, _walk_obs(-0.34, 0.2), _walking(True, -0.34), p)
+  assert not bool(mem.stance_outer)
+
+
+def test_compass_walk_start_splits_the_pairs_then_extends_the_rear_pair():
+  p = controllers.CompassWalkParams()
+  split = p.swap_angle - p.together / 2
+  a, mem = controllers.compass_walk_action(np, _walk_obs(0.0, 0.0), controllers.compass_walk_memory(np), p)
+  assert not bool(mem.walking) and not bool(mem.stance_outer)
+  np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [2 * split, 0.0, -2 * split], atol=1e-12)  # outer ahead
+  np.testing.assert_allclose(_ext_m(a), p.extend, atol=1e-12)
+  # Split evenly: the rear (inner) pair pushes, the front one stays.
+  a, mem = controllers.compass_walk_action(np, _walk_obs(split, -split), mem, p)
+  np.testing.assert_allclose(_ext_m(a), [p.extend, p.extend + p.push, p.extend + p.push, p.extend], atol=1e-12)
+  # Split unevenly (the front pair too far ahead): the front pair is loaded, the rear unloaded.
+  a, _ = controllers.compass_walk_action(np, _walk_obs(split + 0.03, -split + 0.03), mem, p)
+  assert _ext_m(a)[0] > p.extend > _ext_m(a)[1]
+  # The walk begins with the first swap.
+  _, mem = controllers.compass_walk_action(np, _walk_obs(p.swap_angle - p.together, -p.swap_angle - 0.01), mem, p)
+  assert bool(mem.walking) and bool(mem.stance_outer)
