@@ -3,7 +3,7 @@
 Parallel 10 s episodes from the env's own reset (all legs vertical, with its reset noise):
 `evaluate.rollout_metrics` (speed, falls, cost of transport, turns about the axle), then, from a
 trace of the same starts, the share of episodes that got going (made their first swap), and for
-those that walk to the end: the steady speed after `--settle` s, the step length and period, set
+those still stepping after `--settle` s (two swaps or more) and not fallen: the steady speed after `--settle` s, the step length and period, set
 beside the kinematic prediction of a rocker on soles centred on the axle (the stance pair turns
 2 x swap_angle between swaps, so the axle travels (R + extension) x 2 swap_angle a step) and
 beside the passive round-foot walker's step time (benchmarks/round_foot_walk.json). Saves a plot
@@ -41,8 +41,10 @@ def parse_params(items) -> controllers.CompassWalkParams:
 
 
 def trace(env, p, episodes, seconds, seed):
-  """Axle positions [steps, episodes, 3], done flags and swap flags [steps, episodes]."""
+  """Start positions [episodes, 3], axle positions [episodes, steps, 3], done and swap flags and
+  the actuators' mechanical power |tau . qdot| (W) [episodes, steps]."""
   steps = int(round(seconds / env.dt))
+  act_ids = np.arange(len(c.ACTUATED_JOINTS))
 
   def one(rng):
     s0 = env.reset(rng)
@@ -51,12 +53,13 @@ def trace(env, p, episodes, seconds, seed):
       s, mem = carry
       a, new = controllers.compass_walk_action(jnp, s.obs, mem, p)
       s = env.step(s, a)
-      return (s, new), (s.pipeline_state.site_xpos[env._axle_site], s.done, new.stance_outer != mem.stance_outer)
+      power = jnp.abs(s.pipeline_state.actuator_force[act_ids] * s.pipeline_state.qvel[env._qvel_idx]).sum()
+      return (s, new), (s.pipeline_state.site_xpos[env._axle_site], s.done, new.stance_outer != mem.stance_outer, power)
     _, out = jax.lax.scan(body, (s0, controllers.compass_walk_memory(jnp)), None, length=steps)
     return (s0.pipeline_state.site_xpos[env._axle_site],) + out
 
-  start, x, done, swap = jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(seed), episodes))
-  return np.asarray(start), np.asarray(x).swapaxes(0, 1), np.asarray(done).T, np.asarray(swap).T
+  out = jax.jit(jax.vmap(one))(jax.random.split(jax.random.PRNGKey(seed), episodes))
+  return tuple(map(np.asarray, out))
 
 
 def main():
@@ -74,16 +77,18 @@ def main():
   env = tars3d_mjx.make_env("walk")
   metrics = evaluate.rollout_metrics(env, jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, p)),
                                      args.episodes, args.seconds, seed=args.seed, memory=controllers.compass_walk_memory(jnp))
-  start, x, done, swap = trace(env, p, args.episodes, args.seconds, args.seed)
+  start, x, done, swap, power = trace(env, p, args.episodes, args.seconds, args.seed)
   dt = env.dt
   fell = done.any(1)
   started = swap.any(1)
-  walked = started & ~fell
   k0 = int(round(args.settle / dt))
+  walked = (swap[:, k0:].sum(1) >= 2) & ~fell  # still stepping after the settling time
   steady_speed = (x[walked, -1, 0] - x[walked, k0, 0]) / (args.seconds - args.settle)
   swaps_steady = swap[walked, k0:].sum(1)
   step_len = (x[walked, -1, 0] - x[walked, k0, 0]) / np.maximum(swaps_steady, 1)
   step_period = (args.seconds - args.settle) / np.maximum(swaps_steady, 1)
+  mass = float(env.mj_model.body_mass.sum())
+  cot = power[walked, k0:].sum(1) * dt / (mass * c.GRAVITY_M_S2 * (x[walked, -1, 0] - x[walked, k0, 0]))
   predicted_step = (c.ARC_RADIUS_M + p.extend) * 2.0 * p.swap_angle
   passive = [r for r in json.loads((ROOT / "round_foot_walk.json").read_text()) if "step_time_s" in r]
   passive_t = (min(r["step_time_s"] for r in passive), max(r["step_time_s"] for r in passive))
@@ -94,9 +99,9 @@ def main():
       "params": p._asdict(), "episodes": args.episodes, "seconds": args.seconds, "settle_s": args.settle,
       "rollout_metrics": metrics,
       "started_fraction": float(started.mean()), "fell_fraction": float(fell.mean()),
-      "walked_to_end_fraction": float(walked.mean()),
+      "stepping_after_settle_fraction": float(walked.mean()),
       "of_those_walking": {"steady_speed_m_s": stat(steady_speed), "step_length_m": stat(step_len),
-                           "step_period_s": stat(step_period)},
+                           "step_period_s": stat(step_period), "cost_of_transport": stat(cot)},
       "predicted_step_length_m": predicted_step,
       "passive_round_foot_step_time_s": passive_t,
   }
@@ -106,8 +111,8 @@ def main():
       ("mean forward speed (all)", f"{metrics['forward_speed_m_s']:.3f} m/s"),
       ("falls", f"{fell.sum()} of {args.episodes}"),
       ("got going (first swap)", f"{started.sum()} of {args.episodes}"),
-      ("walked to the end", f"{walked.sum()} of {args.episodes}"),
-      ("cost of transport (median)", f"{metrics['cost_of_transport']:.2f}"),
+      (f"still stepping after {args.settle:g} s", f"{walked.sum()} of {args.episodes}"),
+      ("cost of transport (median, all)", f"{metrics['cost_of_transport']:.2f}"),
       ("turns about the axle", f"{metrics['axle_turns']:.3f}"),
   ]
   if w["steady_speed_m_s"]:
@@ -115,6 +120,7 @@ def main():
         (f"steady speed after {args.settle:g} s", f"{w['steady_speed_m_s']['mean']:.3f} +- {w['steady_speed_m_s']['std']:.3f} m/s"),
         ("step length", f"{1000 * w['step_length_m']['mean']:.1f} mm (rocker prediction {1000 * predicted_step:.1f} mm)"),
         ("step period", f"{w['step_period_s']['mean']:.3f} s (passive round foot {passive_t[0]:.2f}-{passive_t[1]:.2f} s)"),
+        ("cost of transport (mech.)", f"{w['cost_of_transport']['mean']:.2f} +- {w['cost_of_transport']['std']:.2f}"),
     ]
   width = max(len(r[0]) for r in rows)
   print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
