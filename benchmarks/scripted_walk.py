@@ -10,7 +10,7 @@ beside the passive round-foot walker's step time (benchmarks/round_foot_walk.jso
 of every episode's travel. Prints a table; writes JSON and PNG.
 
 Usage: python benchmarks/scripted_walk.py [--episodes 64] [--settle 4] [--out benchmarks/scripted_walk]
-       [--param swap_angle=0.33 ...]
+       [--param swap_angle=0.33 ...] [--video walk.gif]
 """
 
 import argparse
@@ -24,6 +24,7 @@ import numpy as np
 import tars3d_mjx
 from tars3d_mjx import constants as c
 from tars3d_mjx import controllers, evaluate
+from tars3d_mjx import video as video_lib
 from tars3d_mjx.io import atomic_write_text
 
 ROOT = pathlib.Path(__file__).resolve().parent
@@ -42,7 +43,7 @@ def parse_params(items) -> controllers.CompassWalkParams:
 
 def trace(env, p, episodes, seconds, seed):
   """Start positions [episodes, 3], axle positions [episodes, steps, 3], done and swap flags and
-  the actuators' mechanical power |tau . qdot| (W) [episodes, steps]."""
+  the actuators' mechanical power |tau . qdot| (W) [episodes, steps], qpos [episodes, steps, nq]."""
   steps = int(round(seconds / env.dt))
   act_ids = np.arange(len(c.ACTUATED_JOINTS))
 
@@ -54,7 +55,8 @@ def trace(env, p, episodes, seconds, seed):
       a, new = controllers.compass_walk_action(jnp, s.obs, mem, p)
       s = env.step(s, a)
       power = jnp.abs(s.pipeline_state.actuator_force[act_ids] * s.pipeline_state.qvel[env._qvel_idx]).sum()
-      return (s, new), (s.pipeline_state.site_xpos[env._axle_site], s.done, new.stance_outer != mem.stance_outer, power)
+      return (s, new), (s.pipeline_state.site_xpos[env._axle_site], s.done, new.stance_outer != mem.stance_outer, power,
+                        s.pipeline_state.qpos)
     _, out = jax.lax.scan(body, (s0, controllers.compass_walk_memory(jnp)), None, length=steps)
     return (s0.pipeline_state.site_xpos[env._axle_site],) + out
 
@@ -70,14 +72,18 @@ def main():
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--param", nargs="*", help="CompassWalkParams overrides, e.g. swap_angle=0.3")
   ap.add_argument("--out", default=str(ROOT / "scripted_walk"), help="writes OUT.json and OUT.png")
+  ap.add_argument("--video", help="also render the first walking episode to this .gif or .mp4 (needs GL: "
+                  "MUJOCO_GL=egl on a GPU, osmesa on a CPU)")
   args = ap.parse_args()
+  if args.video:
+    video_lib.check_video_path(args.video)  # a bad name fails before any compilation
   if not 0 <= args.settle < args.seconds:
     raise SystemExit(f"--settle must be in [0, --seconds); got {args.settle}")
   p = parse_params(args.param)
   env = tars3d_mjx.make_env("walk")
   metrics = evaluate.rollout_metrics(env, jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, p)),
                                      args.episodes, args.seconds, seed=args.seed, memory=controllers.compass_walk_memory(jnp))
-  start, x, done, swap, power = trace(env, p, args.episodes, args.seconds, args.seed)
+  start, x, done, swap, power, qpos = trace(env, p, args.episodes, args.seconds, args.seed)
   dt = env.dt
   fell = done.any(1)
   started = swap.any(1)
@@ -147,6 +153,11 @@ def main():
   fig.savefig(tmp, dpi=110, bbox_inches="tight")
   pathlib.Path(tmp).replace(args.out + ".png")
   print(f"wrote {args.out}.json and {args.out}.png")
+  if args.video and walked.any():
+    i = int(np.argmax(walked))
+    frames = video_lib.render_frames(env.mj_model, qpos[i], 320, 240, every=5)
+    video_lib.write_video(frames, args.video, 1.0 / (env.dt * 5))
+    print(f"wrote {args.video}: episode {i}, {len(frames)} frames")
 
 
 if __name__ == "__main__":
