@@ -83,6 +83,7 @@ class CompassWalkParams(NamedTuple):
   lag_s: float = 0.045      # hips aim at the stance angle this far ahead (servo lag kv / kp)
   start_tol: float = 0.05   # at the start, the rear pair extends once the split is this close
   start_gain: float = 0.058 # m/rad: extension that keeps the start split even about vertical
+  split_s: float = 0.8      # the start split opens over this long, for the loading to keep it even
 
 
 class CompassWalkMemory(NamedTuple):
@@ -90,12 +91,13 @@ class CompassWalkMemory(NamedTuple):
   stance_outer: object  # bool: the outer pair (L1, L4) stands
   walking: object       # bool: past the first swap (before it: the start)
   last_stance: object   # the stance foot's angle at the last step (rad), for its rate
+  clock: object         # s since the episode began (stops at the first swap)
 
 
 def compass_walk_memory(xp=None) -> CompassWalkMemory:
   """The state at an episode's start: the inner pair will stand first (it ends up behind)."""
   xp = xp or __import__("numpy")
-  return CompassWalkMemory(xp.asarray(False), xp.asarray(False), xp.asarray(0.0))
+  return CompassWalkMemory(xp.asarray(False), xp.asarray(False), xp.asarray(0.0), xp.asarray(0.0))
 
 
 def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = CompassWalkParams(), dt=c.CONTROL_DT_S):
@@ -118,14 +120,17 @@ def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = 
     `speed` the soles extend while the foot is ahead instead, and gravity brakes.
   * the pairs swap when the stance foot is `swap_angle` behind vertical and the swing foot
     `ahead * swap_angle` in front (both soles under the axle then: the span is 22.5 deg).
-  * start: from the env's reset (all legs vertical), the hips split the pairs by
-    2 swap - together with the outer pair in front (all soles at `extend`: with the rear pair
-    extended at once, the front pair swings past its sole and props the robot on its corner);
-    once split, the inner (rear) pair extends by `extend + push` and the robot rolls forward on
-    it until the first swap, where the walk begins. This start can stall: the soles are
-    polygons (constants.ARC_SEGMENTS), and a robot standing on a face tips only once its CoM is
-    half a face (~8 mm) past the face's middle, more than the pump's offset (push x sin(split),
-    at most ~6 mm); a stalled start stands still.
+  * start: from the env's reset (all legs vertical) the hips open the split to
+    2 swap - together, outer pair in front, over `split_s` s. Meanwhile all soles stay at
+    `extend`, except that the pair ahead of its place is loaded (extended) and the other one
+    unloaded, so that the split stays even about vertical. (The hips turn whichever pair is
+    unloaded; a split opened at full hip speed came out uneven and left half the random starts
+    standing still.) Once split, the inner (rear) pair extends by `extend + push` and the robot
+    rolls forward on it until the first swap, where the walk begins.
+  * speed: the pump's speed is the stance rocker's, sole radius x the stance foot's rate, from the
+    IMU pitch and the encoders. It is not the observation's velocity, which on the robot comes
+    from the estimator and drifts while walking (in the runtime's sim backend it read -0.31 m/s
+    at a true +0.21, and the walk over-pumped and fell).
   """
   phi = -leg_angles(xp, obs)  # each leg's foot angle, + ahead of the axle
   p_out, p_in = 0.5 * (phi[..., 0] + phi[..., 3]), 0.5 * (phi[..., 1] + phi[..., 2])
@@ -143,11 +148,15 @@ def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = 
   ends = span * s - 2.0 * p.swap_angle * xp.sign(s)  # turning together beyond the scissor
   f = xp.where(xp.abs(s) < 1.0, cubic, ends)
   # Before the walk: hold the start split (outer pair ahead), the rear (inner) pair extended.
-  rel = xp.where(walking, xp.where(stance_outer, f - p_st, p_st - f), -2.0 * split)  # inner - outer foot angle
+  clock = xp.where(walking, mem.clock, mem.clock + dt)
+  opening = xp.clip(clock / p.split_s, 0.0, 1.0)
+  rel = xp.where(walking, xp.where(stance_outer, f - p_st, p_st - f), -2.0 * split * opening)  # inner - outer foot angle
   q1 = -rel  # leg angle theta = -phi: q1 = theta_inner - theta_outer
   hips = xp.stack([q1, 0.0 * q1, -q1], axis=-1) / c.HIP_RANGE_RAD
   sw_ext = xp.where(s > p.lower_at, -p.lift, p.extend)
-  v = obs[..., OBS_SLICES["lin_vel"]][..., 0]  # the axle's forward speed
+  # Forward speed from the stance rocker's roll (the sole's radius x the stance foot's rate), not
+  # the observation's velocity: on the robot that is the estimator's, which drifts while walking.
+  v = -c.ARC_RADIUS_M * rate
   gain = xp.clip((p.speed - v) / p.band, -1.0, 1.0)
   st_ext = p.extend + p.push * xp.where(gain > 0.0, gain * xp.clip(-s, -p.retract, 1.0), -gain * xp.clip(s, 0.0, 1.0))
   # The start: the hips turn whichever pair is unloaded, so the split is kept even by loading
@@ -161,4 +170,4 @@ def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = 
   in_stance = xp.where(stance_outer[..., None], outer, 1.0 - outer)
   ext = in_stance * st_ext[..., None] + (1.0 - in_stance) * sw_ext[..., None]
   action = xp.concatenate([hips, slide_to_action(-ext)], axis=-1)
-  return action, CompassWalkMemory(stance_outer, walking, p_st)
+  return action, CompassWalkMemory(stance_outer, walking, p_st, clock)

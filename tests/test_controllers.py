@@ -30,15 +30,16 @@ def _ext_m(action):
   return -_slides_m(action)
 
 
-def _walk_obs(p_out, p_in, v=0.0):
-  """Outer pair's foot `p_out` and inner pair's `p_in` ahead of the axle (rad); forward speed v."""
-  obs = _obs(-p_out, [p_out - p_in, 0.0, p_in - p_out])  # leg angle = -foot angle
-  obs[OBS_SLICES["lin_vel"]] = [v, 0.0, 0.0]
-  return obs
+def _walk_obs(p_out, p_in):
+  """Outer pair's foot `p_out` and inner pair's `p_in` ahead of the axle (rad)."""
+  return _obs(-p_out, [p_out - p_in, 0.0, p_in - p_out])  # leg angle = -foot angle
 
 
-def _walking(stance_outer, last):
-  return controllers.CompassWalkMemory(np.array(stance_outer), np.array(True), np.array(last))
+def _walking(stance_outer, now, v=0.0):
+  """Memory of a walk whose stance foot is at `now` rolling forward at v (m/s): the last step's
+  angle is where it was dt ago (the rocker's speed is -R x the stance foot's rate)."""
+  last = now + v * c.CONTROL_DT_S / c.ARC_RADIUS_M
+  return controllers.CompassWalkMemory(np.array(stance_outer), np.array(True), np.array(last), np.array(0.0))
 
 
 def test_a_positive_slide_shortens_the_bottom_spoke():
@@ -62,17 +63,19 @@ def test_compass_walk_mid_stance_lifts_the_swing_and_pumps_the_stance():
   span = p.swap_angle - p.together
   p_st = -0.5 * span  # the outer stance foot half-way behind: s = -0.5
   f = -(2 * p.swap_angle + p.together) * -0.5 + p.swap_angle * (-0.5) ** 3  # the cubic's swing target
-  obs = _walk_obs(p_st, f, v=0.0)
+  obs = _walk_obs(p_st, f)
   a, mem = controllers.compass_walk_action(np, obs, _walking(True, p_st), p)
   assert bool(mem.stance_outer) and bool(mem.walking)
-  np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [p_st - f, 0.0, f - p_st], atol=1e-12)  # already there
+  np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [p_st - f, 0.0, f - p_st], atol=1e-12)  # at rest: already there
   # At rest the pump is fully on: stance soles extended by extend + push * 0.5; swing soles up.
   np.testing.assert_allclose(_ext_m(a), [p.extend + 0.5 * p.push, -p.lift, -p.lift, p.extend + 0.5 * p.push], atol=1e-12)
   # At the set speed the pump is off; above it the soles extend only while the foot is ahead.
-  a, _ = controllers.compass_walk_action(np, _walk_obs(p_st, f, v=p.speed), _walking(True, p_st), p)
+  # (The speed is the rocker's, from the stance foot's rate; the hips lead it by lag_s.)
+  a, _ = controllers.compass_walk_action(np, _walk_obs(p_st, f), _walking(True, p_st, v=p.speed), p)
   np.testing.assert_allclose(_ext_m(a)[[0, 3]], p.extend, atol=1e-12)
-  a, _ = controllers.compass_walk_action(np, _walk_obs(-p_st, -f, v=p.speed + p.band), _walking(True, -p_st), p)
-  np.testing.assert_allclose(_ext_m(a)[[0, 3]], p.extend + 0.5 * p.push, atol=1e-12)
+  a, _ = controllers.compass_walk_action(np, _walk_obs(-p_st, -f), _walking(True, -p_st, v=p.speed + p.band), p)
+  s_led = (-p_st - (p.speed + p.band) / c.ARC_RADIUS_M * p.lag_s) / span
+  np.testing.assert_allclose(_ext_m(a)[[0, 3]], p.extend + s_led * p.push, atol=1e-12)
 
 
 def test_compass_walk_hip_targets_are_continuous_through_a_swap():
@@ -103,10 +106,13 @@ def test_compass_walk_swaps_only_with_the_swing_pair_ahead():
 def test_compass_walk_start_splits_the_pairs_then_extends_the_rear_pair():
   p = controllers.CompassWalkParams()
   split = p.swap_angle - p.together / 2
-  a, mem = controllers.compass_walk_action(np, _walk_obs(0.0, 0.0), controllers.compass_walk_memory(np), p)
-  assert not bool(mem.walking) and not bool(mem.stance_outer)
-  np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [2 * split, 0.0, -2 * split], atol=1e-12)  # outer ahead
-  np.testing.assert_allclose(_ext_m(a), p.extend, atol=1e-12)
+  mem = controllers.compass_walk_memory(np)
+  for k in range(1, int(round(p.split_s / c.CONTROL_DT_S)) + 3):
+    a, mem = controllers.compass_walk_action(np, _walk_obs(0.0, 0.0), mem, p)
+    assert not bool(mem.walking) and not bool(mem.stance_outer)
+    opened = min(k * c.CONTROL_DT_S / p.split_s, 1.0)  # the split opens over split_s, outer pair ahead
+    np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [2 * split * opened, 0.0, -2 * split * opened], atol=1e-9)
+    np.testing.assert_allclose(_ext_m(a), p.extend, atol=1e-12)
   # Split evenly: the rear (inner) pair pushes, the front one stays.
   a, mem = controllers.compass_walk_action(np, _walk_obs(split, -split), mem, p)
   np.testing.assert_allclose(_ext_m(a), [p.extend, p.extend + p.push, p.extend + p.push, p.extend], atol=1e-12)

@@ -156,3 +156,25 @@ def test_ten_thousand_fuzzed_policy_outputs_stay_in_limits(roll_env):
   assert np.all(writes >= spec.ctrl_low - 1e-12) and np.all(writes <= spec.ctrl_high + 1e-12)
   assert np.all(np.abs(np.diff(writes, axis=0)) <= spec.max_step + 1e-9)
   assert summary["faults"] and all(f["action"] == "hold" for f in summary["faults"])
+
+
+def test_scripted_compass_walk_through_the_runtime():
+  """The compass walk through the runtime (C MuJoCo, estimator, shared observation, safety layer)
+  from the walk env's start: it walks, at about its MJX speed (0.152 m/s once going)."""
+  import tars3d_mjx
+  env = tars3d_mjx.make_env("walk")
+  spec = loop.RobotSpec.from_env(env)
+  backend = SimBackend(initial_joints=np.asarray(env._init_joints))
+  mem = [controllers.compass_walk_memory(np)]
+  swaps = [0]
+
+  def walker(obs):
+    action, new = controllers.compass_walk_action(np, obs, mem[0])
+    swaps[0] += int(new.stance_outer != mem[0].stance_outer)
+    mem[0] = new
+    return action
+  summary = loop.run(walker, backend, spec, 10.0)
+  assert summary["faults"] == []
+  assert backend.ground_truth()["centre"][2] > 0.1  # still up: the axle at about the sole radius
+  assert 0.09 < summary["forward_speed_m_s"] < 0.2, summary
+  assert 12 <= swaps[0] <= 22, swaps

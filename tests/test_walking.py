@@ -30,7 +30,7 @@ def test_scripted_compass_walk_steps_forward(compiled_env):
     xs.append(np.asarray(state.pipeline_state.site_xpos[:, env._axle_site]))
   xs = np.array(xs)
   travel = xs[-1, :, 0] - x0[:, 0]
-  assert (travel > 0.3).all(), travel  # 0.145 m/s once going (benchmarks/RESULTS.md)
+  assert (travel > 0.3).all(), travel  # 0.152 m/s once going (benchmarks/RESULTS.md)
   assert (np.abs(xs[-1, :, 1] - x0[:, 1]) < 0.1).all()  # straight ahead
   # A compass gait, not a shuffle: about two swaps a second ...
   assert (swaps >= 5).all() and (swaps <= 12).all(), swaps
