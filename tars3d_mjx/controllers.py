@@ -147,7 +147,7 @@ def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = 
   cubic = -(2.0 * p.swap_angle + p.together) * s + p.swap_angle * s ** 3
   ends = span * s - 2.0 * p.swap_angle * xp.sign(s)  # turning together beyond the scissor
   f = xp.where(xp.abs(s) < 1.0, cubic, ends)
-  # Before the walk: hold the start split (outer pair ahead), the rear (inner) pair extended.
+  # Before the walk: the start split opens over split_s, the outer pair ahead.
   clock = xp.where(walking, mem.clock, mem.clock + dt)
   opening = xp.clip(clock / p.split_s, 0.0, 1.0)
   rel = xp.where(walking, xp.where(stance_outer, f - p_st, p_st - f), -2.0 * split * opening)  # inner - outer foot angle
