@@ -23,7 +23,7 @@ import numpy as np
 
 import tars3d_mjx
 from tars3d_mjx import constants as c
-from tars3d_mjx import controllers, evaluate
+from tars3d_mjx import config, controllers, evaluate
 from tars3d_mjx import video as video_lib
 from tars3d_mjx.io import atomic_write_text
 
@@ -31,21 +31,20 @@ ROOT = pathlib.Path(__file__).resolve().parent
 
 
 def parse_params(items) -> controllers.CompassWalkParams:
-  fields = controllers.CompassWalkParams._fields
-  out = {}
-  for item in items or []:
-    key, sep, value = item.partition("=")
-    if not sep or key not in fields:
-      raise SystemExit(f"--param {item!r}: expected KEY=VALUE with KEY one of {', '.join(fields)}")
-    out[key] = float(value)
-  return controllers.CompassWalkParams(**out)
+  """--param KEY=VALUE items over the defaults; a bad key or type fails naming the valid keys."""
+  import ml_collections
+  defaults = ml_collections.ConfigDict(controllers.CompassWalkParams()._asdict())
+  try:
+    cfg = config.apply_overrides(defaults, config.parse_assignments(items), what="compass walk")
+  except ValueError as e:
+    raise SystemExit(f"--param: {e}") from None
+  return controllers.CompassWalkParams(**{k: float(v) for k, v in cfg.to_dict().items()})
 
 
 def trace(env, p, episodes, seconds, seed):
   """Start positions [episodes, 3], axle positions [episodes, steps, 3], done and swap flags and
   the actuators' mechanical power |tau . qdot| (W) [episodes, steps], qpos [episodes, steps, nq]."""
   steps = int(round(seconds / env.dt))
-  act_ids = np.arange(len(c.ACTUATED_JOINTS))
 
   def one(rng):
     s0 = env.reset(rng)
@@ -54,7 +53,7 @@ def trace(env, p, episodes, seconds, seed):
       s, mem = carry
       a, new = controllers.compass_walk_action(jnp, s.obs, mem, p)
       s = env.step(s, a)
-      power = jnp.abs(s.pipeline_state.actuator_force[act_ids] * s.pipeline_state.qvel[env._qvel_idx]).sum()
+      power = evaluate.mechanical_power(env, s.pipeline_state)
       return (s, new), (s.pipeline_state.site_xpos[env._axle_site], s.done, new.stance_outer != mem.stance_outer, power,
                         s.pipeline_state.qpos)
     _, out = jax.lax.scan(body, (s0, controllers.compass_walk_memory(jnp)), None, length=steps)

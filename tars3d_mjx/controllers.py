@@ -129,8 +129,8 @@ def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = 
     rolls forward on it until the first swap, where the walk begins.
   * speed: the pump's speed is the stance rocker's, sole radius x the stance foot's rate, from the
     IMU pitch and the encoders. It is not the observation's velocity, which on the robot comes
-    from the estimator and drifts while walking (in the runtime's sim backend it read -0.31 m/s
-    at a true +0.21, and the walk over-pumped and fell).
+    from the estimator and drifts while walking (in the runtime's sim backend the walk
+    over-pumped on it and fell).
   """
   phi = -leg_angles(xp, obs)  # each leg's foot angle, + ahead of the axle
   p_out, p_in = 0.5 * (phi[..., 0] + phi[..., 3]), 0.5 * (phi[..., 1] + phi[..., 2])

@@ -41,6 +41,12 @@ def axle_turns(pitch, alive):
   return (step * alive).sum(0) / (2 * np.pi)
 
 
+def mechanical_power(env, data):
+  """The actuators' mechanical power sum |tau . qdot| (W) of `data` (an mjx.Data, batched or not)."""
+  n = len(c.ACTUATED_JOINTS)  # the actuators come in the actuated joints' order
+  return jnp.abs(data.actuator_force[..., :n] * data.qvel[..., env._qvel_idx]).sum(-1)
+
+
 def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, memory=None) -> dict:
   """Run `episodes` parallel deterministic episodes; an episode ends at its first fall.
 
@@ -48,7 +54,6 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
   leg pair stands) it is `policy(obs, memory) -> (action, memory)`, batched over the episodes.
   """
   steps = int(round(seconds / env.dt))
-  act_ids = np.arange(len(c.ACTUATED_JOINTS))
 
   def run(rng):
     state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
@@ -61,7 +66,7 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
       else:
         action, mem = policy(s.obs, mem)
       s = jax.vmap(env.step)(s, action)
-      power = jnp.abs(s.pipeline_state.actuator_force[:, act_ids] * s.pipeline_state.qvel[:, env._qvel_idx]).sum(-1)
+      power = mechanical_power(env, s.pipeline_state)
       work = work + alive * power * env.dt
       centre = jax.vmap(lambda d: d.site_xpos[env._axle_site])(s.pipeline_state)
       alive = alive * (1.0 - s.done)

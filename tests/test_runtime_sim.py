@@ -161,8 +161,7 @@ def test_ten_thousand_fuzzed_policy_outputs_stay_in_limits(roll_env):
 def test_scripted_compass_walk_through_the_runtime():
   """The compass walk through the runtime (C MuJoCo, estimator, shared observation, safety layer)
   from the walk env's start: it walks, at about its MJX speed (0.152 m/s once going)."""
-  import tars3d_mjx
-  env = tars3d_mjx.make_env("walk")
+  env = compiled("walk")[0]
   spec = loop.RobotSpec.from_env(env)
   backend = SimBackend(initial_joints=np.asarray(env._init_joints))
   mem = [controllers.compass_walk_memory(np)]
