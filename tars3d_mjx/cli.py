@@ -30,10 +30,9 @@ def _cmd_train(args) -> int:
       ppo[key] = value
   if args.resume:
     out, resume = args.resume, True
-    if args.set:
-      raise SystemExit("--resume continues a run with its saved env config; drop --set")
     try:
       training.check_resume_overrides(ppo)
+      training.check_resume_env_overrides(parse_assignments(args.set))
     except ValueError as e:
       raise SystemExit(f"--resume: {e}") from None
   else:
@@ -169,7 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
                  help="auto: the full 2048-env config on a GPU, a tiny one on a CPU")
   p.add_argument("--out", help="run directory (default runs/TASK)")
   p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint "
-                 "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99)")
+                 "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99; "
+                 "with --set, the reward's, e.g. reward.target_speed_m_s=0.25)")
   p.set_defaults(fn=_cmd_train)
 
   p = sub.add_parser("eval", help="deterministic rollouts of a run's latest checkpoint")

@@ -22,8 +22,14 @@ def potential(distance_to_target_m, dt_s):
   return -distance_to_target_m / dt_s
 
 
-def _reward_progress(potential_now, potential_prev):
-  return potential_now - potential_prev
+def _reward_progress(potential_now, potential_prev, target_speed_m_s=0.0):
+  """Speed toward the target (IsaacLab). With `target_speed_m_s` > 0, counted only up to that
+  speed: the paper trained its walks at low target speeds, and a walker paid for every extra
+  m/s trades its footing for speed (our CPU walk run did: faster, with more falls)."""
+  progress = potential_now - potential_prev
+  if target_speed_m_s > 0:
+    progress = jnp.minimum(progress, target_speed_m_s)
+  return progress
 
 
 def _reward_alive(like):
@@ -63,10 +69,10 @@ def _reward_spin(axle_rate_rad_s, max_rate_rad_s):
 
 def terms(*, potential_now, potential_prev, up_proj, heading_proj, action, dof_vel,
           dof_pos_scaled, axle_rate_rad_s, dof_vel_scale, joint_soft_limit,
-          spin_max_rad_s) -> dict:
+          spin_max_rad_s, target_speed_m_s=0.0) -> dict:
   """All unscaled terms, each [...]."""
   return {
-      "progress": _reward_progress(potential_now, potential_prev),
+      "progress": _reward_progress(potential_now, potential_prev, target_speed_m_s),
       "alive": _reward_alive(up_proj),
       "up": _reward_up(up_proj),
       "heading": _reward_heading(heading_proj),

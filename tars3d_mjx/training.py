@@ -80,6 +80,18 @@ def check_resume_overrides(overrides) -> None:
                      f"shapes or the epoch length); those that can: {', '.join(RESUME_PPO_KEYS)}")
 
 
+# Env settings a resumed run may change: the reward's (weights, target speed). The observation, the
+# action mapping, the physics and the episode stay those the policy and its normaliser learned.
+RESUME_ENV_PREFIX = "reward."
+
+
+def check_resume_env_overrides(overrides) -> None:
+  bad = sorted(k for k in (overrides or {}) if not k.startswith(RESUME_ENV_PREFIX))
+  if bad:
+    raise ValueError(f"env settings {', '.join(bad)} cannot change on resume (the policy learned that env); "
+                     f"only the reward's can: {RESUME_ENV_PREFIX}*, e.g. reward.target_speed_m_s=0.25")
+
+
 def check_batch(cfg, num_devices: int = 1) -> None:
   """Fail before compilation where Brax's PPO would assert: each update is a whole number of
   unrolls of all envs, and the envs split evenly over the devices."""
@@ -231,7 +243,7 @@ def make_network_factory(cfg):
 
 
 def write_run_config(run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None) -> None:
-  """config.json; `resume_overrides` lists the PPO settings changed on each resume, with its step."""
+  """config.json; `resume_overrides` lists the PPO and reward settings changed on each resume, with its step."""
   payload = {"task": task, "env_config": env_cfg.to_dict(), "ppo_config": ppo_cfg.to_dict()}
   if resume_overrides:
     payload["resume_overrides"] = resume_overrides
@@ -258,6 +270,7 @@ def _tuples(value):
 # trained (the behaviour before the key existed). A saved config without them gets these.
 ADDED_ENV_KEYS = {
     "termination.min_up_proj": 0.0,  # walk's "went over its feet" fall; runs before it had none
+    "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
 }
 
 
@@ -312,19 +325,25 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   run_dir = pathlib.Path(run_dir)
   if resume:
     check_resume_overrides(ppo_overrides)
-    if env_overrides:
-      raise ValueError("a resumed run keeps its env config; drop the env overrides")
+    check_resume_env_overrides(env_overrides)
     run = read_run_config(run_dir)
     task = run["task"]
     ppo_cfg = ml_collections.ConfigDict(_tuples(run["ppo_config"]))
     env = env_from_run(run)
     env_cfg = env.config
+    if env_overrides:
+      import tars3d_mjx
+      env_cfg = apply_overrides(env_cfg, env_overrides, what=f"{task} env config")
+      env = tars3d_mjx.make_env(task, config=env_cfg)
     if ppo_overrides:
       ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
-      if is_main:
-        history = run.get("resume_overrides", []) + [{"from_step": (checkpoint_steps(run_dir) or [0])[-1],
-                                                       "ppo": dict(ppo_overrides)}]
-        write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=history)
+    if (ppo_overrides or env_overrides) and is_main:
+      change = {"from_step": (checkpoint_steps(run_dir) or [0])[-1]}
+      if ppo_overrides:
+        change["ppo"] = dict(ppo_overrides)
+      if env_overrides:
+        change["env"] = dict(env_overrides)
+      write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=run.get("resume_overrides", []) + [change])
   else:
     if full is None:
       full = jax.default_backend() == "gpu"

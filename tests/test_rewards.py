@@ -67,3 +67,12 @@ def test_paper_terms_by_hand():
   assert float(rewards._cost_dof_at_limit(np.array([[0.99, -0.99, 0, 0, 0, 0, 0]]))[0]) == 1.0
   # spin: clipped forward wheel rate.
   np.testing.assert_allclose(rewards._reward_spin(np.array([3.0, 20.0, -20.0]), 10.0), [3, 10, -10])
+
+
+def test_progress_target_speed_caps_only_above_it():
+  dt = 0.01
+  speeds = np.array([-0.3, 0.1, 0.25, 0.6], np.float32)
+  prev = np.full(4, -1000.0 / dt, np.float32)
+  now = prev + speeds  # potential = -distance / dt: a step's gain is the speed to target
+  np.testing.assert_allclose(rewards._reward_progress(now, prev), speeds, atol=1e-2)  # 0: off, IsaacLab's
+  np.testing.assert_allclose(rewards._reward_progress(now, prev, 0.25), [-0.3, 0.1, 0.25, 0.25], atol=1e-2)

@@ -100,11 +100,15 @@ def test_kill_resume_and_eval(tmp_path):
 
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   assert before and all(r["num_devices"] == 2 for r in before)
-  # Resumed with a longer horizon: a setting that keeps the saved state's shapes may change.
-  summary = training.train("roll", run_dir, ppo_overrides={"discounting": 0.99}, resume=True, progress=False)
+  # Resumed with a longer horizon and a capped progress reward: settings that keep the saved
+  # state's shapes, and the reward's, may change.
+  summary = training.train("roll", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.99},
+                           resume=True, progress=False)
   run = training.read_run_config(run_dir)
   assert run["ppo_config"]["discounting"] == 0.99
-  assert run["resume_overrides"] == [{"from_step": steps[-1], "ppo": {"discounting": 0.99}}]
+  assert run["env_config"]["reward"]["target_speed_m_s"] == 0.3
+  assert run["resume_overrides"] == [{"from_step": steps[-1], "ppo": {"discounting": 0.99},
+                                      "env": {"reward.target_speed_m_s": 0.3}}]
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]
   assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
@@ -142,3 +146,5 @@ def test_resume_refuses_settings_that_change_the_state(tmp_path, capsys):
     cli.main(["train", "--resume", str(tmp_path), "--ppo", "num_envs=4"])
   with pytest.raises(SystemExit, match=r"num_timesteps cannot change on resume"):
     cli.main(["train", "--resume", str(tmp_path), "--timesteps", "1000"])
+  with pytest.raises(SystemExit, match=r"termination.min_up_proj cannot change on resume.*only the reward's can"):
+    cli.main(["train", "--resume", str(tmp_path), "--set", "termination.min_up_proj=0.1"])

@@ -49,6 +49,8 @@ def default_config() -> ml_collections.ConfigDict:
           "dof_vel_scale": 0.2,
           "joint_soft_limit": 0.95,  # scaled units: the paper's joint-limit penalty starts here
           "spin_max_rad_s": 10.0,
+          # 0: off, IsaacLab's progress. > 0: progress counts only up to this speed (m/s).
+          "target_speed_m_s": 0.0,
       },
       "obs": {"angular_velocity_scale": 0.25},
       "termination": {
@@ -270,7 +272,7 @@ class Tars3dEnv(Env):
         action=action, dof_vel=data.qvel[self._qvel_idx],
         dof_pos_scaled=proj["dof_pos_scaled"], axle_rate_rad_s=kin["ang_vel_b"][1],
         dof_vel_scale=cfg.reward.dof_vel_scale, joint_soft_limit=cfg.reward.joint_soft_limit,
-        spin_max_rad_s=cfg.reward.spin_max_rad_s)
+        spin_max_rad_s=cfg.reward.spin_max_rad_s, target_speed_m_s=cfg.reward.target_speed_m_s)
     reward, scaled = rewards.combine(unscaled, cfg.reward.scales, fallen, cfg.reward.death_cost)
     reward = jnp.where(finite, reward, 0.0)
     done = (fallen | ~finite).astype(jnp.float32)
