@@ -48,7 +48,7 @@ def _cmd_eval(args) -> int:
   from tars3d_mjx import video
   try:
     metrics = evaluate.evaluate(args.run_dir, args.episodes, args.seconds, args.terrain_amplitude, args.json,
-                                video=args.video)
+                                video=args.video, seed=args.seed, step=args.step)
   except (ValueError, video.RenderUnavailable) as e:
     raise SystemExit(f"tars3d eval: {e}")
   print(evaluate.format_metrics(metrics))
@@ -178,6 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--seconds", type=float, default=10.0)
   p.add_argument("--terrain-amplitude", type=float, help="evaluate on rough ground of +- this many metres")
   p.add_argument("--json", help="write the metrics here")
+  p.add_argument("--seed", type=int, default=0, help="seed of the episodes' reset noise")
+  p.add_argument("--step", type=int, help="evaluate this checkpoint (default: the latest complete one)")
   p.add_argument("--video", metavar="OUT.mp4|OUT.gif", help="also render one deterministic episode (MuJoCo renderer; EGL on a GPU machine)")
   p.set_defaults(fn=_cmd_eval)
 

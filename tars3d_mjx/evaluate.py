@@ -105,17 +105,23 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
 
 
 def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitude_m: float | None = None,
-             out_json: str | None = None, video: str | None = None) -> dict:
+             out_json: str | None = None, video: str | None = None, seed: int = 0,
+             step: int | None = None) -> dict:
+  """Metrics of one checkpoint (the latest by default); `seed` draws the episodes' reset noise, so
+  a checkpoint chosen on one seed can be reported on another."""
   if video:
     from tars3d_mjx import video as video_lib
     video_lib.check_video_path(video)  # a bad name fails before any compilation
-  env, policy, step = load_policy(run_dir)
+  try:
+    env, policy, step = load_policy(run_dir, step)
+  except FileNotFoundError as e:
+    raise ValueError(str(e)) from None
   if terrain_amplitude_m is not None:
     import tars3d_mjx
     from tars3d_mjx.config import apply_overrides
     cfg = apply_overrides(env.config, {"scene": "terrain", "terrain.amplitude_m": float(terrain_amplitude_m)})
     env = tars3d_mjx.make_env(training.read_run_config(run_dir)["task"], config=cfg)
-  metrics = {"run": str(run_dir), "step": step, **rollout_metrics(env, policy, episodes, seconds)}
+  metrics = {"run": str(run_dir), "step": step, "seed": seed, **rollout_metrics(env, policy, episodes, seconds, seed)}
   if terrain_amplitude_m is not None:
     metrics["terrain_amplitude_m"] = terrain_amplitude_m
   from tars3d_mjx.io import atomic_write_text

@@ -119,8 +119,10 @@ def test_kill_resume_and_eval(tmp_path):
   assert after and all(r["resumed_from_step"] == steps[-1] and r["num_devices"] == 1 for r in after)
   assert any("training/learning_rate" in r for r in after)
 
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2)
-  assert metrics["step"] == 480
+  with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*480\]"):
+    evaluate.evaluate(run_dir, episodes=2, seconds=0.2, step=170)
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480)
+  assert metrics["step"] == 480 and metrics["seed"] == 1
   assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
 
 
