@@ -53,6 +53,28 @@ def test_estimator_against_ground_truth(roll_env):
   assert np.abs(np.mean(height_err)) < 0.002
 
 
+def test_leg_odometry_uses_the_contact_legs_own_rate():
+  """Each leg's angular velocity from the IMU's and the hip rates equals MuJoCo's at a random
+  state: the odometry's rolling-contact speed must use the rate of the leg that touches."""
+  import mujoco
+  from tars3d_mjx import constants as c
+  from tars3d_mjx.runtime.estimator import leg_angular_velocity, quat_to_mat
+  backend = SimBackend()
+  rng = np.random.default_rng(0)
+  backend.data.qpos[backend._qpos[:len(c.HIP_JOINTS)]] = rng.uniform(-1.0, 1.0, len(c.HIP_JOINTS))
+  backend.data.qvel[:] = rng.normal(0.0, 2.0, backend.model.nv)
+  mujoco.mj_forward(backend.model, backend.data)
+  meas = backend.read()
+  rot = quat_to_mat(meas.imu_quat)
+  hip_vel = meas.joint_vel[:len(c.HIP_JOINTS)]
+  assert np.abs(hip_vel).min() > 0.1  # every hip turning: a wrong sign or order would show
+  for leg, body in enumerate(c.LEG_BODIES):
+    v = np.zeros(6)
+    mujoco.mj_objectVelocity(backend.model, backend.data, mujoco.mjtObj.mjOBJ_BODY,
+                             mujoco.mj_name2id(backend.model, mujoco.mjtObj.mjOBJ_BODY, body), v, 0)
+    np.testing.assert_allclose(leg_angular_velocity(rot, rot @ meas.imu_gyro, hip_vel, leg), v[:3], atol=1e-6)
+
+
 def test_runtime_observation_equals_env_observation(roll_env):
   """With the true state as the 'estimate', the runtime builds the env's observation.
 

@@ -2,7 +2,10 @@
 acceleration fused with leg odometry by a complementary filter; axle height from the kinematics.
 
 Leg odometry assumes the lowest foot-arc point is a rolling, non-slipping contact: the axle
-then moves at omega x (axle - contact). The IMU's integrated acceleration follows fast changes;
+then moves at omega_leg x (axle - contact), with omega_leg the angular velocity of the leg that
+carries that contact. The IMU sits on L1; each hip adds its rate about the axle to the legs past
+it. (Using the IMU leg's own rate for every contact was right only while L1 stood: a walker on
+another pair got a speed ~3x too small through the runtime, 0.10 against MJX's 0.29 m/s.) The IMU's integrated acceleration follows fast changes;
 the odometry removes its drift. `blend` is the weight kept on the integrated IMU per period.
 """
 
@@ -40,18 +43,29 @@ def leg_rotations(imu_rot, hips) -> list[np.ndarray]:
 
 def lowest_contact(imu_rot, joint_pos) -> np.ndarray:
   """World vector from the axle centre to the lowest point of the eight foot arcs, [3]."""
+  return lowest_contact_leg(imu_rot, joint_pos)[0]
+
+
+def lowest_contact_leg(imu_rot, joint_pos) -> tuple[np.ndarray, int]:
+  """(world vector from the axle centre to the lowest foot-arc point [3], index of its leg)."""
   hips, slides = joint_pos[:len(c.HIP_JOINTS)], joint_pos[len(c.HIP_JOINTS):]
   half = c.ARC_SPAN_RAD / 2
-  best = None
-  for rot, y, d in zip(leg_rotations(imu_rot, hips), LEG_Y_M, slides):
+  best, leg = None, 0
+  for i, (rot, y, d) in enumerate(zip(leg_rotations(imu_rot, hips), LEG_Y_M, slides)):
     down = rot.T @ np.array([0.0, 0.0, -1.0])  # world down in the leg frame
     for sign in (-1.0, 1.0):  # bottom arc about -z, top arc about +z
       ang = np.clip(np.arctan2(down[0], sign * down[2]), -half, half)
       p_leg = np.array([c.ARC_RADIUS_M * np.sin(ang), y, sign * c.ARC_RADIUS_M * np.cos(ang) + d])
       p = rot @ p_leg
       if best is None or p[2] < best[2]:
-        best = p
-  return best
+        best, leg = p, i
+  return best, leg
+
+
+def leg_angular_velocity(imu_rot, imu_omega_world, hip_vel, leg: int) -> np.ndarray:
+  """World angular velocity of leg `leg`: L1's (the IMU's) plus the hip rates before it, all
+  about the axle (leg_rotations: each hip turns the next leg about the previous leg's y)."""
+  return imu_omega_world + imu_rot[:, 1] * float(np.sum(hip_vel[:leg]))
 
 
 @dataclass
@@ -73,8 +87,9 @@ class ComplementaryEstimator:
   def update(self, meas) -> Estimate:
     rot = quat_to_mat(np.asarray(meas.imu_quat, float))
     omega = rot @ np.asarray(meas.imu_gyro, float)
-    r_contact = lowest_contact(rot, np.asarray(meas.joint_pos, float))
-    v_odom = np.cross(omega, -r_contact)
+    r_contact, leg = lowest_contact_leg(rot, np.asarray(meas.joint_pos, float))
+    hip_vel = np.asarray(meas.joint_vel, float)[:len(c.HIP_JOINTS)]
+    v_odom = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -r_contact)
     acc_world = rot @ np.asarray(meas.imu_acc, float) - np.array([0.0, 0.0, c.GRAVITY_M_S2])
     self._vel = self.blend * (self._vel + acc_world * self.dt_s) + (1 - self.blend) * v_odom
     if self._xy is None:
