@@ -96,6 +96,9 @@ class BusImu:
     return values[0:4], values[4:7], values[7:10], stamp_ms * 1e-3
 
 
+PING_TRIES = 3
+
+
 @dataclass
 class DynamixelBackend:
   port_name: str
@@ -116,7 +119,12 @@ class DynamixelBackend:
     if not opened:
       raise ConnectionError(f"cannot open {self.port_name} at {self.config.baudrate} baud")
     for dxl_id in self.config.ids:
-      _, result, error = self.packet.ping(self.port, dxl_id)
+      # A servo that has just powered up, or a bus emulator still starting on a loaded machine
+      # (seen twice on the 2-core CPU with a training job beside it), can miss one ping.
+      for _ in range(PING_TRIES):
+        _, result, error = self.packet.ping(self.port, dxl_id)
+        if result == sdk.COMM_SUCCESS:
+          break
       if result != sdk.COMM_SUCCESS:
         raise ConnectionError(f"servo {dxl_id} does not answer on {self.port_name}: "
                               f"{self.packet.getTxRxResult(result)}")
