@@ -24,7 +24,7 @@ def _cmd_bench(args) -> int:
 def _cmd_train(args) -> int:
   from tars3d_mjx import training
   from tars3d_mjx.config import parse_assignments
-  ppo = parse_assignments(args.ppo)
+  ppo, env = parse_assignments(args.ppo), parse_assignments(args.set)
   for key, value in (("num_envs", args.num_envs), ("num_timesteps", args.timesteps), ("seed", args.seed)):
     if value is not None:
       ppo[key] = value
@@ -32,13 +32,13 @@ def _cmd_train(args) -> int:
     out, resume = args.resume, True
     try:
       training.check_resume_overrides(ppo)
-      training.check_resume_env_overrides(parse_assignments(args.set))
+      training.check_resume_env_overrides(env)
     except ValueError as e:
       raise SystemExit(f"--resume: {e}") from None
   else:
     out, resume = args.out or f"runs/{args.task}", False
   full = {"auto": None, "full": True, "tiny": False}[args.size]
-  summary = training.train(args.task, out, parse_assignments(args.set), ppo, full=full, resume=resume)
+  summary = training.train(args.task, out, env, ppo, full=full, resume=resume)
   print(f"run {out}: step {summary['step']:,} of {summary['total_steps']:,}")
   return 0
 

@@ -274,8 +274,8 @@ ADDED_ENV_KEYS = {
 }
 
 
-def env_from_run(run: dict):
-  """The env a run was trained in, from its saved config alone."""
+def env_from_run(run: dict, overrides: dict | None = None):
+  """The env a run was trained in, from its saved config alone (with `overrides` on top)."""
   import tars3d_mjx
   env_cfg = ml_collections.ConfigDict(_tuples(run["env_config"]))
   for dotted, value in ADDED_ENV_KEYS.items():
@@ -285,6 +285,7 @@ def env_from_run(run: dict):
       node = node[key]
     if leaf not in node:
       node[leaf] = value
+  env_cfg = apply_overrides(env_cfg, overrides, what=f"{run['task']} env config")
   return tars3d_mjx.make_env(run["task"], config=env_cfg)
 
 
@@ -329,12 +330,8 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     run = read_run_config(run_dir)
     task = run["task"]
     ppo_cfg = ml_collections.ConfigDict(_tuples(run["ppo_config"]))
-    env = env_from_run(run)
+    env = env_from_run(run, env_overrides)
     env_cfg = env.config
-    if env_overrides:
-      import tars3d_mjx
-      env_cfg = apply_overrides(env_cfg, env_overrides, what=f"{task} env config")
-      env = tars3d_mjx.make_env(task, config=env_cfg)
     if ppo_overrides:
       ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
     if (ppo_overrides or env_overrides) and is_main:

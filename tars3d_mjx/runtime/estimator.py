@@ -41,12 +41,7 @@ def leg_rotations(imu_rot, hips) -> list[np.ndarray]:
   return out
 
 
-def lowest_contact(imu_rot, joint_pos) -> np.ndarray:
-  """World vector from the axle centre to the lowest point of the eight foot arcs, [3]."""
-  return lowest_contact_leg(imu_rot, joint_pos)[0]
-
-
-def lowest_contact_leg(imu_rot, joint_pos) -> tuple[np.ndarray, int]:
+def lowest_contact(imu_rot, joint_pos) -> tuple[np.ndarray, int]:
   """(world vector from the axle centre to the lowest foot-arc point [3], index of its leg)."""
   hips, slides = joint_pos[:len(c.HIP_JOINTS)], joint_pos[len(c.HIP_JOINTS):]
   half = c.ARC_SPAN_RAD / 2
@@ -87,7 +82,7 @@ class ComplementaryEstimator:
   def update(self, meas) -> Estimate:
     rot = quat_to_mat(np.asarray(meas.imu_quat, float))
     omega = rot @ np.asarray(meas.imu_gyro, float)
-    r_contact, leg = lowest_contact_leg(rot, np.asarray(meas.joint_pos, float))
+    r_contact, leg = lowest_contact(rot, np.asarray(meas.joint_pos, float))
     hip_vel = np.asarray(meas.joint_vel, float)[:len(c.HIP_JOINTS)]
     v_odom = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -r_contact)
     acc_world = rot @ np.asarray(meas.imu_acc, float) - np.array([0.0, 0.0, c.GRAVITY_M_S2])
