@@ -46,9 +46,11 @@ def _cmd_train(args) -> int:
 def _cmd_eval(args) -> int:
   from tars3d_mjx import evaluate
   from tars3d_mjx import video
+  from tars3d_mjx.config import parse_assignments
   try:
     metrics = evaluate.evaluate(args.run_dir, args.episodes, args.seconds, args.terrain_amplitude, args.json,
-                                video=args.video, seed=args.seed, step=args.step)
+                                video=args.video, seed=args.seed, step=args.step,
+                                physics=parse_assignments(args.physics))
   except (ValueError, video.RenderUnavailable) as e:
     raise SystemExit(f"tars3d eval: {e}")
   print(evaluate.format_metrics(metrics))
@@ -180,6 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--json", help="write the metrics here")
   p.add_argument("--seed", type=int, default=0, help="seed of the episodes' reset noise")
   p.add_argument("--step", type=int, help="evaluate this checkpoint (default: the latest complete one)")
+  p.add_argument("--physics", nargs="*", metavar="physics.KEY=VALUE",
+                 help="evaluate under other simulation settings, e.g. physics.solver_iterations=1")
   p.add_argument("--video", metavar="OUT.mp4|OUT.gif", help="also render one deterministic episode (MuJoCo renderer; EGL on a GPU machine)")
   p.set_defaults(fn=_cmd_eval)
 

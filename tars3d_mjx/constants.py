@@ -80,7 +80,15 @@ SLIDE_DAMPRATIO = 1.2  # [cad]
 CONTROL_DT_S = 0.01  # [paper] 100 Hz servo command rate
 PHYSICS_DT_S = 0.002  # [assume] 5 substeps per control step (as Brax MJX ant)
 N_SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
-SOLVER_ITERATIONS = 2  # [assume] Newton iterations per step from the warm start (1 diverges in C MuJoCo on a drop)
+SOLVER_ITERATIONS = 2  # [assume] Newton iterations per step from the warm start, in the MJCF (C MuJoCo)
+# [assume] The MJX training envs' default physics: Euler with 1 Newton iteration (as Brax's MJX ant),
+# about 1.5x the physics steps/s of implicitfast with 2 on this model (benchmarks/RESULTS.md). 1
+# iteration needs Euler here: with implicitfast the robot buzzes and hops on a drop, in C MuJoCo
+# and in MJX (tests/test_envs.py checks the env's own physics on that drop). The MJCF keeps
+# implicitfast with 2 iterations: the runtime's C MuJoCo stand-in for the robot differs from the
+# training physics, as the robot does.
+MJX_INTEGRATOR = "euler"
+MJX_SOLVER_ITERATIONS = 1
 SOLVER_LS_ITERATIONS = 4  # [assume] as Brax MJX ant
 # [assume] MJX keeps only this many deepest foot contacts per step. A touching plate gives two
 # (its two edges across the axle); four plates touch at most when standing, so 8 loses nothing

@@ -106,9 +106,14 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
 
 def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitude_m: float | None = None,
              out_json: str | None = None, video: str | None = None, seed: int = 0,
-             step: int | None = None) -> dict:
+             step: int | None = None, physics: dict | None = None) -> dict:
   """Metrics of one checkpoint (the latest by default); `seed` draws the episodes' reset noise, so
-  a checkpoint chosen on one seed can be reported on another."""
+  a checkpoint chosen on one seed can be reported on another. `physics` ({"physics.KEY": value})
+  evaluates under other simulation settings than the run trained with: a robustness check."""
+  bad = sorted(k for k in (physics or {}) if not k.startswith("physics."))
+  if bad:
+    raise ValueError(f"--physics takes physics.* settings only, got {', '.join(bad)}; "
+                     f"valid: {', '.join('physics.' + k for k in default_physics_keys())}")
   if video:
     from tars3d_mjx import video as video_lib
     video_lib.check_video_path(video)  # a bad name fails before any compilation
@@ -116,14 +121,19 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
     env, policy, step = load_policy(run_dir, step)
   except FileNotFoundError as e:
     raise ValueError(str(e)) from None
+  overrides = dict(physics or {})
   if terrain_amplitude_m is not None:
+    overrides.update({"scene": "terrain", "terrain.amplitude_m": float(terrain_amplitude_m)})
+  if overrides:
     import tars3d_mjx
     from tars3d_mjx.config import apply_overrides
-    cfg = apply_overrides(env.config, {"scene": "terrain", "terrain.amplitude_m": float(terrain_amplitude_m)})
+    cfg = apply_overrides(env.config, overrides, what="eval env config")
     env = tars3d_mjx.make_env(training.read_run_config(run_dir)["task"], config=cfg)
   metrics = {"run": str(run_dir), "step": step, "seed": seed, **rollout_metrics(env, policy, episodes, seconds, seed)}
   if terrain_amplitude_m is not None:
     metrics["terrain_amplitude_m"] = terrain_amplitude_m
+  if physics:
+    metrics["physics"] = dict(physics)
   from tars3d_mjx.io import atomic_write_text
   if out_json:  # the metrics are written first: a failed video loses nothing
     atomic_write_text(out_json, json.dumps(metrics, indent=2))
@@ -132,6 +142,11 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
     if out_json:
       atomic_write_text(out_json, json.dumps(metrics, indent=2))
   return metrics
+
+
+def default_physics_keys() -> list[str]:
+  from tars3d_mjx.envs.base import default_config
+  return sorted(default_config().physics.keys())
 
 
 def format_metrics(m: dict) -> str:

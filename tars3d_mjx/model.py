@@ -222,6 +222,16 @@ def load_model(scene: str = "flat", terrain_amplitude_m: float = 0.01, terrain_s
   return model
 
 
+def set_solver(model: mujoco.MjModel, iterations: int, max_contact_points: int) -> None:
+  """Set the Newton iterations per step and the number of foot contacts MJX keeps, in place."""
+  for name, value in (("physics.solver_iterations", iterations), ("physics.max_contact_points", max_contact_points)):
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+      raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+  model.opt.iterations = iterations
+  i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "max_contact_points")
+  model.numeric_data[model.numeric_adr[i]] = max_contact_points
+
+
 def inertia_about_axle(mj_model: mujoco.MjModel, legs=c.LEG_BODIES) -> float:
   """Moment of inertia (kg m^2) about the hip axle of the named legs with everything they carry
   (foot frames), in the standing pose: the reduced gait models' wheel / leg-pair inertia."""

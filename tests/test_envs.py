@@ -92,8 +92,13 @@ def test_unknown_env_and_config_key_are_named():
     tars3d_mjx.make_env("walk", {"task.locked_hips": ((5, 0.0),)})
   with pytest.raises(ValueError, match=r"physics.integrator 'rk4'; valid choices: implicitfast, euler"):
     tars3d_mjx.make_env("roll", {"physics.integrator": "rk4"})
-  euler = tars3d_mjx.make_env("roll", {"physics.integrator": "euler"})
-  assert euler.mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+  with pytest.raises(ValueError, match=r"physics.solver_iterations must be a whole number >= 1, got 0"):
+    tars3d_mjx.make_env("roll", {"physics.solver_iterations": 0})
+  old = tars3d_mjx.make_env("roll", {"physics.integrator": "implicitfast", "physics.solver_iterations": 2,
+                                     "physics.max_contact_points": 6})
+  assert old.mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+  assert old.mj_model.opt.iterations == 2 and old.mjx_model.opt.iterations == 2
+  assert old.mj_model.numeric("max_contact_points").data[0] == 6
 
 
 def test_configs_are_fresh_each_call():
@@ -139,3 +144,33 @@ def test_walk_falls_when_it_goes_over_its_feet_roll_does_not(compiled_env, name,
   kin = env._kinematics(mjx.put_data(m, d, impl="jax"))
   assert abs(float(kin["roll"])) < 1e-6  # the axle stays level: only the leg-axis rule can fire
   assert bool(env._fallen(kin)) is fallen
+
+
+def test_drop_settles_on_its_feet_in_mjx(compiled_env):
+  """The env's own MJX physics (integrator, solver iterations, contacts kept), not C MuJoCo's:
+  dropped from 2 cm it comes to rest standing, no deep penetration, no blow-up."""
+  from mujoco import mjx
+  env, _, _ = compiled_env("walk")
+  m = env.mj_model
+  data = mjx.make_data(m).replace(qpos=jnp.asarray(m.qpos0).at[2].add(0.02), ctrl=jnp.zeros(m.nu))
+
+  def run(d):
+    def body(d, _):
+      d = mjx.step(env._mjx_model, d)
+      contact = d._impl.contact if hasattr(d, "_impl") else d.contact
+      return d, (jnp.min(contact.dist), d.qvel)
+    return jax.lax.scan(body, d, None, length=int(1.5 / m.opt.timestep))
+
+  data, (dist, qvel) = jax.jit(run)(data)
+  qvel = np.asarray(qvel)[-int(0.5 / m.opt.timestep):]  # the last half second
+  assert np.all(np.isfinite(np.asarray(data.qpos)))
+  assert float(dist.min()) > -0.005
+  # At rest on the bottom plates; the block on arc feet may still roll slowly (neutral, like a
+  # wheel), but the joints hold still: the iteration-1 implicitfast solver failed exactly here
+  # (slides and hips buzzing at ~1 m/s, rad/s; the body hopping 6 cm).
+  assert float(data.qpos[2]) == pytest.approx(c.ARC_RADIUS_M, abs=0.004)
+  joints = np.sqrt((qvel[:, 6:] ** 2).mean(axis=0))
+  assert joints.max() < 0.05, joints
+  assert np.abs(qvel[:, 2]).max() < 0.02  # no hopping
+  leg_z = np.asarray(data.xmat[env._leg_ids[0]]).reshape(3, 3)[:, 2]
+  assert leg_z[2] > 0.99

@@ -4,9 +4,13 @@
 # complete checkpoint is evaluated (10 s episodes), exported and filmed.
 # Usage (on the GPU machine, after the wheel install): bash benchmarks/gpu/train_concurrent.sh \
 #   NAME "TASK ARGS..." [NAME "TASK ARGS..." ...]
-# Env: TRAIN_S (default 430), EVAL_S (default 120), OUT (results folder).
+# A run's args may hold a second stage after " -- ": the run is stopped after TRAIN_S seconds and
+# resumed with those args (`tars3d train --resume runs/NAME ARGS2`) for TRAIN2_S more, e.g.
+#   walkF "--task walk -- --ppo discounting=0.99 --set reward.target_speed_m_s=0.25"
+# A one-stage run gets TRAIN_S + TRAIN2_S seconds.
+# Env: TRAIN_S (default 430), TRAIN2_S (default 0), EVAL_S (default 120), OUT (results folder).
 set -u
-TRAIN_S=${TRAIN_S:-430}; EVAL_S=${EVAL_S:-120}; OUT=${OUT:-out}
+TRAIN_S=${TRAIN_S:-430}; TRAIN2_S=${TRAIN2_S:-0}; EVAL_S=${EVAL_S:-120}; OUT=${OUT:-out}
 mkdir -p "$OUT" runs
 n=$(( $# / 2 ))
 export XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $n, 2))")
@@ -14,8 +18,18 @@ T0=$(date +%s.%N)
 names=()
 while [ $# -ge 2 ]; do
   name=$1; args=$2; shift 2; names+=("$name")
-  ( echo "launch $(date -u +%FT%TZ) t0=$T0"; timeout "$TRAIN_S" python3 -m tars3d_mjx.cli train --out runs/$name $args
-    echo "train exit $?" ) > "$OUT/$name.train.log" 2>&1 &
+  if [[ "$args" == *" -- "* ]]; then
+    stage1=${args%% -- *}; stage2=${args#* -- }; t1=$TRAIN_S
+  else
+    stage1=$args; stage2=""; t1=$(( TRAIN_S + TRAIN2_S ))
+  fi
+  ( echo "launch $(date -u +%FT%TZ) t0=$T0"; timeout "$t1" python3 -m tars3d_mjx.cli train --out runs/$name $stage1
+    echo "train exit $?"
+    if [ -n "$stage2" ]; then
+      echo "stage 2 $(date -u +%FT%TZ): --resume runs/$name $stage2"
+      timeout "$TRAIN2_S" python3 -m tars3d_mjx.cli train --resume runs/$name $stage2
+      echo "train exit $?"
+    fi ) > "$OUT/$name.train.log" 2>&1 &
 done
 wait
 for name in "${names[@]}"; do

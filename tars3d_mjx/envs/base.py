@@ -29,8 +29,15 @@ def default_config() -> ml_collections.ConfigDict:
   return ml_collections.ConfigDict({
       "scene": "flat",
       "episode_length": 1000,  # control steps: 10 s at 100 Hz
-      # MuJoCo integrator: implicitfast (default: damping-stable) or Euler (cheaper per step in MJX).
-      "physics": {"integrator": "implicitfast"},
+      "physics": {
+          # MuJoCo integrator: euler (default: cheaper per step in MJX) or implicitfast (damping-stable,
+          # the MJCF's; runs saved before this default changed keep the implicitfast they trained with).
+          "integrator": c.MJX_INTEGRATOR,
+          # Newton iterations per physics step, from the warm start (MuJoCo's opt.iterations).
+          "solver_iterations": c.MJX_SOLVER_ITERATIONS,
+          # MJX keeps only this many deepest foot contacts per step (see constants).
+          "max_contact_points": c.MAX_CONTACT_POINTS,
+      },
       "task": {
           "heading_offset_deg": 0.0,  # target direction relative to the start heading
           "target_distance_m": 1000.0,  # IsaacLab's far target
@@ -91,6 +98,7 @@ class Tars3dEnv(Env):
     self._mj_model = robot_model.load_model(cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed)
     robot_model.check_choice("physics.integrator", cfg.physics.integrator, tuple(INTEGRATORS))
     self._mj_model.opt.integrator = INTEGRATORS[cfg.physics.integrator]
+    robot_model.set_solver(self._mj_model, cfg.physics.solver_iterations, cfg.physics.max_contact_points)
     # MJX's default device is jax.devices()[0], the first device of the whole job: in a multi-host
     # run that is process 0's, which other processes cannot use. Each process takes its own.
     self._mjx_model = mjx.put_model(self._mj_model, impl="jax", device=jax.local_devices()[0])
