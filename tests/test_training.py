@@ -9,6 +9,7 @@ import sys
 import time
 
 import jax
+import mujoco
 import pytest
 
 from tars3d_mjx import compat, evaluate, training
@@ -72,9 +73,14 @@ def test_runs_saved_before_a_key_existed_load_as_trained(run):
   assert env.config.termination.min_up_proj == 0.0
   import tars3d_mjx
   assert tars3d_mjx.default_config(saved["task"]).termination.min_up_proj == (0.5 if saved["task"] == "walk" else 0.0)
+  # ... and the physics they trained in (implicitfast, 2 Newton iterations), not today's default.
+  assert (env.mj_model.opt.integrator, env.mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
+  assert env.mj_model.numeric("max_contact_points").data[0] == 8
+  today = tars3d_mjx.default_config(saved["task"]).physics
+  assert (today.integrator, today.solver_iterations) == ("euler", 1)
 
 
-def test_kill_resume_and_eval(tmp_path):
+def test_kill_resume_and_eval(tmp_path, monkeypatch):
   """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes."""
   run_dir = tmp_path / "run"
   # The killed run is data-parallel over two (emulated) CPU devices, Brax's pmap path; the
@@ -121,8 +127,17 @@ def test_kill_resume_and_eval(tmp_path):
 
   with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*480\]"):
     evaluate.evaluate(run_dir, episodes=2, seconds=0.2, step=170)
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480)
-  assert metrics["step"] == 480 and metrics["seed"] == 1
+  with pytest.raises(ValueError, match=r"physics.\* settings only, got reward.scales.alive; valid: physics.integrator, "
+                                       r"physics.max_contact_points, physics.solver_iterations"):
+    evaluate.evaluate(run_dir, physics={"reward.scales.alive": 1.0})
+  seen = []  # the env the rollouts ran in: the run's, with the physics overrides on top
+  rollout = evaluate.rollout_metrics
+  monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or rollout(env, *a))
+  other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480, physics=other)
+  assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
+  assert seen[0].config.reward.scales.alive == training.env_from_run(training.read_run_config(run_dir)).config.reward.scales.alive
+  assert metrics["step"] == 480 and metrics["seed"] == 1 and metrics["physics"] == other
   assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
 
 
