@@ -14,13 +14,14 @@ from tars3d_mjx import training
 from tars3d_mjx.observation import base_pitch
 
 
-def load_policy(run_dir, step: int | None = None):
-  """(env, deterministic policy fn obs -> action, step) from a run directory alone."""
+def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = None):
+  """(env, deterministic policy fn obs -> action, step) from a run directory alone; the env is the
+  run's, with `env_overrides` on top."""
   from brax.training.agents.ppo import networks as ppo_networks
   from brax.training.acme import running_statistics
   import ml_collections
   run = training.read_run_config(run_dir)
-  env = training.env_from_run(run)
+  env = training.env_from_run(run, env_overrides)
   ppo_cfg = ml_collections.ConfigDict(training._tuples(run["ppo_config"]))
   step, tree = training.load_checkpoint_tree(run_dir, step)
   normalize = running_statistics.normalize if ppo_cfg.normalize_observations else (lambda x, y: x)
@@ -117,18 +118,13 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
   if video:
     from tars3d_mjx import video as video_lib
     video_lib.check_video_path(video)  # a bad name fails before any compilation
-  try:
-    env, policy, step = load_policy(run_dir, step)
-  except FileNotFoundError as e:
-    raise ValueError(str(e)) from None
   overrides = dict(physics or {})
   if terrain_amplitude_m is not None:
     overrides.update({"scene": "terrain", "terrain.amplitude_m": float(terrain_amplitude_m)})
-  if overrides:
-    import tars3d_mjx
-    from tars3d_mjx.config import apply_overrides
-    cfg = apply_overrides(env.config, overrides, what="eval env config")
-    env = tars3d_mjx.make_env(training.read_run_config(run_dir)["task"], config=cfg)
+  try:
+    env, policy, step = load_policy(run_dir, step, overrides)
+  except FileNotFoundError as e:
+    raise ValueError(str(e)) from None
   metrics = {"run": str(run_dir), "step": step, "seed": seed, **rollout_metrics(env, policy, episodes, seconds, seed)}
   if terrain_amplitude_m is not None:
     metrics["terrain_amplitude_m"] = terrain_amplitude_m
