@@ -167,7 +167,7 @@ def test_drop_settles_on_its_feet_in_mjx(compiled_env):
   assert float(dist.min()) > -0.005
   # At rest on the bottom plates; the block on arc feet may still roll slowly (neutral, like a
   # wheel), but the joints hold still: the iteration-1 implicitfast solver failed exactly here
-  # (slides and hips buzzing at ~1 m/s, rad/s; the body hopping 6 cm).
+  # (joints' RMS velocity 0.28 over the last second of 3 s: benchmarks/physics_checks.py).
   assert float(data.qpos[2]) == pytest.approx(c.ARC_RADIUS_M, abs=0.004)
   joints = np.sqrt((qvel[:, 6:] ** 2).mean(axis=0))
   assert joints.max() < 0.05, joints
