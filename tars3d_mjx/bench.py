@@ -24,6 +24,7 @@ class BenchRow:
   control_steps_per_s: float
   physics_steps_per_s: float
   ratio_to_ant: float | None = None
+  wall_s: float = 0.0  # the row's whole time: env build, reset compile, compile, warm-up, timed calls
 
 
 def _make(name: str):
@@ -39,6 +40,7 @@ def _make(name: str):
 
 
 def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 3, seed: int = 0) -> BenchRow:
+  t_start = time.perf_counter()
   env, substeps = _make(name)
 
   def rollout(state, key):
@@ -62,23 +64,35 @@ def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 
   jax.block_until_ready(state)
   elapsed = time.perf_counter() - t0
   control = num_envs * steps_per_call * calls / elapsed
-  return BenchRow(name, num_envs, substeps, compile_s, control, control * substeps)
+  return BenchRow(name, num_envs, substeps, compile_s, control, control * substeps,
+                  wall_s=time.perf_counter() - t_start)
 
 
-def run_bench(env_names, batch_sizes, steps_per_call=100, calls=3, with_ant=True, progress=print):
+def run_bench(env_names, batch_sizes, steps_per_call=100, calls=3, with_ant=True, progress=print,
+              on_row=None):
+  """Rows in order: per batch size, ant first (the ratio's baseline), then each env.
+
+  `on_row(rows)` is called after every row with all rows so far (the CLI rewrites its JSON there,
+  so a run cut short by a `timeout` keeps what it measured).
+  """
   rows = []
   for n in batch_sizes:
     ant = None
     if with_ant:
       ant = bench_env("ant", n, steps_per_call, calls)
       rows.append(ant)
-      progress(f"ant x{n}: {ant.physics_steps_per_s:,.0f} physics steps/s")
+      progress(f"ant x{n}: {ant.physics_steps_per_s:,.0f} physics steps/s ({ant.wall_s:.0f} s)")
+      if on_row:
+        on_row(rows)
     for name in env_names:
       row = bench_env(name, n, steps_per_call, calls)
       if ant is not None:
         row.ratio_to_ant = row.physics_steps_per_s / ant.physics_steps_per_s
       rows.append(row)
-      progress(f"{name} x{n}: {row.physics_steps_per_s:,.0f} physics steps/s")
+      ratio = "" if row.ratio_to_ant is None else f", {row.ratio_to_ant:.2f} x ant"
+      progress(f"{name} x{n}: {row.physics_steps_per_s:,.0f} physics steps/s{ratio} ({row.wall_s:.0f} s)")
+      if on_row:
+        on_row(rows)
   return rows
 
 

@@ -13,11 +13,10 @@ def _cmd_bench(args) -> int:
   for n in names:
     if n.partition(":")[0] not in ENV_NAMES:
       raise SystemExit(f"unknown env {n!r}; valid env names: {', '.join(ENV_NAMES)}")
+  on_row = (lambda rows: bench.write_json(rows, args.json)) if args.json else None
   rows = bench.run_bench(names, args.num_envs, args.steps, args.calls, with_ant=not args.no_ant,
-                         progress=lambda m: print(m, file=sys.stderr, flush=True))
+                         progress=lambda m: print(m, file=sys.stderr, flush=True), on_row=on_row)
   print(bench.format_table(rows))
-  if args.json:
-    bench.write_json(rows, args.json)
   return 0
 
 
@@ -155,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--steps", type=int, default=100, help="control steps per jitted call")
   p.add_argument("--calls", type=int, default=3, help="timed calls")
   p.add_argument("--no-ant", action="store_true", help="skip the Brax ant baseline")
-  p.add_argument("--json", help="write the table as JSON here")
+  p.add_argument("--json", help="write the table as JSON here (rewritten after every row)")
   p.set_defaults(fn=_cmd_bench)
 
   from tars3d_mjx.envs import ENV_NAMES
