@@ -71,27 +71,34 @@ def main() -> None:
   from brax import envs as brax_envs
   from tars3d_mjx import compat
   compat.install()
+  from tars3d_mjx.io import atomic_write_text
+  device = str(jax.devices()[0].device_kind)
   rows = []
+
+  def save():  # after every row: a `timeout` cut keeps what was measured
+    if args.json:
+      atomic_write_text(args.json, json.dumps({"device": device, "jax": jax.__version__, "rows": rows}, indent=2))
+
   for devices in args.devices:
     if devices > jax.local_device_count():
       parser.error(f"--devices {devices}: this host has {jax.local_device_count()}")
     for n in args.num_envs:
       ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, args.updates, not args.tiny, devices)
       rows.append({"env": "ant", **ant})
-      print(f"ant {n} envs, {ant['devices']} devices: {ant['steps_per_s']:,.0f} steps/s", flush=True)
+      print(f"ant {n} envs, {ant['devices']} devices: {ant['steps_per_s']:,.0f} steps/s ({ant['total_s']:.0f} s)", flush=True)
+      save()
       for task in args.tasks:
         r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, not args.tiny, devices)
-        rows.append({"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]})
-        print(f"{task} {n} envs, {r['devices']} devices: {r['steps_per_s']:,.0f} steps/s", flush=True)
-  device = str(jax.devices()[0].device_kind)
+        r = {"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]}
+        rows.append(r)
+        print(f"{task} {n} envs, {r['devices']} devices: {r['steps_per_s']:,.0f} steps/s, "
+              f"{r['ratio_to_ant']:.2f} x ant ({r['total_s']:.0f} s)", flush=True)
+        save()
   print(f"\nPPO env steps/s, {device}, jax {jax.__version__}")
   print(f"| env | envs | devices | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
   for r in rows:
     ratio = f"**{r['ratio_to_ant']:.2f}**" if "ratio_to_ant" in r else ""
     print(f"| {r['env']} | {r['num_envs']} | {r['devices']} | {r['batch_size']} x {r['num_minibatches']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |")
-  if args.json:
-    from tars3d_mjx.io import atomic_write_text
-    atomic_write_text(args.json, json.dumps({"device": device, "jax": jax.__version__, "rows": rows}, indent=2))
 
 
 if __name__ == "__main__":
