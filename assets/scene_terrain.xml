@@ -8,10 +8,10 @@
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" width="300" height="300" mark="edge" markrgb="0.6 0.6 0.6"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.1"/>
-    <hfield name="terrain" nrow="80" ncol="80" size="4 4 0.01 0.01"/>
+    <hfield name="terrain" nrow="300" ncol="300" size="15 15 0.01 0.01"/>
   </asset>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="hfield" hfield="terrain" material="grid" contype="0" conaffinity="1"/>
+    <geom name="floor" type="hfield" hfield="terrain" material="grid" contype="0" conaffinity="2"/>
   </worldbody>
 </mujoco>

@@ -14,6 +14,10 @@
     </default>
     <default class="foot">
       <geom contype="1" conaffinity="0" condim="3" friction="1 0.005 0.0001" solref="0.005 1" density="0" rgba="0.85 0.45 0.1 1"/>
+      <default class="terrain_foot">
+        <!-- The plates again, as spheres, for the heightfield only (group 3: hidden). -->
+        <geom contype="2" group="3" rgba="0.85 0.45 0.1 0.5"/>
+      </default>
     </default>
     <default class="hip">
       <joint armature="0.005" damping="0.01"/>
@@ -40,6 +44,26 @@
         <geom name="frame_1" type="box" size="0.012 0.02 0.1165" pos="-0.043 0 0" class="visual" rgba="0.2 0.2 0.22 1"/>
         <geom name="foot_1_bottom" type="mesh" mesh="foot_arc_bottom" class="foot"/>
         <geom name="foot_1_top" type="mesh" mesh="foot_arc_top" class="foot"/>
+        <geom name="foot_1_bottom_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s2" type="sphere" size="0.00385" pos="0 -0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s7" type="sphere" size="0.00385" pos="0 0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_bottom_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_1_top_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_1_top_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_top_s2" type="sphere" size="0.00385" pos="0 -0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_1_top_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_top_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_1_top_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_1_top_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_top_s7" type="sphere" size="0.00385" pos="0 0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_1_top_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_1_top_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
       </body>
       <body name="leg_2" pos="0 -0.054 0">
         <joint name="hip_outer_left" type="hinge" axis="0 1 0" range="-2.61799388 2.61799388" class="hip"/>
@@ -52,6 +76,26 @@
         <geom name="frame_2" type="box" size="0.012 0.02 0.1165" pos="-0.043 0 0" class="visual" rgba="0.2 0.2 0.22 1"/>
         <geom name="foot_2_bottom" type="mesh" mesh="foot_arc_bottom" class="foot"/>
         <geom name="foot_2_top" type="mesh" mesh="foot_arc_top" class="foot"/>
+        <geom name="foot_2_bottom_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s2" type="sphere" size="0.00385" pos="0 -0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s7" type="sphere" size="0.00385" pos="0 0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_bottom_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_2_top_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_2_top_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_top_s2" type="sphere" size="0.00385" pos="0 -0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_2_top_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_top_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_2_top_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_2_top_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_top_s7" type="sphere" size="0.00385" pos="0 0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_2_top_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_2_top_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
       </body>
       <body name="leg_3" pos="0 -0.0505 0">
         <joint name="hip_inner" type="hinge" axis="0 1 0" range="-2.61799388 2.61799388" class="hip"/>
@@ -63,6 +107,26 @@
         <geom name="frame_3" type="box" size="0.012 0.02 0.1165" pos="-0.043 0 0" class="visual" rgba="0.2 0.2 0.22 1"/>
         <geom name="foot_3_bottom" type="mesh" mesh="foot_arc_bottom" class="foot"/>
         <geom name="foot_3_top" type="mesh" mesh="foot_arc_top" class="foot"/>
+        <geom name="foot_3_bottom_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s2" type="sphere" size="0.00385" pos="0 -0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s7" type="sphere" size="0.00385" pos="0 0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_bottom_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_3_top_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_3_top_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_top_s2" type="sphere" size="0.00385" pos="0 -0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_3_top_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_top_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_3_top_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_3_top_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_top_s7" type="sphere" size="0.00385" pos="0 0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_3_top_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_3_top_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
       </body>
       <body name="leg_4" pos="0 -0.054 0">
         <joint name="hip_outer_right" type="hinge" axis="0 1 0" range="-2.61799388 2.61799388" class="hip"/>
@@ -74,6 +138,26 @@
         <geom name="frame_4" type="box" size="0.012 0.02 0.1165" pos="-0.043 0 0" class="visual" rgba="0.2 0.2 0.22 1"/>
         <geom name="foot_4_bottom" type="mesh" mesh="foot_arc_bottom" class="foot"/>
         <geom name="foot_4_top" type="mesh" mesh="foot_arc_top" class="foot"/>
+        <geom name="foot_4_bottom_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s2" type="sphere" size="0.00385" pos="0 -0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s7" type="sphere" size="0.00385" pos="0 0.02215 -0.12035" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 -0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_bottom_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 -0.112605325" class="terrain_foot"/>
+        <geom name="foot_4_top_s0" type="sphere" size="0.00385" pos="-0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_4_top_s1" type="sphere" size="0.00385" pos="-0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_top_s2" type="sphere" size="0.00385" pos="0 -0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_4_top_s3" type="sphere" size="0.00385" pos="0.0215878626 -0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_top_s4" type="sphere" size="0.00385" pos="0.0424754429 -0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_4_top_s5" type="sphere" size="0.00385" pos="-0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
+        <geom name="foot_4_top_s6" type="sphere" size="0.00385" pos="-0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_top_s7" type="sphere" size="0.00385" pos="0 0.02215 0.12035" class="terrain_foot"/>
+        <geom name="foot_4_top_s8" type="sphere" size="0.00385" pos="0.0215878626 0.02215 0.118398001" class="terrain_foot"/>
+        <geom name="foot_4_top_s9" type="sphere" size="0.00385" pos="0.0424754429 0.02215 0.112605325" class="terrain_foot"/>
       </body>
       </body>
       </body>

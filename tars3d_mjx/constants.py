@@ -33,6 +33,8 @@ HIP_JOINTS = ("hip_outer_left", "hip_inner", "hip_outer_right")
 SLIDE_JOINTS = ("slide_1", "slide_2", "slide_3", "slide_4")
 ACTUATED_JOINTS = HIP_JOINTS + SLIDE_JOINTS  # actuator and action order
 FOOT_GEOMS = tuple(f"foot_{i}_{end}" for i in range(1, 5) for end in ("bottom", "top"))
+# The same plates as spheres, for the heightfield (see TERRAIN_FEET): foot_I_END_sK.
+FOOT_SPHERE_PREFIXES = tuple(f"{g}_s" for g in FOOT_GEOMS)
 FLOOR_GEOM = "floor"
 IMU_SITE = "imu"
 AXLE_SITE = "axle_centre"  # on L2, half-way between L2 and L3: the axle midpoint
@@ -108,6 +110,21 @@ ROLL_HIPS_RAD = (ROLL_OUTER_HIP_RAD, 0.0, ROLL_OUTER_HIP_RAD)
 INITIAL_DROP_M = 0.005  # [assume] spawn clearance above the floor
 
 # --------------------------------------------------------------------------- terrain
-TERRAIN_SIZE_M = 8.0  # [assume] side of the square heightfield
-TERRAIN_CELLS = 80  # [assume] 10 cm cells, about one foot plate
-TERRAIN_SPAWN_MARGIN_M = 1.5  # [assume] spawn this far inside the heightfield edge
+# The field must outlast an episode: off its edge there is no ground. With the 8 m field and a
+# 1.5 m margin of before, a 0.25 m/s scripted roll ran off the edge in 2 of 8 episodes. Its size
+# does not change the collision cost (MJX collides each foot with the cells near it only).
+TERRAIN_SIZE_M = 30.0  # [assume] side of the square heightfield
+TERRAIN_CELLS = 300  # [assume] 10 cm cells, about one foot plate
+TERRAIN_SPAWN_MARGIN_M = 11.0  # [assume] spawn this far inside the edge: 10 s at 1.1 m/s (fastest policy: 0.99)
+# On the heightfield each foot plate also collides as spheres along its outer arc: MJX collides
+# a heightfield with a convex mesh by clipping the mesh against every terrain prism near it (18
+# per plate here), 76x slower than the plane on the CPU; spheres against the same prisms are ~10x
+# cheaper, and the mesh sinks 8 mm into a level heightfield where the spheres rest as the plates do
+# on the plane (benchmarks/RESULTS.md, "Sphere feet on the heightfield"). Which one touches the
+# heightfield is the env's `physics.terrain_feet`. Two rows (the plate's side edges) of this many
+# spheres per plate:
+TERRAIN_FOOT_SPHERES_PER_ROW = 5  # [assume] 10.3 deg apart: the surface sags 0.5 mm between them
+TERRAIN_FOOT_SPHERE_RADIUS_M = (ARC_RADIUS_M - ARC_INNER_RADIUS_M) / 2  # [cad] half the plate's thickness
+TERRAIN_FEET = ("spheres", "mesh")  # the first is the default
+FOOT_MESH_COLLISION_BIT = 1  # contype of the mesh plates; the plane's conaffinity
+FOOT_SPHERE_COLLISION_BIT = 2  # contype of the spheres; the heightfield's conaffinity by default

@@ -273,6 +273,7 @@ ADDED_ENV_KEYS = {
     "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
     "physics.solver_iterations": 2,  # the solver settings before they were config keys
     "physics.max_contact_points": 8,
+    "physics.terrain_feet": "mesh",  # the plates touched the heightfield before the spheres came
 }
 
 

@@ -94,6 +94,8 @@ def test_unknown_env_and_config_key_are_named():
     tars3d_mjx.make_env("roll", {"physics.integrator": "rk4"})
   with pytest.raises(ValueError, match=r"physics.solver_iterations must be a whole number >= 1, got 0"):
     tars3d_mjx.make_env("roll", {"physics.solver_iterations": 0})
+  with pytest.raises(ValueError, match=r"physics.terrain_feet 'wheels'; valid choices: spheres, mesh"):
+    tars3d_mjx.make_env("terrain", {"physics.terrain_feet": "wheels"})
   old = tars3d_mjx.make_env("roll", {"physics.integrator": "implicitfast", "physics.solver_iterations": 2,
                                      "physics.max_contact_points": 6})
   assert old.mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST

@@ -122,3 +122,64 @@ def test_leg_pair_inertia_matches_the_gait_models(mj_model):
   pair = robot_model.inertia_about_axle(mj_model, ("leg_1", "leg_2"))
   assert pair == pytest.approx(hybrid_roll.HybridParams().wheel_inertia, rel=0.01)
   assert robot_model.inertia_about_axle(mj_model) == pytest.approx(2 * pair, rel=1e-6)  # the pairs are alike
+
+
+def test_terrain_spheres_trace_the_plates():
+  """The heightfield's spheres: outer surfaces on the plate's outer arc, inside its 45 deg and its
+  width, close enough that the surface between two neighbours sags < 0.6 mm below the arc."""
+  r = c.TERRAIN_FOOT_SPHERE_RADIUS_M
+  for top in (False, True):
+    s = robot_model.foot_sphere_centres(top)
+    assert len(s) == 2 * c.TERRAIN_FOOT_SPHERES_PER_ROW
+    assert np.hypot(s[:, 0], s[:, 2]) + r == pytest.approx(c.ARC_RADIUS_M)
+    assert np.all(np.sign(s[:, 2]) == (1.0 if top else -1.0))
+    angles = np.arctan2(s[:, 0], np.abs(s[:, 2]))
+    assert np.abs(angles).max() + math.asin(r / (c.ARC_RADIUS_M - r)) <= c.ARC_SPAN_RAD / 2 + 1e-9
+    assert np.abs(s[:, 1]).max() + r == pytest.approx(c.FOOT_WIDTH_M / 2)
+    step = np.diff(np.unique(angles.round(9))).max()
+    assert (c.ARC_RADIUS_M - r) * (1 - math.cos(step / 2)) < 0.0006
+
+
+@pytest.mark.parametrize("feet", c.TERRAIN_FEET)
+def test_terrain_feet_choose_what_touches_the_heightfield(mj_model, feet):
+  m = robot_model.load_model("terrain", terrain_feet=feet)
+  floor = _id(m, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
+  names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+  spheres = {n for n in names if n.startswith(c.FOOT_SPHERE_PREFIXES)}
+  assert len(spheres) == len(c.FOOT_GEOMS) * 2 * c.TERRAIN_FOOT_SPHERES_PER_ROW
+  touching = {names[g] for g in range(m.ngeom) if m.geom_contype[g] & m.geom_conaffinity[floor]}
+  assert touching == (spheres if feet == "spheres" else set(c.FOOT_GEOMS))
+  assert [g for g in range(m.ngeom) if m.geom_conaffinity[g]] == [floor]  # nothing else collides
+  # On the plane the spheres never collide: the flat scene's contacts are the plates' alone.
+  plane = _id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
+  assert not any(mj_model.geom_contype[_id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, n)] & mj_model.geom_conaffinity[plane]
+                 for n in spheres)
+  with pytest.raises(ValueError, match="valid choices: spheres, mesh"):
+    robot_model.load_model("terrain", terrain_feet="cubes")
+
+
+def test_drop_on_a_level_heightfield_rests_as_on_the_floor(mj_model):
+  """On a heightfield of zero amplitude the spheres hold the robot at the plates' height on the plane."""
+  def drop(m):
+    d = mujoco.MjData(m)
+    d.qpos[2] += 0.02
+    for _ in range(int(2.0 / m.opt.timestep)):
+      mujoco.mj_step(m, d)
+    assert np.all(np.isfinite(d.qpos)) and np.abs(d.qvel).max() < 1e-2
+    return d.qpos[2], min(d.contact[i].dist for i in range(d.ncon))
+  plane_z, _ = drop(mj_model)
+  field_z, rest = drop(robot_model.load_model("terrain", terrain_amplitude_m=0.0))
+  assert field_z == pytest.approx(plane_z, abs=0.001)
+  assert -0.0005 < rest <= 0.0
+
+
+def test_the_heightfield_outlasts_an_episode():
+  """From anywhere it spawns, the robot stays on the field for a whole episode at 1.1 m/s (the
+  fastest policy so far rolled at 0.99 m/s); off the edge there is no ground."""
+  from tars3d_mjx.envs.base import default_config
+  seconds = default_config().episode_length * c.CONTROL_DT_S
+  spawn_half = c.TERRAIN_SIZE_M / 2 - c.TERRAIN_SPAWN_MARGIN_M
+  assert spawn_half > 0
+  assert spawn_half + 1.1 * seconds <= c.TERRAIN_SIZE_M / 2
+  m = robot_model.load_model("terrain")
+  assert m.hfield_size[0, 0] == m.hfield_size[0, 1] == pytest.approx(c.TERRAIN_SIZE_M / 2)

@@ -76,8 +76,9 @@ def test_runs_saved_before_a_key_existed_load_as_trained(run):
   # ... and the physics they trained in (implicitfast, 2 Newton iterations), not today's default.
   assert (env.mj_model.opt.integrator, env.mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
   assert env.mj_model.numeric("max_contact_points").data[0] == 8
+  assert env.config.physics.terrain_feet == "mesh"  # on a heightfield (eval --terrain-amplitude): the plates
   today = tars3d_mjx.default_config(saved["task"]).physics
-  assert (today.integrator, today.solver_iterations) == ("euler", 1)
+  assert (today.integrator, today.solver_iterations, today.terrain_feet) == ("euler", 1, "spheres")
 
 
 def test_kill_resume_and_eval(tmp_path, monkeypatch):

@@ -37,6 +37,9 @@ def default_config() -> ml_collections.ConfigDict:
           "solver_iterations": c.MJX_SOLVER_ITERATIONS,
           # MJX keeps only this many deepest foot contacts per step (see constants).
           "max_contact_points": c.MAX_CONTACT_POINTS,
+          # On the heightfield (scene terrain): the plates as spheres (default, ~10x cheaper in MJX)
+          # or as the convex meshes the flat floor uses (constants.TERRAIN_FEET).
+          "terrain_feet": c.TERRAIN_FEET[0],
       },
       "task": {
           "heading_offset_deg": 0.0,  # target direction relative to the start heading
@@ -95,7 +98,8 @@ class Tars3dEnv(Env):
     self._config = apply_overrides(config, overrides, what=f"{type(self).__name__} config")
     cfg = self._config
     robot_model.check_choice("scene", cfg.scene, robot_model.SCENES)
-    self._mj_model = robot_model.load_model(cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed)
+    self._mj_model = robot_model.load_model(cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed,
+                                            cfg.physics.terrain_feet)
     robot_model.check_choice("physics.integrator", cfg.physics.integrator, tuple(INTEGRATORS))
     self._mj_model.opt.integrator = INTEGRATORS[cfg.physics.integrator]
     robot_model.set_solver(self._mj_model, cfg.physics.solver_iterations, cfg.physics.max_contact_points)
