@@ -118,7 +118,7 @@ TERRAIN_CELLS = 300  # [assume] 10 cm cells, about one foot plate
 TERRAIN_SPAWN_MARGIN_M = 11.0  # [assume] spawn this far inside the edge: 10 s at 1.1 m/s (fastest policy: 0.99)
 # On the heightfield each foot plate also collides as spheres along its outer arc: MJX collides
 # a heightfield with a convex mesh by clipping the mesh against every terrain prism near it (18
-# per plate here), 76x slower than the plane on the CPU; spheres against the same prisms are ~10x
+# per plate here), 75x slower than the plane on the CPU; spheres against the same prisms are ~10x
 # cheaper, and the mesh sinks 8 mm into a level heightfield where the spheres rest as the plates do
 # on the plane (benchmarks/RESULTS.md, "Sphere feet on the heightfield"). Which one touches the
 # heightfield is the env's `physics.terrain_feet`. Two rows (the plate's side edges) of this many
