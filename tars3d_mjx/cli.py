@@ -36,8 +36,10 @@ def _cmd_train(args) -> int:
       raise SystemExit(f"--resume: {e}") from None
   else:
     out, resume = args.out or f"runs/{args.task}", False
+  if args.init_from and args.resume:
+    raise SystemExit("--init-from starts a new run; --resume continues one that has its parameters: give one of them")
   full = {"auto": None, "full": True, "tiny": False}[args.size]
-  summary = training.train(args.task, out, env, ppo, full=full, resume=resume)
+  summary = training.train(args.task, out, env, ppo, full=full, resume=resume, init_from=args.init_from)
   print(f"run {out}: step {summary['step']:,} of {summary['total_steps']:,}")
   return 0
 
@@ -171,6 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint "
                  "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99; "
                  "with --set, the reward's, e.g. reward.target_speed_m_s=0.25)")
+  p.add_argument("--init-from", metavar="RUN_DIR", help="start a new run from this run's latest policy, value and "
+                 "normaliser (its network; a fresh optimizer), e.g. the roll policy on --task terrain")
   p.set_defaults(fn=_cmd_train)
 
   p = sub.add_parser("eval", help="deterministic rollouts of a run's latest checkpoint")

@@ -198,10 +198,12 @@ def inference_params(tree: dict):
 class _StateTap:
   """Reads (and on resume, replaces) Brax PPO's TrainingState at each epoch boundary."""
 
-  def __init__(self, resume_tree: dict | None, num_devices: int):
+  def __init__(self, resume_tree: dict | None, num_devices: int, init_tree: dict | None = None):
     self.latest = None
     self.resumed = None  # (step, learning rate) of the state injected on resume
+    self.initialised = False  # whether a source run's parameters replaced the fresh ones
     self._resume_tree = resume_tree
+    self._init_tree = init_tree
     self._num_devices = num_devices
 
   def __call__(self, original, tree):
@@ -218,6 +220,17 @@ class _StateTap:
       devices = jax.local_devices()[:self._num_devices]
       out = (compat.device_put_replicated(restored, devices),) + tuple(out[1:])
       self._resume_tree = None
+    elif self._init_tree is not None and len(out) == 2:
+      # A new run started from another run's policy: its normaliser, policy and value replace the
+      # fresh ones; the optimizer state (fresh learning rate) and the step count stay the new run's.
+      template = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), out[0])
+      fresh = flax.serialization.to_state_dict(template)
+      merged = dict(fresh, params=self._init_tree["params"], normalizer_params=self._init_tree["normalizer_params"])
+      restored = flax.serialization.from_state_dict(template, merged)
+      restored = jax.tree_util.tree_map(lambda t, r: np.asarray(r, dtype=t.dtype), template, restored)
+      devices = jax.local_devices()[:self._num_devices]
+      out = (compat.device_put_replicated(restored, devices),) + tuple(out[1:])
+      self._init_tree, self.initialised = None, True
     if len(out) == 3:
       self.latest = out[0]
     return out
@@ -242,11 +255,41 @@ def make_network_factory(cfg):
                            value_hidden_layer_sizes=tuple(cfg.value_layers), activation=nn.elu)
 
 
-def write_run_config(run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None) -> None:
+INIT_PPO_KEYS = ("policy_layers", "value_layers", "normalize_observations")  # shapes of what --init-from copies
+
+
+def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict, dict]:
+  """Check that `source_dir`'s latest checkpoint can start a new run in `env` and return
+  (its state dict, a record for config.json). The new run takes the source's network (its
+  layers are copied into `ppo_cfg`); the observation and action sizes must match."""
+  source = read_run_config(source_dir)
+  src_ppo = source["ppo_config"]
+  for key in INIT_PPO_KEYS:
+    mine, theirs = (ppo_overrides or {}).get(key), src_ppo[key]
+    if mine is not None and _tuples(list(mine) if isinstance(mine, tuple) else mine) != _tuples(theirs):
+      raise ValueError(f"--init-from {source_dir}: {key}={mine} differs from the source run's {_tuples(theirs)}; "
+                       f"the new run takes the source's network, so leave {key} unset")
+    ppo_cfg[key] = _tuples(theirs)
+  step, tree = load_checkpoint_tree(source_dir)
+  obs_size = int(np.asarray(tree["normalizer_params"]["mean"]).shape[-1])
+  if obs_size != env.observation_size:
+    raise ValueError(f"--init-from {source_dir}: its policy observes {obs_size} values, the {env.__class__.__name__.lower()} "
+                     f"env {env.observation_size}")
+  policy = tree["params"]["policy"]["params"]
+  last = sorted(policy, key=lambda name: int(name.rsplit("_", 1)[-1]))[-1]
+  act_size = int(np.asarray(policy[last]["bias"]).shape[-1]) // 2  # mean and scale per action
+  if act_size != env.action_size:
+    raise ValueError(f"--init-from {source_dir}: its policy outputs {act_size} actions, the env takes {env.action_size}")
+  return tree, {"run": str(source_dir), "task": source["task"], "step": step}
+
+
+def write_run_config(run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None, init_from=None) -> None:
   """config.json; `resume_overrides` lists the PPO and reward settings changed on each resume, with its step."""
   payload = {"task": task, "env_config": env_cfg.to_dict(), "ppo_config": ppo_cfg.to_dict()}
   if resume_overrides:
     payload["resume_overrides"] = resume_overrides
+  if init_from:
+    payload["init_from"] = init_from
   atomic_write_text(pathlib.Path(run_dir) / CONFIG_FILE, json.dumps(payload, indent=2, default=list))
 
 
@@ -273,7 +316,10 @@ ADDED_ENV_KEYS = {
     "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
     "physics.solver_iterations": 2,  # the solver settings before they were config keys
     "physics.max_contact_points": 8,
-    "physics.terrain_feet": "mesh",  # the plates touched the heightfield before the spheres came
+    # Runs trained on a heightfield before the spheres came touched it with the plates; a run
+    # trained on the plane never met one, so on rough ground (eval --terrain-amplitude) it gets
+    # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
+    "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
 }
 
 
@@ -287,7 +333,7 @@ def env_from_run(run: dict, overrides: dict | None = None):
     for key in parents:
       node = node[key]
     if leaf not in node:
-      node[leaf] = value
+      node[leaf] = value(env_cfg) if callable(value) else value
   env_cfg = apply_overrides(env_cfg, overrides, what=f"{run['task']} env config")
   return tars3d_mjx.make_env(run["task"], config=env_cfg)
 
@@ -314,8 +360,11 @@ def maybe_init_distributed() -> bool:
 
 
 def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: dict | None = None,
-          full: bool | None = None, resume: bool = False, progress: bool = True) -> dict:
-  """Train (or resume) a run; returns a summary with the final step and metrics."""
+          full: bool | None = None, resume: bool = False, progress: bool = True, init_from=None) -> dict:
+  """Train (or resume) a run; returns a summary with the final step and metrics.
+
+  `init_from`: a run directory whose latest checkpoint's normaliser, policy and value start this
+  new run (e.g. the `roll` policy on the `terrain` task); its optimizer and step count start fresh."""
   import tars3d_mjx
   from brax.training.agents.ppo import train as ppo_train
   compat.install()
@@ -327,6 +376,9 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     multihost_utils.sync_global_devices("tars3d train: open the collectives")
   is_main = jax.process_index() == 0  # in a multi-host run only process 0 writes files
   run_dir = pathlib.Path(run_dir)
+  init_tree = None
+  if resume and init_from is not None:
+    raise ValueError("--init-from starts a new run; a resumed run already has its parameters (drop one of them)")
   if resume:
     check_resume_overrides(ppo_overrides)
     check_resume_env_overrides(env_overrides)
@@ -343,7 +395,8 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
         change["ppo"] = dict(ppo_overrides)
       if env_overrides:
         change["env"] = dict(env_overrides)
-      write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=run.get("resume_overrides", []) + [change])
+      write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=run.get("resume_overrides", []) + [change],
+                       init_from=run.get("init_from"))
   else:
     if full is None:
       full = jax.default_backend() == "gpu"
@@ -356,9 +409,12 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     if checkpoint_steps(run_dir):
       raise FileExistsError(f"{run_dir} already holds checkpoints; resume it with --resume {run_dir} "
                             "or choose another --out")
+    init_record = None
+    if init_from is not None:
+      init_tree, init_record = init_from_source(init_from, env, ppo_cfg, ppo_overrides)
     run_dir.mkdir(parents=True, exist_ok=True)
     if is_main:
-      write_run_config(run_dir, task, env_cfg, ppo_cfg)
+      write_run_config(run_dir, task, env_cfg, ppo_cfg, init_from=init_record)
 
   per_epoch = steps_per_epoch(ppo_cfg)
   total_epochs = max(ppo_cfg.num_evals - 1, 1)
@@ -366,13 +422,16 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   resume_tree, done_steps = None, 0
   if resume and checkpoint_steps(run_dir):
     done_steps, resume_tree = load_checkpoint_tree(run_dir)
+  elif resume and run.get("init_from"):  # killed before its first checkpoint: start from the source again
+    init_from = run["init_from"]["run"]
+    init_tree, _ = init_from_source(init_from, env, ppo_cfg)
   remaining_epochs = total_epochs - done_steps // per_epoch
   if remaining_epochs <= 0:
     return {"step": done_steps, "total_steps": total_steps, "resumed_from": None, "metrics": {}}
 
   num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
   check_batch(ppo_cfg, num_devices * jax.process_count())
-  tap = _StateTap(resume_tree, num_devices)
+  tap = _StateTap(resume_tree, num_devices, init_tree if resume_tree is None else None)
   logger = _RunLogger(run_dir, total_steps, done_steps, progress) if is_main else _NullLogger()
   resumed_step = done_steps
 
@@ -425,7 +484,7 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     ppo_train._strip_weak_type = original
     logger.close()
   return {"step": checkpoint_steps(run_dir)[-1] if checkpoint_steps(run_dir) else 0,
-          "total_steps": total_steps, "resumed_from": tap.resumed,
+          "total_steps": total_steps, "resumed_from": tap.resumed, "initialised_from": tap.initialised and init_from,
           "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()}}
 
 

@@ -76,20 +76,45 @@ def test_runs_saved_before_a_key_existed_load_as_trained(run):
   # ... and the physics they trained in (implicitfast, 2 Newton iterations), not today's default.
   assert (env.mj_model.opt.integrator, env.mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
   assert env.mj_model.numeric("max_contact_points").data[0] == 8
-  assert env.config.physics.terrain_feet == "mesh"  # on a heightfield (eval --terrain-amplitude): the plates
+  # Trained on the plane: on a heightfield (eval --terrain-amplitude) they stand on the spheres; a
+  # run trained on the heightfield before the spheres came keeps the plates it trained on.
+  assert env.config.physics.terrain_feet == "spheres"
+  on_terrain = dict(saved, env_config=dict(saved["env_config"], scene="terrain"))
+  assert training.env_from_run(on_terrain).config.physics.terrain_feet == "mesh"
   today = tars3d_mjx.default_config(saved["task"]).physics
   assert (today.integrator, today.solver_iterations, today.terrain_feet) == ("euler", 1, "spheres")
 
 
+def _count(x):
+  """An Orbax-saved step counter: Brax keeps some as two uint32 halves."""
+  return (int(x["hi"]) << 32) + int(x["lo"]) if isinstance(x, dict) else int(x)
+
+
+def test_init_from_is_refused_where_it_cannot_apply(tmp_path):
+  with pytest.raises(ValueError, match=r"policy_layers=\(32, 32\) differs from the source run's \(400, 200, 100\)"):
+    training.train("terrain", tmp_path / "bad", ppo_overrides={"policy_layers": (32, 32)}, full=False,
+                   progress=False, init_from=SOURCE)
+  from tars3d_mjx import cli
+  with pytest.raises(SystemExit, match=r"--init-from starts a new run"):
+    cli.main(["train", "--resume", str(tmp_path), "--init-from", str(SOURCE)])
+  with pytest.raises(FileNotFoundError, match=r"is .* a tars3d run directory"):
+    training.train("terrain", tmp_path / "bad", full=False, progress=False, init_from=tmp_path / "nowhere")
+
+
+SOURCE = REPO / "benchmarks/policies/roll_cpu_euler"  # the committed CPU roll policy
+
+
 def test_kill_resume_and_eval(tmp_path, monkeypatch):
-  """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes."""
+  """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes; and a
+  run started from another run's policy (--init-from: the CPU roll policy on the walk task; the
+  terrain task compiles too slowly for CI)."""
   run_dir = tmp_path / "run"
   # The killed run is data-parallel over two (emulated) CPU devices, Brax's pmap path; the
   # resumed one runs on this process's single device.
   env = dict(os.environ, PYTHONPATH=str(ROOT), XLA_FLAGS="--xla_force_host_platform_device_count=2")
   # 3 epochs of 160 steps; killed as soon as the first checkpoint is complete.
-  cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "roll", "--size", "tiny",
-         "--out", str(run_dir), "--ppo", "num_evals=4", "num_timesteps=480"]
+  cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "walk", "--size", "tiny",
+         "--out", str(run_dir), "--ppo", "num_evals=4", "num_timesteps=480", "--init-from", str(SOURCE)]
   proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
   deadline = time.time() + 600
   while not training.checkpoint_steps(run_dir):
@@ -105,6 +130,17 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
   (run_dir / "checkpoints" / f"{10**9:012d}").mkdir()
   assert training.checkpoint_steps(run_dir) == steps
 
+  # The first checkpoint went on from the source's policy: its network, and its normaliser
+  # counting on from the source's samples (a fresh one would hold 160), with a fresh optimizer.
+  src_step, src = training.load_checkpoint_tree(SOURCE)
+  _, first = training.load_checkpoint_tree(run_dir, steps[0])
+  assert _count(first["normalizer_params"]["count"]) == _count(src["normalizer_params"]["count"]) + 160
+  assert _count(first["env_steps"]) == 160
+  assert first["optimizer_state"]["1"]["count"] < 100 < src["optimizer_state"]["1"]["count"]
+  w, src_w = (t["params"]["policy"]["params"]["hidden_0"]["kernel"] for t in (first, src))
+  assert w.shape == src_w.shape == (35, 400) and 0 < abs(w - src_w).max() < 0.05 * abs(src_w).max()
+  assert training.read_run_config(run_dir)["init_from"] == {"run": str(SOURCE), "task": "roll", "step": src_step}
+
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   assert before and all(r["num_devices"] == 2 for r in before)
   # Resumed with a longer horizon and a capped progress reward: settings that keep the saved
@@ -112,6 +148,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
   summary = training.train("roll", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.99},
                            resume=True, progress=False)
   run = training.read_run_config(run_dir)
+  assert run["task"] == "walk" and run["init_from"]["task"] == "roll"  # the saved task, not the argument
   assert run["ppo_config"]["discounting"] == 0.99
   assert run["env_config"]["reward"]["target_speed_m_s"] == 0.3
   assert run["resume_overrides"] == [{"from_step": steps[-1], "ppo": {"discounting": 0.99},
@@ -119,8 +156,10 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]
   assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
-  assert resumed_lr != pytest.approx(3e-4)  # the KL schedule had moved it: not a fresh optimizer
   assert training.checkpoint_steps(run_dir)[-1] == 480 == summary["step"]
+  # Not a fresh optimizer: Adam's count went on from the killed run's (3 epochs' worth, not 2).
+  _, last = training.load_checkpoint_tree(run_dir, 480)
+  assert last["optimizer_state"]["1"]["count"] == 3 * first["optimizer_state"]["1"]["count"] > 0
   records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   after = [r for r in records if r["step"] > steps[-1]]
   assert after and all(r["resumed_from_step"] == steps[-1] and r["num_devices"] == 1 for r in after)
@@ -166,3 +205,4 @@ def test_resume_refuses_settings_that_change_the_state(tmp_path, capsys):
     cli.main(["train", "--resume", str(tmp_path), "--timesteps", "1000"])
   with pytest.raises(SystemExit, match=r"termination.min_up_proj cannot change on resume.*only the reward's can"):
     cli.main(["train", "--resume", str(tmp_path), "--set", "termination.min_up_proj=0.1"])
+
