@@ -58,7 +58,9 @@ def ppo_config(task: str, full: bool) -> ml_collections.ConfigDict:
       "seed": 0,
   })
   if task == "walk":
-    cfg.update({"num_timesteps": 70_000_000, "num_evals": 8})
+    # A longer horizon: with 0.97 walk policies learned to move but fell (0.97 then 0.99 on the
+    # CPU; 0.99 from the start walked on an H100 in 7.5 min: benchmarks/RESULTS.md).
+    cfg.update({"num_timesteps": 70_000_000, "num_evals": 8, "discounting": 0.99})
   if not full:
     cfg.update({"num_timesteps": 2 * 8 * 10 * 2, "num_envs": 8, "num_evals": 3, "num_eval_envs": 4,
                 "episode_length": 50, "unroll_length": 10, "batch_size": 8, "num_minibatches": 2,

@@ -63,6 +63,20 @@ def test_full_config_batch_follows_num_envs():
     training.check_batch(cfg, num_devices=3)
 
 
+def test_walk_defaults_are_the_recipe_that_walked_on_the_h100():
+  """walk: discounting 0.99 and progress capped at 0.25 m/s (benchmarks/RESULTS.md, walkE); roll
+  and terrain keep IsaacLab's uncapped progress and 0.97."""
+  import tars3d_mjx
+  assert training.ppo_config("walk", full=True).discounting == 0.99
+  assert tars3d_mjx.default_config("walk").reward.target_speed_m_s == 0.25
+  for task in ("roll", "terrain"):
+    assert training.ppo_config(task, full=True).discounting == 0.97
+    assert tars3d_mjx.default_config(task).reward.target_speed_m_s == 0.0
+  walk_e = training.read_run_config(REPO / "benchmarks/gpu/runs_2026-12-15_h100_s10/walkE")
+  assert walk_e["ppo_config"]["discounting"] == training.ppo_config("walk", full=True).discounting
+  assert walk_e["env_config"]["reward"]["target_speed_m_s"] == tars3d_mjx.default_config("walk").reward.target_speed_m_s
+
+
 @pytest.mark.parametrize("run", ["rollC", "walkC_rolls"])
 def test_runs_saved_before_a_key_existed_load_as_trained(run):
   """The recorded H100 runs were saved before `termination.min_up_proj`: their envs rebuild
@@ -145,13 +159,13 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
   assert before and all(r["num_devices"] == 2 for r in before)
   # Resumed with a longer horizon and a capped progress reward: settings that keep the saved
   # state's shapes, and the reward's, may change.
-  summary = training.train("roll", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.99},
+  summary = training.train("roll", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.98},
                            resume=True, progress=False)
   run = training.read_run_config(run_dir)
   assert run["task"] == "walk" and run["init_from"]["task"] == "roll"  # the saved task, not the argument
-  assert run["ppo_config"]["discounting"] == 0.99
+  assert run["ppo_config"]["discounting"] == 0.98
   assert run["env_config"]["reward"]["target_speed_m_s"] == 0.3
-  assert run["resume_overrides"] == [{"from_step": steps[-1], "ppo": {"discounting": 0.99},
+  assert run["resume_overrides"] == [{"from_step": steps[-1], "ppo": {"discounting": 0.98},
                                       "env": {"reward.target_speed_m_s": 0.3}}]
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]

@@ -12,6 +12,14 @@
 set -u
 TRAIN_S=${TRAIN_S:-430}; TRAIN2_S=${TRAIN2_S:-0}; EVAL_S=${EVAL_S:-120}; OUT=${OUT:-out}
 mkdir -p "$OUT" runs
+# Videos: MuJoCo's renderer needs an OpenGL context; on the card, EGL. The lent machine has the
+# NVIDIA driver but may lack the GLVND loader (libEGL.so.1); the .gl/ debs carry it, unpacked
+# here without root (dpkg -x). Without either, eval still writes its metrics and says why no video.
+export MUJOCO_GL=${MUJOCO_GL:-egl}
+if [ "$MUJOCO_GL" = egl ] && ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1 ' && ls .gl/*.deb >/dev/null 2>&1; then
+  for deb in .gl/*.deb; do dpkg -x "$deb" /tmp/gl; done
+  export LD_LIBRARY_PATH=/tmp/gl/usr/lib/x86_64-linux-gnu${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}
+fi
 n=$(( $# / 2 ))
 export XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / $n, 2))")
 T0=$(date +%s.%N)
