@@ -444,8 +444,8 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
       save_checkpoint(run_dir, int(step), tap.unreplicated())
 
   def progress_fn(step, metrics):
-    if step <= resumed_step and resume_tree is not None:
-      return  # the pre-training evaluation of a resumed run sees the fresh initial policy
+    if step <= resumed_step and (resume_tree is not None or init_tree is not None):
+      return  # the pre-training evaluation of a resumed (or --init-from) run sees the fresh initial policy
     extra = {"num_devices": num_devices, "num_processes": jax.process_count()}
     if tap.resumed is not None:
       extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])

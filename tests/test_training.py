@@ -157,6 +157,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
 
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   assert before and all(r["num_devices"] == 2 for r in before)
+  assert all(r["step"] > 0 for r in before)  # Brax's evaluation before training sees the fresh policy: not logged
   # Resumed with a longer horizon and a capped progress reward: settings that keep the saved
   # state's shapes, and the reward's, may change.
   summary = training.train("roll", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.98},
