@@ -198,7 +198,7 @@ def inference_params(tree: dict):
 
 
 class _StateTap:
-  """Reads (and on resume, replaces) Brax PPO's TrainingState at each epoch boundary."""
+  """Reads (and on resume or --init-from, replaces) Brax PPO's TrainingState at each epoch boundary."""
 
   def __init__(self, resume_tree: dict | None, num_devices: int, init_tree: dict | None = None):
     self.latest = None
@@ -214,25 +214,24 @@ class _StateTap:
     out = original(tree)
     if not (isinstance(out, tuple) and out and isinstance(out[0], ppo_train.TrainingState)):
       return out
-    if self._resume_tree is not None and len(out) == 2:
+    if len(out) == 2 and (self._resume_tree is not None or self._init_tree is not None):
       template = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), out[0])
-      restored = flax.serialization.from_state_dict(template, self._resume_tree)
+      if self._resume_tree is not None:
+        saved = self._resume_tree
+      else:
+        # A new run started from another run's policy: its normaliser, policy and value replace
+        # the fresh ones; the optimizer state (fresh learning rate) and step count stay the new run's.
+        saved = dict(flax.serialization.to_state_dict(template), params=self._init_tree["params"],
+                     normalizer_params=self._init_tree["normalizer_params"])
+      restored = flax.serialization.from_state_dict(template, saved)
       restored = jax.tree_util.tree_map(lambda t, r: np.asarray(r, dtype=t.dtype), template, restored)
-      self.resumed = (int(_env_steps(restored)), learning_rate_of(restored))
+      if self._resume_tree is not None:
+        self.resumed = (int(_env_steps(restored)), learning_rate_of(restored))
+      else:
+        self.initialised = True
       devices = jax.local_devices()[:self._num_devices]
       out = (compat.device_put_replicated(restored, devices),) + tuple(out[1:])
-      self._resume_tree = None
-    elif self._init_tree is not None and len(out) == 2:
-      # A new run started from another run's policy: its normaliser, policy and value replace the
-      # fresh ones; the optimizer state (fresh learning rate) and the step count stay the new run's.
-      template = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), out[0])
-      fresh = flax.serialization.to_state_dict(template)
-      merged = dict(fresh, params=self._init_tree["params"], normalizer_params=self._init_tree["normalizer_params"])
-      restored = flax.serialization.from_state_dict(template, merged)
-      restored = jax.tree_util.tree_map(lambda t, r: np.asarray(r, dtype=t.dtype), template, restored)
-      devices = jax.local_devices()[:self._num_devices]
-      out = (compat.device_put_replicated(restored, devices),) + tuple(out[1:])
-      self._init_tree, self.initialised = None, True
+      self._resume_tree = self._init_tree = None
     if len(out) == 3:
       self.latest = out[0]
     return out
@@ -268,7 +267,7 @@ def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict
   src_ppo = source["ppo_config"]
   for key in INIT_PPO_KEYS:
     mine, theirs = (ppo_overrides or {}).get(key), src_ppo[key]
-    if mine is not None and _tuples(list(mine) if isinstance(mine, tuple) else mine) != _tuples(theirs):
+    if mine is not None and _tuples(mine) != _tuples(theirs):
       raise ValueError(f"--init-from {source_dir}: {key}={mine} differs from the source run's {_tuples(theirs)}; "
                        f"the new run takes the source's network, so leave {key} unset")
     ppo_cfg[key] = _tuples(theirs)
@@ -433,7 +432,7 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
 
   num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
   check_batch(ppo_cfg, num_devices * jax.process_count())
-  tap = _StateTap(resume_tree, num_devices, init_tree if resume_tree is None else None)
+  tap = _StateTap(resume_tree, num_devices, init_tree)  # init_tree only where there is no checkpoint
   logger = _RunLogger(run_dir, total_steps, done_steps, progress) if is_main else _NullLogger()
   resumed_step = done_steps
 
