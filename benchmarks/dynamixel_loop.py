@@ -22,11 +22,11 @@ def main():
   parser.add_argument("--json")
   args = parser.parse_args()
   env = tars3d_mjx.make_env("roll")
-  emulator = ServoBusEmulator(initial_joints=np.asarray(env._init_joints))
+  emulator = ServoBusEmulator(initial_joints=np.asarray(env.init_joints))
   try:
     backend = DynamixelBackend(emulator.port_name)
     start = emulator.ground_truth()["centre"]
-    summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, loop.RobotSpec.from_env(env),
+    summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, env.task_spec,
                        args.seconds, realtime=True)
     moved = emulator.ground_truth()["centre"] - start
   finally:

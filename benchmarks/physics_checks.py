@@ -16,8 +16,8 @@ import json
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from mujoco import mjx
+import numpy as np
 
 import tars3d_mjx
 from tars3d_mjx.config import parse_assignments

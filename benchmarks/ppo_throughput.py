@@ -1,6 +1,6 @@
 """PPO training throughput: Brax `ppo.train` on a TARS3D env against Brax's own MJX `ant`.
 
-Both runs use the same PPO settings (the full GPU config of `tars3d_mjx.training.ppo_config`,
+Both runs use the same PPO settings (the full GPU config of `tars3d_mjx.ppo_config.ppo_config`,
 with `num_envs` varied and the batch fitted to it as `tars3d train` does), the same network
 factory and the same `ppo.train`; only the env differs. Throughput is the mean of Brax's own
 `training/sps` (env steps per second of training) over the epochs after the second: the first
@@ -22,14 +22,15 @@ import time
 import jax
 
 
-def run_one(env, num_envs: int, epochs: int, updates: int, full: bool = True, devices: int = 0) -> dict:
+def run_one(env, num_envs: int, epochs: int, updates: int, size: str = "full", devices: int = 0) -> dict:
   from brax.training.agents.ppo import train as ppo_train
-  from tars3d_mjx import training
-  cfg = training.ppo_config("roll", full=full)
+
+  from tars3d_mjx import ppo_config
+  cfg = ppo_config.ppo_config("roll", size)
   cfg.num_envs = num_envs
-  training.fit_batch_to_envs(cfg)
-  devices = devices or jax.local_device_count()
-  training.check_batch(cfg, devices)
+  ppo_config.fit_batch_to_envs(cfg)
+  cfg.max_devices_per_host = devices or jax.local_device_count()
+  ppo_config.check_batch(cfg, cfg.max_devices_per_host)
   per_step = cfg.batch_size * cfg.unroll_length * cfg.num_minibatches
   sps, times = [], []
   t0 = time.time()
@@ -39,18 +40,11 @@ def run_one(env, num_envs: int, epochs: int, updates: int, full: bool = True, de
     if "training/sps" in metrics:
       sps.append(float(metrics["training/sps"]))
 
-  ppo_train.train(
-      environment=env, num_timesteps=epochs * updates * per_step, num_evals=epochs + 1,
-      episode_length=cfg.episode_length, num_envs=num_envs, num_eval_envs=cfg.num_eval_envs,
-      unroll_length=cfg.unroll_length, batch_size=cfg.batch_size, num_minibatches=cfg.num_minibatches,
-      num_updates_per_batch=cfg.num_updates_per_batch, learning_rate=cfg.learning_rate,
-      entropy_cost=cfg.entropy_cost, discounting=cfg.discounting, reward_scaling=cfg.reward_scaling,
-      gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clipping_epsilon, max_grad_norm=cfg.max_grad_norm,
-      normalize_observations=True, learning_rate_schedule=cfg.learning_rate_schedule,
-      desired_kl=cfg.desired_kl, network_factory=training.make_network_factory(cfg),
-      seed=0, progress_fn=progress, log_training_metrics=False, run_evals=False, max_devices_per_host=devices)
-  return {"num_envs": num_envs, "devices": devices, "batch_size": cfg.batch_size, "num_minibatches": cfg.num_minibatches,
-          "steps_per_s": sum(sps[2:]) / len(sps[2:]), "all_epoch_sps": sps,
+  ppo_train.train(environment=env, num_timesteps=epochs * updates * per_step, num_evals=epochs + 1,
+                  **ppo_config.ppo_train_kwargs(cfg), seed=0, progress_fn=progress, log_training_metrics=False,
+                  run_evals=False)
+  return {"num_envs": num_envs, "devices": cfg.max_devices_per_host, "batch_size": cfg.batch_size,
+          "num_minibatches": cfg.num_minibatches, "steps_per_s": sum(sps[2:]) / len(sps[2:]), "all_epoch_sps": sps,
           "first_epoch_end_s": times[0][1] if times else None, "total_s": time.time() - t0}
 
 
@@ -67,10 +61,12 @@ def main() -> None:
   args = parser.parse_args()
   if args.epochs < 3:
     parser.error(f"--epochs {args.epochs}: at least 3 (the first two compile)")
-  import tars3d_mjx
-  from brax import envs as brax_envs
   from tars3d_mjx import compat
+  compat.import_mjx()
   compat.install()
+  from brax import envs as brax_envs
+
+  import tars3d_mjx
   from tars3d_mjx.io import atomic_write_text
   device = str(jax.devices()[0].device_kind)
   rows = []
@@ -83,19 +79,19 @@ def main() -> None:
     if devices > jax.local_device_count():
       parser.error(f"--devices {devices}: this host has {jax.local_device_count()}")
     for n in args.num_envs:
-      ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, args.updates, not args.tiny, devices)
+      ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, args.updates, "tiny" if args.tiny else "full", devices)
       rows.append({"env": "ant", **ant})
       print(f"ant {n} envs, {ant['devices']} devices: {ant['steps_per_s']:,.0f} steps/s ({ant['total_s']:.0f} s)", flush=True)
       save()
       for task in args.tasks:
-        r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, not args.tiny, devices)
+        r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, "tiny" if args.tiny else "full", devices)
         r = {"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]}
         rows.append(r)
         print(f"{task} {n} envs, {r['devices']} devices: {r['steps_per_s']:,.0f} steps/s, "
               f"{r['ratio_to_ant']:.2f} x ant ({r['total_s']:.0f} s)", flush=True)
         save()
   print(f"\nPPO env steps/s, {device}, jax {jax.__version__}")
-  print(f"| env | envs | devices | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+  print("| env | envs | devices | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
   for r in rows:
     ratio = f"**{r['ratio_to_ant']:.2f}**" if "ratio_to_ant" in r else ""
     print(f"| {r['env']} | {r['num_envs']} | {r['devices']} | {r['batch_size']} x {r['num_minibatches']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |")

@@ -21,6 +21,7 @@ def noisy_sim_speeds(policy, spec, initial, episodes, seconds, seed=0):
   """Forward speeds of `episodes` runtime-sim runs, each from a start drawn like the env's reset
   (uniform +-0.05 rad on free hips, +-3 mm on slides, +-0.05 on every velocity)."""
   import mujoco
+
   from tars3d_mjx import constants as c
   from tars3d_mjx import envs
   from tars3d_mjx.runtime import loop
@@ -55,19 +56,19 @@ def main():
   mjx_eval, mjx_same_start = None, None
   if args.run_dir:
     import tars3d_mjx
-    from tars3d_mjx import evaluate, training
+    from tars3d_mjx import evaluate, rundir
     from tars3d_mjx.config import apply_overrides
     env, jax_policy, _ = evaluate.load_policy(args.run_dir)
     quiet = apply_overrides(env.config, {"noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0, "noise.init_vel": 0.0})
     mjx_eval = evaluate.rollout_metrics(env, jax_policy, args.episodes, args.seconds)  # the run's own reset noise
-    quiet_env = tars3d_mjx.make_env(training.read_run_config(args.run_dir)["task"], config=quiet)
+    quiet_env = tars3d_mjx.make_env(rundir.read_run_config(args.run_dir)["task"], config=quiet)
     mjx_same_start = evaluate.rollout_metrics(quiet_env, jax_policy, 1, args.seconds)
   if args.mjx_eval:
     mjx_eval = json.load(open(args.mjx_eval))
   from tars3d_mjx.runtime import Policy, loop
   from tars3d_mjx.runtime.sim import SimBackend
   policy = Policy.load(args.policy)
-  spec = loop.RobotSpec.from_policy(policy)
+  spec = policy.spec
   initial = np.where(spec.locked_mask, spec.locked_value, 0.0)
   summary = loop.run(policy.action, SimBackend(initial_joints=initial), spec, args.seconds)
   rows = {"mjx_eval_episodes": mjx_eval["episodes"], "mjx_eval_speed_m_s": mjx_eval["forward_speed_m_s"],

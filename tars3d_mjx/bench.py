@@ -7,12 +7,14 @@ first timed call can still recompile when reset's and step's weak types differ).
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 import json
 import time
-from dataclasses import asdict, dataclass
 
 import jax
-import jax.numpy as jnp
+
+from tars3d_mjx import compat
+from tars3d_mjx.rollout import rollout
 
 
 @dataclass
@@ -28,10 +30,11 @@ class BenchRow:
 
 
 def _make(name: str):
+  compat.import_mjx()
   if name == "ant":
     from brax import envs as brax_envs
     env = brax_envs.get_environment("ant", backend="mjx")
-    return env, int(env._n_frames)  # Brax's PipelineEnv substeps per env step
+    return env, int(round(env.dt / env.sys.opt.timestep))  # Brax's PipelineEnv substeps per env step
   import tars3d_mjx
   from tars3d_mjx.config import parse_assignments
   task, _, overrides = name.partition(":")  # "roll:physics.integrator=euler,..." for variants
@@ -43,15 +46,15 @@ def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 
   t_start = time.perf_counter()
   env, substeps = _make(name)
 
-  def rollout(state, key):
-    def body(s, k):
-      action = jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
-      return jax.vmap(env.step)(s, action), ()
-    state, _ = jax.lax.scan(body, state, jax.random.split(key, steps_per_call))
-    return state
+  def random_policy(obs, key):
+    key, k = jax.random.split(key)
+    return jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0), key
+
+  def run_steps(state, key):
+    return rollout(env, random_policy, state, steps_per_call, memory=key)[0]
 
   reset = jax.jit(jax.vmap(env.reset))
-  run = jax.jit(rollout)
+  run = jax.jit(run_steps)
   key = jax.random.PRNGKey(seed)
   state = reset(jax.random.split(key, num_envs))
   t0 = time.perf_counter()

@@ -5,14 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 
+from tars3d_mjx.constants import TASKS
+
 
 def _cmd_bench(args) -> int:
   from tars3d_mjx import bench
-  from tars3d_mjx.envs import ENV_NAMES
-  names = args.envs or list(ENV_NAMES)
+  names = args.envs or list(TASKS)
   for n in names:
-    if n.partition(":")[0] not in ENV_NAMES:
-      raise SystemExit(f"unknown env {n!r}; valid env names: {', '.join(ENV_NAMES)}")
+    if n.partition(":")[0] not in TASKS:
+      raise SystemExit(f"unknown env {n!r}; valid env names: {', '.join(TASKS)}")
   on_row = (lambda rows: bench.write_json(rows, args.json)) if args.json else None
   rows = bench.run_bench(names, args.num_envs, args.steps, args.calls, with_ant=not args.no_ant,
                          progress=lambda m: print(m, file=sys.stderr, flush=True), on_row=on_row)
@@ -21,39 +22,61 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_train(args) -> int:
-  from tars3d_mjx import training
+  from tars3d_mjx import ppo_config, training
   from tars3d_mjx.config import parse_assignments
   ppo, env = parse_assignments(args.ppo), parse_assignments(args.set)
   for key, value in (("num_envs", args.num_envs), ("num_timesteps", args.timesteps), ("seed", args.seed)):
     if value is not None:
+      if value < (0 if key == "seed" else 1):
+        raise SystemExit(f"tars3d train: --{key.replace('num_', '').replace('_', '-')} {value} must be at least "
+                         f"{0 if key == 'seed' else 1}")
       ppo[key] = value
+  if args.init_from and args.resume:
+    raise SystemExit("--init-from starts a new run; --resume continues one that has its parameters: give one of them")
   if args.resume:
+    ignored = [flag for flag, given in (("--task", args.task), ("--out", args.out), ("--size", args.size)) if given]
+    if ignored:
+      raise SystemExit(f"--resume {args.resume}: {', '.join(ignored)} cannot apply (a resumed run keeps the task, "
+                       "directory and size it was started with); drop them")
     out, resume = args.resume, True
     try:
-      training.check_resume_overrides(ppo)
+      ppo_config.check_resume_overrides(ppo)
       training.check_resume_env_overrides(env)
     except ValueError as e:
       raise SystemExit(f"--resume: {e}") from None
   else:
-    out, resume = args.out or f"runs/{args.task}", False
-  if args.init_from and args.resume:
-    raise SystemExit("--init-from starts a new run; --resume continues one that has its parameters: give one of them")
-  full = {"auto": None, "full": True, "tiny": False}[args.size]
-  summary = training.train(args.task, out, env, ppo, full=full, resume=resume, init_from=args.init_from)
-  print(f"run {out}: step {summary['step']:,} of {summary['total_steps']:,}")
+    task = args.task or "roll"
+    out, resume = args.out or f"runs/{task}", False
+  size = None if args.size in (None, "auto") else args.size
+  summary = training.train(args.task or "roll", out, env, ppo, size=size, resume=resume, init_from=args.init_from)
+  print(summary_text(summary))
   return 0
 
 
+def summary_text(summary: dict) -> str:
+  """What a finished `tars3d train` says: where things are, how the policy did, what to run next."""
+  out = summary["run_dir"]
+  lines = [f"run {out}: step {summary['step']:,} of {summary['total_steps']:,}"
+           + (f" in {summary['wall_s'] / 60:.1f} min" if summary.get("wall_s") else "")]
+  last = summary.get("last_eval")
+  if last:
+    lines.append(f"last evaluation: {last['eval/mean_forward_speed_m_s']:.3f} m/s forward, episodes "
+                 f"{last.get('eval/avg_episode_length', 0):.0f} steps long (Brax's deterministic evaluation)")
+  lines += [f"checkpoints {out}/checkpoints, metrics {out}/metrics.jsonl, TensorBoard: tensorboard --logdir {out}/tb",
+            f"next: tars3d eval {out}   (speed, falls, CoT; --video roll.gif films it)",
+            f"      tars3d export {out} -o policy.npz && tars3d run --policy policy.npz --backend sim"]
+  return "\n".join(lines)
+
+
 def _cmd_eval(args) -> int:
-  from tars3d_mjx import evaluate
-  from tars3d_mjx import video
+  from tars3d_mjx import evaluate, video
   from tars3d_mjx.config import parse_assignments
   try:
     metrics = evaluate.evaluate(args.run_dir, args.episodes, args.seconds, args.terrain_amplitude, args.json,
                                 video=args.video, seed=args.seed, step=args.step,
                                 physics=parse_assignments(args.physics))
   except (ValueError, video.RenderUnavailable) as e:
-    raise SystemExit(f"tars3d eval: {e}")
+    raise SystemExit(f"tars3d eval: {e}") from None
   print(evaluate.format_metrics(metrics))
   return 0
 
@@ -61,6 +84,7 @@ def _cmd_eval(args) -> int:
 def _cmd_analytic(args) -> int:
   import dataclasses
   import json
+
   from tars3d_mjx.analytic import rolling, walking
   if args.model == "roll":
     p = rolling.WheelParams(mass_kg=args.mass, length_m=args.length, spokes=args.spokes,
@@ -120,9 +144,10 @@ def _cmd_export(args) -> int:
 
 def _cmd_run(args) -> int:
   import numpy as np
+
   from tars3d_mjx.runtime import Policy, loop
   policy = Policy.load(args.policy)
-  spec = loop.RobotSpec.from_policy(policy)
+  spec = policy.spec
   if args.backend == "sim":
     from tars3d_mjx.runtime.sim import SimBackend
     backend = SimBackend(initial_joints=np.where(spec.locked_mask, spec.locked_value, 0.0))
@@ -159,16 +184,16 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--json", help="write the table as JSON here (rewritten after every row)")
   p.set_defaults(fn=_cmd_bench)
 
-  from tars3d_mjx.envs import ENV_NAMES
   p = sub.add_parser("train", help="train a policy with Brax PPO (resumable)")
-  p.add_argument("--task", choices=ENV_NAMES, default="roll")
+  p.add_argument("--task", choices=TASKS, help="default: roll")
   p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="env config overrides, e.g. reward.scales.heading=0.5")
   p.add_argument("--ppo", nargs="*", metavar="KEY=VALUE", help="PPO config overrides, e.g. entropy_cost=0.01")
   p.add_argument("--num-envs", type=int)
   p.add_argument("--timesteps", type=int)
   p.add_argument("--seed", type=int)
-  p.add_argument("--size", choices=("auto", "full", "tiny"), default="auto",
-                 help="auto: the full 2048-env config on a GPU, a tiny one on a CPU")
+  p.add_argument("--size", choices=("auto", "full", "small", "tiny"),
+                 help="auto (default): full on a GPU (2048 envs, the paper's network), small on a CPU (256 envs, "
+                      "rolls in about 15 min on 2 cores); tiny: a smoke test that does not learn")
   p.add_argument("--out", help="run directory (default runs/TASK)")
   p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint "
                  "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99; "
@@ -224,9 +249,17 @@ def build_parser() -> argparse.ArgumentParser:
   return parser
 
 
+# What a user can get wrong (a bad value, a missing or unreadable file, a run directory in use):
+# one line naming it and a non-zero exit, not a traceback.
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, PermissionError)
+
+
 def main(argv=None) -> int:
   args = build_parser().parse_args(argv)
-  return args.fn(args)
+  try:
+    return args.fn(args)
+  except USER_ERRORS as e:
+    raise SystemExit(f"tars3d {args.command}: {e}") from None
 
 
 if __name__ == "__main__":

@@ -1,29 +1,64 @@
-"""Compatibility of Brax 0.14.2 with current jax.
+"""Compatibility with the libraries' versions this project pins, in one place.
 
-Brax 0.14.2's PPO (`brax/training/agents/ppo/train.py`) and `brax/training/pmap.py` call
-`jax.device_put_replicated`, which jax 0.10 removed (accessing it raises
-`AttributeError: jax.device_put_replicated is deprecated; use jax.device_put instead`; brax
-issue #671). `install()` puts back an equivalent built on `jax.device_put` with a
-`NamedSharding` over the devices (jax 0.10 also dropped `PmapSharding`), and does nothing
-where jax still has the function.
+- Brax 0.14.2's PPO (`brax/training/agents/ppo/train.py`) and `brax/training/pmap.py` call
+  `jax.device_put_replicated`, which jax 0.10 removed (accessing it raises
+  `AttributeError: jax.device_put_replicated is deprecated; use jax.device_put instead`; brax
+  issue #671). `install()` puts back an equivalent built on `jax.device_put` with a
+  `NamedSharding` over the devices, and does nothing where jax still has the function.
+- Brax keeps its PPO `TrainingState` inside `ppo.train` and restores only parameters from a
+  checkpoint (brax issue #655). `training_state_hook` reads and replaces the whole state where
+  Brax 0.14.2's epoch loop passes it through the module-level `_strip_weak_type`, once before
+  and once after each epoch. That function is private, so the hook checks the Brax version.
+- MuJoCo's `mujoco.mjx` prints "Failed to import warp" twice on import when the optional
+  `warp-lang` is not installed; `import_mjx()` imports it with that message kept quiet.
 """
 
 from __future__ import annotations
+
+import contextlib
+import functools
+import importlib.util
+import io
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+BRAX_VERSION_HOOKED = "0.14.2"  # the Brax whose PPO loop `training_state_hook` was written against
+
+
+def import_mjx():
+  """`mujoco.mjx`, imported without its stdout notice about the optional Warp backend."""
+  if "mujoco.mjx" not in sys.modules and importlib.util.find_spec("warp") is None:
+    with contextlib.redirect_stdout(io.StringIO()):
+      import mujoco.mjx  # noqa: F401
+  from mujoco import mjx
+  return mjx
+
+
+# Brax's PPO pmaps its epochs over this axis name (brax.training.agents.ppo.train._PMAP_AXIS_NAME).
+BRAX_PMAP_AXIS = "i"
+
+
+@functools.lru_cache(maxsize=None)
+def _pmap_layout(devices: tuple, axis_name: str):
+  """The sharding `jax.pmap` gives its outputs on `devices`, read off a trivial pmap."""
+  return jax.pmap(lambda x: x, axis_name=axis_name, devices=list(devices))(jnp.zeros((len(devices),))).sharding
+
 
 def device_put_replicated(x, devices):
-  """Each leaf of `x` stacked len(devices) times along a new axis 0, one copy per device,
-  laid out the way `jax.pmap` expects its inputs."""
+  """Each leaf of `x` stacked len(devices) times along a new axis 0, one copy per device.
+
+  The arrays get the layout of Brax PPO's own pmap outputs, and no weak types: a jitted
+  function called first with Brax's initial state and then with the states its epochs return
+  (the evaluator, the epoch itself) sees one layout and compiles once, not once per layout."""
   devices = list(devices)
-  mesh = jax.sharding.Mesh(np.array(devices), ("replica",))
-  sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("replica"))
+  sharding = _pmap_layout(tuple(devices), BRAX_PMAP_AXIS)
 
   def put(leaf):
     leaf = jnp.asarray(leaf)
+    leaf = jnp.asarray(leaf, dtype=leaf.dtype)  # drops a weak type
     return jax.device_put(jnp.broadcast_to(leaf[None], (len(devices),) + leaf.shape), sharding)
 
   return jax.tree_util.tree_map(put, x)
@@ -31,7 +66,7 @@ def device_put_replicated(x, devices):
 
 def has_native_device_put_replicated() -> bool:
   try:
-    getattr(jax, "device_put_replicated")
+    jax.device_put_replicated  # noqa: B018  (jax 0.10 raises AttributeError on access)
   except AttributeError:
     return False
   return getattr(jax.device_put_replicated, "__module__", "") != __name__
@@ -43,3 +78,29 @@ def install() -> bool:
     return False
   jax.device_put_replicated = device_put_replicated
   return True
+
+
+def check_brax_version(version: str | None = None) -> None:
+  """Fail with a clear message where the installed Brax is not the one the hook was written for."""
+  if version is None:
+    import importlib.metadata
+    version = importlib.metadata.version("brax")
+  if version != BRAX_VERSION_HOOKED:
+    raise RuntimeError(
+        f"tars3d's resumable training hooks into Brax {BRAX_VERSION_HOOKED}'s PPO loop "
+        f"(brax.training.agents.ppo.train._strip_weak_type); the installed Brax is {version}. "
+        f"Install brax=={BRAX_VERSION_HOOKED} (pyproject.toml pins it) or port tars3d_mjx/compat.py.")
+
+
+@contextlib.contextmanager
+def training_state_hook(tap):
+  """Within the block, Brax PPO's epoch loop passes (training_state, env_state[, metrics])
+  through `tap(original, tree)` before and after each epoch; `tap` returns the tree to use."""
+  check_brax_version()
+  from brax.training.agents.ppo import train as ppo_train
+  original = ppo_train._strip_weak_type
+  ppo_train._strip_weak_type = lambda tree: tap(original, tree)
+  try:
+    yield
+  finally:
+    ppo_train._strip_weak_type = original

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import ml_collections
@@ -20,8 +21,13 @@ def flat_keys(config: ml_collections.ConfigDict, prefix: str = "") -> list[str]:
 
 
 def parse_value(text: str) -> Any:
-  """A command-line value: int, float, bool, None or a plain string, in that order."""
-  lowered = text.strip().lower()
+  """A command-line value: int, float, bool, None or a plain string, in that order; a value
+  with commas is a tuple of such values (e.g. policy_layers=200,100,50 or (200, 100, 50))."""
+  stripped = text.strip()
+  if "," in stripped:
+    inner = stripped[1:-1] if stripped[:1] in "([" and stripped[-1:] in ")]" else stripped
+    return tuple(parse_value(part) for part in inner.split(",") if part.strip())
+  lowered = stripped.lower()
   if lowered in ("true", "false"):
     return lowered == "true"
   if lowered in ("none", "null"):
@@ -71,6 +77,8 @@ def apply_overrides(config: ml_collections.ConfigDict, overrides: Mapping[str, A
         value = type(default)(value)
       if not isinstance(value, type(default)):
         raise ValueError(f"{what} key {key!r} expects {type(default).__name__}, got {value!r}")
+      if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{what} key {key!r} must be a finite number, got {value!r}")
     with node.ignore_type():
       node[leaf] = value
   return config

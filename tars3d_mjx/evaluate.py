@@ -3,33 +3,33 @@
 from __future__ import annotations
 
 import json
-import pathlib
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from tars3d_mjx import compat, rundir
 from tars3d_mjx import constants as c
-from tars3d_mjx import training
 from tars3d_mjx.observation import base_pitch
+from tars3d_mjx.ppo_config import make_network_factory
+from tars3d_mjx.rollout import rollout
 
 
 def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = None):
   """(env, deterministic policy fn obs -> action, step) from a run directory alone; the env is the
   run's, with `env_overrides` on top."""
-  from brax.training.agents.ppo import networks as ppo_networks
+  compat.import_mjx()
   from brax.training.acme import running_statistics
+  from brax.training.agents.ppo import networks as ppo_networks
   import ml_collections
-  run = training.read_run_config(run_dir)
-  env = training.env_from_run(run, env_overrides)
-  ppo_cfg = ml_collections.ConfigDict(training._tuples(run["ppo_config"]))
-  step, tree = training.load_checkpoint_tree(run_dir, step)
+  run = rundir.read_run_config(run_dir)
+  env = rundir.env_from_run(run, env_overrides)
+  ppo_cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
+  step, tree = rundir.load_checkpoint_tree(run_dir, step)
   normalize = running_statistics.normalize if ppo_cfg.normalize_observations else (lambda x, y: x)
-  network = training.make_network_factory(ppo_cfg)(
-      env.observation_size, env.action_size, preprocess_observations_fn=normalize)
+  network = make_network_factory(ppo_cfg)(env.observation_size, env.action_size, preprocess_observations_fn=normalize)
   make_policy = ppo_networks.make_inference_fn(network)
-  params = training.inference_params(tree)
-  policy = make_policy(params, deterministic=True)
+  policy = make_policy(rundir.inference_params(tree), deterministic=True)
   return env, (lambda obs: policy(obs, jax.random.PRNGKey(0))[0]), step
 
 
@@ -42,12 +42,6 @@ def axle_turns(pitch, alive):
   return (step * alive).sum(0) / (2 * np.pi)
 
 
-def mechanical_power(env, data):
-  """The actuators' mechanical power sum |tau . qdot| (W) of `data` (an mjx.Data, batched or not)."""
-  n = len(c.ACTUATED_JOINTS)  # the actuators come in the actuated joints' order
-  return jnp.abs(data.actuator_force[..., :n] * data.qvel[..., env._qvel_idx]).sum(-1)
-
-
 def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, memory=None) -> dict:
   """Run `episodes` parallel deterministic episodes; an episode ends at its first fall.
 
@@ -55,34 +49,28 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
   leg pair stands) it is `policy(obs, memory) -> (action, memory)`, batched over the episodes.
   """
   steps = int(round(seconds / env.dt))
+  site = env.axle_site_id
+
+  def record(s):
+    return (s.pipeline_state.site_xpos[:, site], s.done, env.mechanical_power(s.pipeline_state),
+            base_pitch(jnp, s.obs))  # the IMU leg's turn about the axle
 
   def run(rng):
     state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
-    start = jax.vmap(lambda d: d.site_xpos[env._axle_site])(state.pipeline_state)
+    mem0 = None if memory is None else jax.tree_util.tree_map(
+        lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
+    _, out = rollout(env, policy, state, steps, record, mem0)
+    return (state.pipeline_state.site_xpos[:, site], base_pitch(jnp, state.obs)) + out
 
-    def body(carry, _):
-      s, alive, work, mem = carry
-      if memory is None:
-        action = policy(s.obs)
-      else:
-        action, mem = policy(s.obs, mem)
-      s = jax.vmap(env.step)(s, action)
-      power = mechanical_power(env, s.pipeline_state)
-      work = work + alive * power * env.dt
-      centre = jax.vmap(lambda d: d.site_xpos[env._axle_site])(s.pipeline_state)
-      alive = alive * (1.0 - s.done)
-      return (s, alive, work, mem), (centre, alive, base_pitch(jnp, s.obs))  # the IMU leg's turn about the axle
-
-    mem0 = None if memory is None else jax.tree_util.tree_map(lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
-    init = (state, jnp.ones(episodes), jnp.zeros(episodes), mem0)
-    (_, _, work, _), (centre, alive_t, pitch) = jax.lax.scan(body, init, None, length=steps)
-    return start, centre, alive_t, work, jnp.concatenate([base_pitch(jnp, state.obs)[None], pitch])
-
-  start, centre, alive_t, work, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
+  start, pitch0, centre, done, power, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
+  pitch = np.concatenate([pitch0[None], pitch])  # [steps + 1, episodes]
+  alive_t = np.cumprod(1.0 - done, axis=0)  # [steps, episodes]: alive after each step
+  alive_before = np.concatenate([np.ones((1, episodes)), alive_t[:-1]])
+  work = (alive_before * power * env.dt).sum(0)
   length = alive_t.sum(0)  # control steps survived
   last = np.clip(length.astype(int) - 1, 0, steps - 1)
   end = centre[last, np.arange(episodes)]
-  target_dir = np.asarray(env._target_dir)
+  target_dir = env.task_spec.target_dir
   progress = (end[:, :2] - start[:, :2]) @ target_dir
   duration = np.maximum(length * env.dt, env.dt)
   speed = progress / duration
@@ -100,8 +88,8 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
       "cost_of_transport": float(np.median(cot)),
       "episode_length_s": float((length * env.dt).mean()),
       # Net turns of the body about the axle per episode: ~0 for a walker, many for a roller
-      # (a `walk` policy once scored 0.99 m/s by rolling 10 turns in 10 s).
-      "axle_turns": float(np.abs(axle_turns(pitch, np.concatenate([np.ones((1, episodes)), alive_t[:-1]]))).mean()),
+      # (a walker that rolls end over end scores a high speed with many turns).
+      "axle_turns": float(np.abs(axle_turns(pitch, alive_before)).mean()),
   }
 
 

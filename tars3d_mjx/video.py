@@ -46,18 +46,15 @@ def make_renderer(mj_model, width: int, height: int):
 def record_qpos(env, policy, seconds: float, seed: int = 0) -> np.ndarray:
   """[steps + 1, nq] joint positions of one deterministic MJX episode (it stops at a fall)."""
   import jax
+
+  from tars3d_mjx.rollout import rollout
   steps = int(round(seconds / env.dt))
 
   def run(rng):
     s = env.reset(rng)
-
-    def body(carry, _):
-      s, alive = carry
-      s = env.step(s, policy(s.obs[None])[0])
-      alive = alive * (1.0 - s.done)
-      return (s, alive), (s.pipeline_state.qpos, alive)
-    _, (qpos, alive) = jax.lax.scan(body, (s, jax.numpy.ones(())), None, length=steps)
-    return s.pipeline_state.qpos, qpos, alive
+    _, (qpos, done) = rollout(env, lambda obs: policy(obs[None])[0], s, steps,
+                              lambda st: (st.pipeline_state.qpos, st.done), batched=False)
+    return s.pipeline_state.qpos, qpos, jax.numpy.cumprod(1.0 - done)
 
   q0, qpos, alive = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
   n = int(alive.sum())  # frames up to and including the first fall

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from tars3d_mjx.analytic import hybrid_roll, rolling, walking
 from tars3d_mjx import cli
+from tars3d_mjx.analytic import hybrid_roll, rolling, walking
 
 P = rolling.WheelParams()  # m = 0.99 kg, l = 0.124 m, 2 alpha = 45 deg, theta'- = 3.1 rad/s
 
@@ -185,6 +185,7 @@ def test_round_foot_impact_map_by_hand():
 
 def test_round_foot_stance_conserves_energy_on_level_ground():
   from scipy import integrate
+
   from tars3d_mjx.analytic import round_foot as rf
   rho = 0.6
 

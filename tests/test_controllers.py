@@ -45,6 +45,7 @@ def _walking(stance_outer, now, v=0.0):
 def test_a_positive_slide_shortens_the_bottom_spoke():
   # The convention the compass walk's slides rest on, read off the model itself.
   import mujoco
+
   from tars3d_mjx import model as robot_model
   m = robot_model.load_model("flat")
   foot = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "foot_1_bottom")

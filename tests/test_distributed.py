@@ -45,7 +45,7 @@ def test_two_processes_join_and_reduce():
     procs.append(subprocess.Popen([sys.executable, "-c", SCRIPT], env=env, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True))
   outs = [p.communicate(timeout=180) for p in procs]
-  for p, (out, err) in zip(procs, outs):
+  for p, (_, err) in zip(procs, outs):
     assert p.returncode == 0, err[-2000:]
   results = sorted((json.loads(out.strip().splitlines()[-1]) for out, _ in outs), key=lambda r: r["index"])
   assert [r["index"] for r in results] == [0, 1]
@@ -67,8 +67,10 @@ def test_checkpointer_involves_only_this_process(tmp_path):
   # Orbax's default makes all processes meet at barriers in save(); only process 0 saves.
   import jax
   import numpy as np
-  from tars3d_mjx import training
-  ckpt = training._checkpointer()
+
+  from tars3d_mjx import rundir
+
+  ckpt = rundir.checkpointer()
   assert ckpt._multiprocessing_options.active_processes == {jax.process_index()}
   ckpt.save(tmp_path / "c", {"w": np.arange(3.0)})
   assert np.array_equal(ckpt.restore(tmp_path / "c")["w"], np.arange(3.0))

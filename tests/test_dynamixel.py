@@ -1,5 +1,6 @@
 """The `dynamixel` backend end to end through the real dynamixel-sdk against the bus emulator."""
 
+from conftest import compiled
 import numpy as np
 import pytest
 
@@ -9,8 +10,6 @@ from tars3d_mjx.runtime import dxl_protocol as dxl
 from tars3d_mjx.runtime import loop
 from tars3d_mjx.runtime.dynamixel import DynamixelBackend, RobotConfig
 from tars3d_mjx.runtime.emulator import ServoBusEmulator
-
-from conftest import compiled
 
 
 def test_protocol_framing():
@@ -39,7 +38,7 @@ def test_ticks_round_trip():
 @pytest.fixture(scope="module")
 def bus():
   env = compiled("roll")[0]
-  emulator = ServoBusEmulator(initial_joints=np.asarray(env._init_joints))
+  emulator = ServoBusEmulator(initial_joints=np.asarray(env.init_joints))
   backend = DynamixelBackend(emulator.port_name)
   yield env, emulator, backend
   backend.close()
@@ -48,7 +47,7 @@ def bus():
 
 def test_rolls_through_the_sdk_at_100hz(bus):
   env, emulator, backend = bus
-  spec = loop.RobotSpec.from_env(env)
+  spec = env.task_spec
   start = emulator.ground_truth()["centre"]
   summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, spec, 10.0, realtime=True)
   moved = emulator.ground_truth()["centre"] - start
@@ -64,7 +63,7 @@ def test_rolls_through_the_sdk_at_100hz(bus):
                                          ("hardware_error", "hardware error"), ("stale_imu", "stale IMU")])
 def test_injected_faults_reach_the_safe_state(bus, kind, reason):
   env, emulator, backend = bus
-  spec = loop.RobotSpec.from_env(env)
+  spec = env.task_spec
   emulator.inject(kind, 1 if kind != "stale_imu" else 10)
   summary = loop.run(lambda o: np.random.default_rng(0).uniform(-1, 1, 7), backend, spec, 0.3, realtime=True)
   assert any(reason.lower() in f["fault"].lower() for f in summary["faults"]), summary["faults"]

@@ -1,5 +1,6 @@
 """Every registered env under jit(vmap); action mapping; NaN handling; registry errors."""
 
+from conftest import NUM_ENVS
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -10,8 +11,6 @@ import tars3d_mjx
 from tars3d_mjx import constants as c
 from tars3d_mjx import rewards
 from tars3d_mjx.observation import OBS_SIZE, OBS_SLICES
-
-from conftest import NUM_ENVS
 
 
 @pytest.mark.parametrize("name", tars3d_mjx.ENV_NAMES)
@@ -120,8 +119,8 @@ def test_kinematics_match_mujoco_velocities(compiled_env):
   d.qvel[:6] = [0.2, -0.1, 0.05, 0.3, 1.5, -0.4]
   mujoco.mj_forward(m, d)
   vel = np.zeros(6)
-  mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, env._axle_site, vel, 0)
-  kin = env._kinematics(mjx.put_data(m, d, impl="jax"))
+  mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, env.axle_site_id, vel, 0)
+  kin = env.kinematics(mjx.put_data(m, d, impl="jax"))
   frame = np.asarray(kin["frame"])
   np.testing.assert_allclose(np.asarray(kin["ang_vel_b"]), frame @ vel[:3], atol=1e-5)
   np.testing.assert_allclose(np.asarray(kin["lin_vel_b"]), frame @ vel[3:], atol=1e-5)
@@ -138,14 +137,14 @@ def test_walk_falls_when_it_goes_over_its_feet_roll_does_not(compiled_env, name,
   env, _, _ = compiled_env(name)
   m = env.mj_model
   d = mujoco.MjData(m)
-  d.qpos[:] = np.asarray(env._init_qpos)
+  d.qpos[:] = np.asarray(env.init_qpos)
   d.qpos[2] = 0.3  # well above the axle-height limit
   half = np.radians(turned_deg) / 2
   d.qpos[3:7] = [np.cos(half), 0.0, np.sin(half), 0.0]
   mujoco.mj_forward(m, d)
-  kin = env._kinematics(mjx.put_data(m, d, impl="jax"))
+  kin = env.kinematics(mjx.put_data(m, d, impl="jax"))
   assert abs(float(kin["roll"])) < 1e-6  # the axle stays level: only the leg-axis rule can fire
-  assert bool(env._fallen(kin)) is fallen
+  assert bool(env.fallen(kin)) is fallen
 
 
 def test_drop_settles_on_its_feet_in_mjx(compiled_env):
@@ -158,7 +157,7 @@ def test_drop_settles_on_its_feet_in_mjx(compiled_env):
 
   def run(d):
     def body(d, _):
-      d = mjx.step(env._mjx_model, d)
+      d = mjx.step(env.mjx_model, d)
       contact = d._impl.contact if hasattr(d, "_impl") else d.contact
       return d, (jnp.min(contact.dist), d.qvel)
     return jax.lax.scan(body, d, None, length=int(1.5 / m.opt.timestep))
@@ -174,5 +173,5 @@ def test_drop_settles_on_its_feet_in_mjx(compiled_env):
   joints = np.sqrt((qvel[:, 6:] ** 2).mean(axis=0))
   assert joints.max() < 0.05, joints
   assert np.abs(qvel[:, 2]).max() < 0.02  # no hopping
-  leg_z = np.asarray(data.xmat[env._leg_ids[0]]).reshape(3, 3)[:, 2]
+  leg_z = np.asarray(data.xmat[env.leg_body_ids[0]]).reshape(3, 3)[:, 2]
   assert leg_z[2] > 0.99

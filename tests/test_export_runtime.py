@@ -1,16 +1,16 @@
 """Exporter parity (numpy vs Flax), policy-file validation, and the safety layer's guarantees."""
 
+from conftest import compiled
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import jax
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
 from tars3d_mjx import constants as c
-from tars3d_mjx import export, training
+from tars3d_mjx import export, ppo_config
 from tars3d_mjx.runtime import Policy, PolicyFileError
 from tars3d_mjx.runtime.safety import safe_targets
-
-from conftest import compiled
 
 
 @pytest.fixture(scope="module")
@@ -19,8 +19,8 @@ def random_policy(tmp_path_factory):
   from brax.training.acme import running_statistics
   from brax.training.agents.ppo import networks as ppo_networks
   env, _, _ = compiled("roll")
-  cfg = training.ppo_config("roll", full=True)
-  network = training.make_network_factory(cfg)(env.observation_size, env.action_size,
+  cfg = ppo_config.ppo_config("roll", "full")
+  network = ppo_config.make_network_factory(cfg)(env.observation_size, env.action_size,
                                                preprocess_observations_fn=running_statistics.normalize)
   key = jax.random.PRNGKey(3)
   policy_params = network.policy_network.init(key)
@@ -97,6 +97,7 @@ def test_runtime_policy_needs_no_jax(random_policy):
 
 def test_cli_run_sim_backend(random_policy, tmp_path, capsys):
   import json
+
   from tars3d_mjx import cli
   path, _, _ = random_policy
   log = tmp_path / "run.jsonl"
@@ -105,7 +106,7 @@ def test_cli_run_sim_backend(random_policy, tmp_path, capsys):
   assert len(lines) == 51 and json.loads(lines[-1])["summary"]["steps"] == 50
   first = json.loads(lines[0])
   assert len(first["obs"]) == 35 and len(first["targets"]) == 7
-  t = np.array([json.loads(l)["targets"] for l in lines[:-1]])
+  t = np.array([json.loads(line)["targets"] for line in lines[:-1]])
   assert np.all(t >= LOW - 1e-12) and np.all(t <= HIGH + 1e-12)
   assert np.all(np.abs(np.diff(t, axis=0)) <= STEP + 1e-9)
   with pytest.raises(ConnectionError, match="cannot open /dev/nonexistent"):

@@ -18,7 +18,7 @@ def test_scripted_pattern_rolls_half_a_metre_in_ten_seconds():
 
     def body(s, _):
       s = env.step(s, controllers.wheel_roll_action(jnp, s.obs))
-      return s, (s.pipeline_state.site_xpos[env._axle_site], s.done, env._kinematics(s.pipeline_state)["pitch"])
+      return s, (s.pipeline_state.site_xpos[env.axle_site_id], s.done, env.kinematics(s.pipeline_state)["pitch"])
     return jax.lax.scan(body, state, None, length=int(10.0 / env.dt))[1]
 
   centre, done, pitch = map(np.asarray, jax.jit(rollout)(jax.random.PRNGKey(0)))

@@ -1,6 +1,7 @@
 """The runtime loop in the `sim` backend: sim-to-sim against MJX, the estimator against ground
 truth, and the observation pinned to the env's."""
 
+from conftest import compiled
 import jax
 import numpy as np
 import pytest
@@ -9,8 +10,6 @@ from tars3d_mjx import actions, controllers
 from tars3d_mjx.runtime import loop
 from tars3d_mjx.runtime.estimator import ComplementaryEstimator
 from tars3d_mjx.runtime.sim import SimBackend
-
-from conftest import compiled
 
 
 @pytest.fixture(scope="module")
@@ -22,8 +21,8 @@ def test_scripted_roll_sim_to_sim(roll_env):
   """The scripted pattern through the runtime (C MuJoCo, estimator, shared observation) rolls
   at the speed it rolls in MJX: 0.276 m/s there (tests/test_rolling.py's deterministic start)."""
   env = roll_env
-  spec = loop.RobotSpec.from_env(env)
-  backend = SimBackend(initial_joints=np.asarray(env._init_joints))
+  spec = env.task_spec
+  backend = SimBackend(initial_joints=np.asarray(env.init_joints))
   summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, spec, 10.0)
   assert summary["faults"] == []
   assert summary["forward_speed_m_s"] == pytest.approx(0.276, rel=0.15)
@@ -31,8 +30,8 @@ def test_scripted_roll_sim_to_sim(roll_env):
 
 def test_estimator_against_ground_truth(roll_env):
   env = roll_env
-  spec = loop.RobotSpec.from_env(env)
-  backend = SimBackend(initial_joints=np.asarray(env._init_joints))
+  spec = env.task_spec
+  backend = SimBackend(initial_joints=np.asarray(env.init_joints))
   est = ComplementaryEstimator()
   targets = backend.read().joint_pos.copy()
   vel_err, height_err = [], []
@@ -57,6 +56,7 @@ def test_leg_odometry_uses_the_contact_legs_own_rate():
   """Each leg's angular velocity from the IMU's and the hip rates equals MuJoCo's at a random
   state: the odometry's rolling-contact speed must use the rate of the leg that touches."""
   import mujoco
+
   from tars3d_mjx import constants as c
   from tars3d_mjx.runtime.estimator import leg_angular_velocity, quat_to_mat
   backend = SimBackend()
@@ -80,10 +80,9 @@ def test_runtime_observation_equals_env_observation(roll_env):
 
   Compared at reset, where the env has run mjx.forward: after a step, MuJoCo's kinematics
   (xmat, site_xpos) describe the state before the last substep's integration, 2 ms stale."""
-  from mujoco import mjx
   from tars3d_mjx.runtime.estimator import Estimate, quat_to_mat
   env = roll_env
-  spec = loop.RobotSpec.from_env(env)
+  spec = env.task_spec
   state = env.reset(jax.random.PRNGKey(4))  # random joints and velocities
   backend = SimBackend()
   backend.data.qpos[:] = np.asarray(state.pipeline_state.qpos)
@@ -137,8 +136,8 @@ class _FaultyBackend:
 @pytest.mark.parametrize("safe_state", ["hold", "torque_off"])
 def test_faults_end_in_the_safe_state(roll_env, kind, safe_state):
   env = roll_env
-  spec = loop.RobotSpec.from_env(env)
-  backend = _FaultyBackend(SimBackend(initial_joints=np.asarray(env._init_joints)), kind)
+  spec = env.task_spec
+  backend = _FaultyBackend(SimBackend(initial_joints=np.asarray(env.init_joints)), kind)
   policy = lambda o: np.random.default_rng(0).uniform(-1, 1, 7)
   summary = loop.run(policy, backend, spec, 0.5, safe_state=safe_state)
   first = summary["faults"][0]
@@ -160,8 +159,8 @@ def test_ten_thousand_fuzzed_policy_outputs_stay_in_limits(roll_env):
   """Garbage from the policy (NaN, inf, huge, random) for 10,000 periods: every command sent to
   the servos is inside the joint limits and within one period's rate limit of the previous."""
   env = roll_env
-  spec = loop.RobotSpec.from_env(env)
-  backend = _FaultyBackend(SimBackend(initial_joints=np.asarray(env._init_joints)), "none")
+  spec = env.task_spec
+  backend = _FaultyBackend(SimBackend(initial_joints=np.asarray(env.init_joints)), "none")
   rng = np.random.default_rng(7)
   specials = np.array([np.nan, np.inf, -np.inf, 1e30, -1e30, 0.0])
 
@@ -184,8 +183,8 @@ def test_scripted_compass_walk_through_the_runtime():
   """The compass walk through the runtime (C MuJoCo, estimator, shared observation, safety layer)
   from the walk env's start: it walks, at about its MJX speed (0.152 m/s once going)."""
   env = compiled("walk")[0]
-  spec = loop.RobotSpec.from_env(env)
-  backend = SimBackend(initial_joints=np.asarray(env._init_joints))
+  spec = env.task_spec
+  backend = SimBackend(initial_joints=np.asarray(env.init_joints))
   mem = [controllers.compass_walk_memory(np)]
   swaps = [0]
 

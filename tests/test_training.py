@@ -12,11 +12,10 @@ import jax
 import mujoco
 import pytest
 
-from tars3d_mjx import compat, evaluate, training
+from tars3d_mjx import compat, evaluate, ppo_config, rundir, training
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+DATA = REPO / "tests" / "data"
 
 
 def test_compat_shim_on_installed_jax(monkeypatch):
@@ -36,54 +35,54 @@ def test_compat_shim_on_installed_jax(monkeypatch):
 
 def test_bad_overrides_fail_before_compiling(tmp_path):
   with pytest.raises(ValueError, match=r"unknown PPO config key 'num_env'.*num_envs"):
-    training.train("roll", tmp_path / "r", ppo_overrides={"num_env": 8}, full=False, progress=False)
+    training.train("roll", tmp_path / "r", ppo_overrides={"num_env": 8}, size="tiny", progress=False)
   with pytest.raises(ValueError, match=r"'learning_rate' expects float"):
-    training.train("roll", tmp_path / "r", ppo_overrides={"learning_rate": "fast"}, full=False, progress=False)
+    training.train("roll", tmp_path / "r", ppo_overrides={"learning_rate": "fast"}, size="tiny", progress=False)
   with pytest.raises(ValueError, match=r"unknown env 'hop'"):
-    training.train("hop", tmp_path / "r", full=False, progress=False)
+    training.train("hop", tmp_path / "r", size="tiny", progress=False)
 
   with pytest.raises(ValueError, match=r"256 x 8 = 2048 is not a multiple of num_envs = 8192; e.g. batch_size=1024"):
-    training.train("roll", tmp_path / "r", ppo_overrides={"num_envs": 8192, "batch_size": 256}, full=True,
+    training.train("roll", tmp_path / "r", ppo_overrides={"num_envs": 8192, "batch_size": 256}, size="full",
                    progress=False)
 
 
 def test_full_config_batch_follows_num_envs():
   """The full config's update is one 20-step unroll of every env in 8 minibatches (32 gradient
   steps per 41k samples at 2048 envs); another env count keeps that shape unless batch_size is set."""
-  cfg = training.ppo_config("roll", full=True)
+  cfg = ppo_config.ppo_config("roll", "full")
   assert (cfg.num_envs, cfg.batch_size * cfg.num_minibatches) == (2048, 2048)
-  training.check_batch(cfg)
+  ppo_config.check_batch(cfg)
   for num_envs, batch in ((8192, 1024), (4096, 512), (2048, 256), (1024, 256)):  # 1024: two unrolls
-    cfg = training.ppo_config("roll", full=True)
+    cfg = ppo_config.ppo_config("roll", "full")
     cfg.num_envs = num_envs
-    training.fit_batch_to_envs(cfg)
+    ppo_config.fit_batch_to_envs(cfg)
     assert cfg.batch_size == batch
-    training.check_batch(cfg, num_devices=2)
+    ppo_config.check_batch(cfg, num_devices=2)
   with pytest.raises(ValueError, match=r"num_envs = 1024 does not split over 3 devices"):
-    training.check_batch(cfg, num_devices=3)
+    ppo_config.check_batch(cfg, num_devices=3)
 
 
 def test_walk_defaults_are_the_recipe_that_walked_on_the_h100():
-  """walk: discounting 0.99 and progress capped at 0.25 m/s (benchmarks/RESULTS.md, walkE); roll
-  and terrain keep IsaacLab's uncapped progress and 0.97."""
+  """walk: discounting 0.99 and progress capped at 0.25 m/s (the GPU walk policy's run config,
+  benchmarks/results/walk_h100_config.json); roll and terrain keep IsaacLab's uncapped progress and 0.97."""
   import tars3d_mjx
-  assert training.ppo_config("walk", full=True).discounting == 0.99
+  assert ppo_config.ppo_config("walk", "full").discounting == 0.99
   assert tars3d_mjx.default_config("walk").reward.target_speed_m_s == 0.25
   for task in ("roll", "terrain"):
-    assert training.ppo_config(task, full=True).discounting == 0.97
+    assert ppo_config.ppo_config(task, "full").discounting == 0.97
     assert tars3d_mjx.default_config(task).reward.target_speed_m_s == 0.0
-  walk_e = training.read_run_config(REPO / "benchmarks/gpu/runs_2026-12-15_h100_s10/walkE")
-  assert walk_e["ppo_config"]["discounting"] == training.ppo_config("walk", full=True).discounting
+  walk_e = json.loads((REPO / "benchmarks/results/walk_h100_config.json").read_text())
+  assert walk_e["ppo_config"]["discounting"] == ppo_config.ppo_config("walk", "full").discounting
   assert walk_e["env_config"]["reward"]["target_speed_m_s"] == tars3d_mjx.default_config("walk").reward.target_speed_m_s
 
 
-@pytest.mark.parametrize("run", ["rollC", "walkC_rolls"])
-def test_runs_saved_before_a_key_existed_load_as_trained(run):
-  """The recorded H100 runs were saved before `termination.min_up_proj`: their envs rebuild
-  without it (walk: no leg-axis fall, as trained), and today's defaults have it."""
-  saved = training.read_run_config(REPO / "benchmarks/gpu/runs_2026-12-14_h100_s4" / run)
+@pytest.mark.parametrize("task", ["roll", "walk"])
+def test_runs_saved_before_a_key_existed_load_as_trained(task):
+  """Runs saved before `termination.min_up_proj` (configs of two GPU runs, kept in tests/data):
+  their envs rebuild without it (walk: no leg-axis fall, as trained), and today's defaults have it."""
+  saved = json.loads((DATA / f"run_config_before_min_up_proj_{task}.json").read_text())
   assert "min_up_proj" not in saved["env_config"]["termination"]
-  env = training.env_from_run(saved)
+  env = rundir.env_from_run(saved)
   assert env.config.termination.min_up_proj == 0.0
   import tars3d_mjx
   assert tars3d_mjx.default_config(saved["task"]).termination.min_up_proj == (0.5 if saved["task"] == "walk" else 0.0)
@@ -94,7 +93,7 @@ def test_runs_saved_before_a_key_existed_load_as_trained(run):
   # run trained on the heightfield before the spheres came keeps the plates it trained on.
   assert env.config.physics.terrain_feet == "spheres"
   on_terrain = dict(saved, env_config=dict(saved["env_config"], scene="terrain"))
-  assert training.env_from_run(on_terrain).config.physics.terrain_feet == "mesh"
+  assert rundir.env_from_run(on_terrain).config.physics.terrain_feet == "mesh"
   today = tars3d_mjx.default_config(saved["task"]).physics
   assert (today.integrator, today.solver_iterations, today.terrain_feet) == ("euler", 1, "spheres")
 
@@ -104,56 +103,55 @@ def _count(x):
   return (int(x["hi"]) << 32) + int(x["lo"]) if isinstance(x, dict) else int(x)
 
 
-def test_init_from_is_refused_where_it_cannot_apply(tmp_path):
-  with pytest.raises(ValueError, match=r"policy_layers=\(32, 32\) differs from the source run's \(400, 200, 100\)"):
-    training.train("terrain", tmp_path / "bad", ppo_overrides={"policy_layers": (32, 32)}, full=False,
-                   progress=False, init_from=SOURCE)
+def test_init_from_is_refused_where_it_cannot_apply(tmp_path, tiny_roll_run):
+  with pytest.raises(ValueError, match=r"policy_layers=\(400, 200, 100\) differs from the source run's \(32, 32\)"):
+    training.train("terrain", tmp_path / "bad", ppo_overrides={"policy_layers": (400, 200, 100)}, size="tiny",
+                   progress=False, init_from=tiny_roll_run)
   from tars3d_mjx import cli
   with pytest.raises(SystemExit, match=r"--init-from starts a new run"):
-    cli.main(["train", "--resume", str(tmp_path), "--init-from", str(SOURCE)])
+    cli.main(["train", "--resume", str(tmp_path), "--init-from", str(tiny_roll_run)])
   with pytest.raises(FileNotFoundError, match=r"is .* a tars3d run directory"):
-    training.train("terrain", tmp_path / "bad", full=False, progress=False, init_from=tmp_path / "nowhere")
+    training.train("terrain", tmp_path / "bad", size="tiny", progress=False, init_from=tmp_path / "nowhere")
 
 
-SOURCE = REPO / "benchmarks/policies/roll_cpu_euler"  # the committed CPU roll policy
-
-
-def test_kill_resume_and_eval(tmp_path, monkeypatch):
+def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes; and a
-  run started from another run's policy (--init-from: the CPU roll policy on the walk task; the
-  terrain task compiles too slowly for CI)."""
+  run started from another run's policy (--init-from: the session's tiny roll run on the walk
+  task; the terrain task compiles too slowly for CI)."""
+  SOURCE = tiny_roll_run
   run_dir = tmp_path / "run"
   # The killed run is data-parallel over two (emulated) CPU devices, Brax's pmap path; the
   # resumed one runs on this process's single device.
-  env = dict(os.environ, PYTHONPATH=str(ROOT), XLA_FLAGS="--xla_force_host_platform_device_count=2")
+  env = dict(os.environ, PYTHONPATH=str(REPO), XLA_FLAGS="--xla_force_host_platform_device_count=2")
   # 3 epochs of 160 steps; killed as soon as the first checkpoint is complete.
   cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "walk", "--size", "tiny",
          "--out", str(run_dir), "--ppo", "num_evals=4", "num_timesteps=480", "--init-from", str(SOURCE)]
   proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
   deadline = time.time() + 600
-  while not training.checkpoint_steps(run_dir):
+  while not rundir.checkpoint_steps(run_dir):
     assert proc.poll() is None, "training exited before its first checkpoint"
     assert time.time() < deadline, "no checkpoint within 10 minutes"
     time.sleep(0.1)
   proc.send_signal(signal.SIGKILL)
   proc.wait()
-  steps = training.checkpoint_steps(run_dir)
+  steps = rundir.checkpoint_steps(run_dir)
   assert steps[0] == 160 and steps[-1] < 480
   saved = json.loads((run_dir / "checkpoints" / f"{steps[-1]:012d}" / "COMPLETE").read_text())
   # A half-written checkpoint (no COMPLETE marker) is not taken for the latest.
   (run_dir / "checkpoints" / f"{10**9:012d}").mkdir()
-  assert training.checkpoint_steps(run_dir) == steps
+  assert rundir.checkpoint_steps(run_dir) == steps
 
   # The first checkpoint went on from the source's policy: its network, and its normaliser
   # counting on from the source's samples (a fresh one would hold 160), with a fresh optimizer.
-  src_step, src = training.load_checkpoint_tree(SOURCE)
-  _, first = training.load_checkpoint_tree(run_dir, steps[0])
+  src_step, src = rundir.load_checkpoint_tree(SOURCE)
+  _, first = rundir.load_checkpoint_tree(run_dir, steps[0])
   assert _count(first["normalizer_params"]["count"]) == _count(src["normalizer_params"]["count"]) + 160
   assert _count(first["env_steps"]) == 160
-  assert first["optimizer_state"]["1"]["count"] < 100 < src["optimizer_state"]["1"]["count"]
+  # A fresh optimizer: one epoch's Adam steps, where the source took two epochs of the same size.
+  assert 2 * first["optimizer_state"]["1"]["count"] == src["optimizer_state"]["1"]["count"] > 0
   w, src_w = (t["params"]["policy"]["params"]["hidden_0"]["kernel"] for t in (first, src))
-  assert w.shape == src_w.shape == (35, 400) and 0 < abs(w - src_w).max() < 0.05 * abs(src_w).max()
-  assert training.read_run_config(run_dir)["init_from"] == {"run": str(SOURCE), "task": "roll", "step": src_step}
+  assert w.shape == src_w.shape == (35, 32) and 0 < abs(w - src_w).max() < 0.5 * abs(src_w).max()
+  assert rundir.read_run_config(run_dir)["init_from"] == {"run": str(SOURCE), "task": "roll", "step": src_step}
 
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   assert before and all(r["num_devices"] == 2 for r in before)
@@ -162,7 +160,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
   # state's shapes, and the reward's, may change.
   summary = training.train("roll", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.98},
                            resume=True, progress=False)
-  run = training.read_run_config(run_dir)
+  run = rundir.read_run_config(run_dir)
   assert run["task"] == "walk" and run["init_from"]["task"] == "roll"  # the saved task, not the argument
   assert run["ppo_config"]["discounting"] == 0.98
   assert run["env_config"]["reward"]["target_speed_m_s"] == 0.3
@@ -171,9 +169,9 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]
   assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
-  assert training.checkpoint_steps(run_dir)[-1] == 480 == summary["step"]
+  assert rundir.checkpoint_steps(run_dir)[-1] == 480 == summary["step"]
   # Not a fresh optimizer: Adam's count went on from the killed run's (3 epochs' worth, not 2).
-  _, last = training.load_checkpoint_tree(run_dir, 480)
+  _, last = rundir.load_checkpoint_tree(run_dir, 480)
   assert last["optimizer_state"]["1"]["count"] == 3 * first["optimizer_state"]["1"]["count"] > 0
   records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   after = [r for r in records if r["step"] > steps[-1]]
@@ -191,12 +189,12 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch):
   other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480, physics=other)
   assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
-  assert seen[0].config.reward.scales.alive == training.env_from_run(training.read_run_config(run_dir)).config.reward.scales.alive
+  assert seen[0].config.reward.scales.alive == rundir.env_from_run(rundir.read_run_config(run_dir)).config.reward.scales.alive
   assert metrics["step"] == 480 and metrics["seed"] == 1 and metrics["physics"] == other
   assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
 
 
-def test_time_to_rolling_reads_the_recorded_h100_run(capsys):
+def test_time_to_rolling_reads_the_recorded_h100_run(capsys, tmp_path):
   import importlib.util
   spec = importlib.util.spec_from_file_location("time_to_rolling", REPO / "benchmarks" / "time_to_rolling.py")
   ttr = importlib.util.module_from_spec(spec)
@@ -208,7 +206,11 @@ def test_time_to_rolling_reads_the_recorded_h100_run(capsys):
   hit = ttr.first_at_bar(records, 0.45, 0.95, 1000)
   assert (hit["step"], hit["wall_s"]) == (30, 120.0) and hit["speed_m_s"] == pytest.approx(0.46)
   assert ttr.first_at_bar(records, 0.5, 0.95, 1000) is None
-  ttr.main([str(REPO / "benchmarks/gpu/runs_2026-12-14_h100_s4/rollC")])
+  run = tmp_path / "roll_h100"  # the recorded run's log and config, as a run directory
+  run.mkdir()
+  for name, source in (("metrics.jsonl", "roll_h100_metrics.jsonl"), ("config.json", "roll_h100_config.json")):
+    (run / name).write_text((REPO / "benchmarks/results" / source).read_text())
+  ttr.main([str(run)])
   assert "| 0.527 m/s | 10,035,200 | 188 |" in capsys.readouterr().out
 
 

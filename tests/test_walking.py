@@ -1,6 +1,7 @@
 """The scripted curved-foot compass walk walks in the MJX `walk` env (benchmarks/scripted_walk.py
 measures it over random starts)."""
 
+from conftest import NUM_ENVS
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,8 +9,6 @@ import numpy as np
 import tars3d_mjx
 from tars3d_mjx import constants as c
 from tars3d_mjx import controllers
-
-from conftest import NUM_ENVS
 
 
 def test_scripted_compass_walk_steps_forward(compiled_env):
@@ -19,7 +18,7 @@ def test_scripted_compass_walk_steps_forward(compiled_env):
   state = jax.jit(jax.vmap(quiet.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
   p = controllers.CompassWalkParams()
   mem = controllers.compass_walk_memory(np)
-  x0 = np.asarray(state.pipeline_state.site_xpos[:, env._axle_site])
+  x0 = np.asarray(state.pipeline_state.site_xpos[:, env.axle_site_id])
   xs, swaps = [], np.zeros(NUM_ENVS, int)
   for _ in range(int(5.0 / env.dt)):
     action, new = controllers.compass_walk_action(np, np.asarray(state.obs), mem, p)
@@ -27,7 +26,7 @@ def test_scripted_compass_walk_steps_forward(compiled_env):
     mem = new
     state = step(state, jnp.asarray(action, jnp.float32))
     assert not np.asarray(state.done).any()
-    xs.append(np.asarray(state.pipeline_state.site_xpos[:, env._axle_site]))
+    xs.append(np.asarray(state.pipeline_state.site_xpos[:, env.axle_site_id]))
   xs = np.array(xs)
   travel = xs[-1, :, 0] - x0[:, 0]
   assert (travel > 0.3).all(), travel  # 0.152 m/s once going (benchmarks/RESULTS.md)

@@ -15,7 +15,7 @@ import json
 import pathlib
 
 import tars3d_mjx
-from tars3d_mjx import training
+from tars3d_mjx import rundir, training
 from tars3d_mjx.config import apply_overrides, parse_value
 
 
@@ -48,7 +48,7 @@ def main(argv=None) -> None:
   full = {"auto": None, "full": True, "tiny": False}[args.size]
   for overrides in runs:
     run_dir = pathlib.Path(args.out) / args.task / run_name(overrides)
-    resume = bool(training.checkpoint_steps(run_dir))
+    resume = bool(rundir.checkpoint_steps(run_dir))
     summary = training.train(args.task, run_dir, overrides, full=full, resume=resume)
     print(f"{run_dir}: step {summary['step']:,} of {summary['total_steps']:,}")
 

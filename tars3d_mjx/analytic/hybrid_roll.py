@@ -28,8 +28,8 @@ between -+c theta_c, far inside +-150 deg. `step_map` is the Poincare map on the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
+import math
 
 import numpy as np
 

@@ -9,8 +9,8 @@ extension just before impact adds J / (m l^2) to the rate. All rates in rad/s, S
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
+import math
 
 import numpy as np
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from tars3d_mjx import constants as c
 from tars3d_mjx.envs.base import Tars3dEnv
 from tars3d_mjx.envs.roll import Roll
 from tars3d_mjx.envs.terrain import Terrain
@@ -9,6 +10,7 @@ from tars3d_mjx.envs.walk import Walk
 
 _REGISTRY = {"walk": Walk, "roll": Roll, "terrain": Terrain}
 ENV_NAMES = tuple(_REGISTRY)
+assert ENV_NAMES == c.TASKS, (ENV_NAMES, c.TASKS)  # the CLI's list of tasks, kept free of jax
 
 
 def env_class(name: str) -> type[Tars3dEnv]:

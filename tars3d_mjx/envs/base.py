@@ -13,15 +13,20 @@ import jax.numpy as jnp
 import ml_collections
 import mujoco
 import numpy as np
-from brax.envs.base import Env, State
-from mujoco import mjx
 
-from tars3d_mjx import actions as actions_lib
-from tars3d_mjx import constants as c
-from tars3d_mjx import model as robot_model
-from tars3d_mjx import observation as obs_lib
-from tars3d_mjx import rewards
-from tars3d_mjx.config import apply_overrides
+from tars3d_mjx import compat
+
+mjx = compat.import_mjx()  # before Brax, which imports it too
+
+from brax.envs.base import Env, State  # noqa: E402
+
+from tars3d_mjx import actions as actions_lib  # noqa: E402
+from tars3d_mjx import constants as c  # noqa: E402
+from tars3d_mjx import model as robot_model  # noqa: E402
+from tars3d_mjx import observation as obs_lib  # noqa: E402
+from tars3d_mjx import rewards  # noqa: E402
+from tars3d_mjx import spec as spec_lib  # noqa: E402
+from tars3d_mjx.config import apply_overrides  # noqa: E402
 
 
 def default_config() -> ml_collections.ConfigDict:
@@ -175,6 +180,61 @@ class Tars3dEnv(Env):
   @property
   def backend(self) -> str:
     return "mjx"
+
+  @property
+  def task_spec(self) -> spec_lib.TaskSpec:
+    """The task facts and action mapping an exported policy and the robot runtime need."""
+    cfg = self._config
+    return spec_lib.TaskSpec(
+        joint_names=tuple(c.ACTUATED_JOINTS), ctrl_low=np.asarray(self._ctrl_lo), ctrl_high=np.asarray(self._ctrl_hi),
+        max_step=np.asarray(self._max_step), locked_mask=np.asarray(self._locked),
+        locked_value=np.asarray(self._locked_value), up_kind=self.UP_KIND, target_dir=np.asarray(self._target_dir),
+        target_distance_m=float(cfg.task.target_distance_m), angular_velocity_scale=float(cfg.obs.angular_velocity_scale),
+        dof_vel_scale=float(cfg.reward.dof_vel_scale), control_dt_s=float(self._dt))
+
+  # ------------------------------------------------------------------ ids and poses, by name
+  @property
+  def axle_site_id(self) -> int:
+    """The axle-centre site: `data.site_xpos[env.axle_site_id]` is the robot's position."""
+    return self._axle_site
+
+  @property
+  def leg_body_ids(self) -> np.ndarray:
+    """Body ids of L1..L4 (L1, the IMU leg, is the floating base)."""
+    return self._leg_ids
+
+  @property
+  def qpos_index(self) -> jax.Array:
+    """qpos addresses of the actuated joints, in action order."""
+    return self._qpos_idx
+
+  @property
+  def qvel_index(self) -> jax.Array:
+    """qvel addresses of the actuated joints, in action order."""
+    return self._qvel_idx
+
+  @property
+  def init_joints(self) -> np.ndarray:
+    """The nominal starting joint positions [7] (locked hips at their lock)."""
+    return np.asarray(self._init_joints)
+
+  @property
+  def init_qpos(self) -> np.ndarray:
+    return np.asarray(self._init_qpos)
+
+  def kinematics(self, data) -> dict:
+    """Heading-frame quantities of the axle from one `mjx.Data` (unbatched): centre, frame,
+    axle, forward, lin_vel_b, ang_vel_b, yaw, roll, pitch, legs_z [4, 3]."""
+    return self._kinematics(data)
+
+  def fallen(self, kin) -> jax.Array:
+    """Whether the termination rules end the episode, from `kinematics(data)`."""
+    return self._fallen(kin)
+
+  def mechanical_power(self, data) -> jax.Array:
+    """The actuators' mechanical power sum |tau . qdot| (W) of `data` (batched or not)."""
+    n = len(c.ACTUATED_JOINTS)  # the actuators come in the actuated joints' order
+    return jnp.abs(data.actuator_force[..., :n] * data.qvel[..., self._qvel_idx]).sum(-1)
 
   # ------------------------------------------------------------------ actions
   def action_to_target(self, action, prev_target):

@@ -12,11 +12,11 @@ as a fault in the Measurement, which the loop turns into its safe state.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import json
 import math
 import pathlib
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -55,21 +55,22 @@ class RobotConfig:
         raise ValueError(f"robot config {name} needs {len(c.ACTUATED_JOINTS)} entries ({', '.join(c.ACTUATED_JOINTS)})")
     return cfg
 
-  def _scale(self):
+  def scale(self):
+    """Joint units per servo radian: 1 on the hips, the pinion radius (m/rad) on the slides."""
     n_hips = len(c.HIP_JOINTS)
     return np.array([1.0] * n_hips + [c.PINION_RADIUS_M] * (len(c.ACTUATED_JOINTS) - n_hips))
 
   def to_ticks(self, joint) -> np.ndarray:
-    angle = np.asarray(joint, float) / self._scale()
+    angle = np.asarray(joint, float) / self.scale()
     return np.round(np.asarray(self.directions) * angle * TICKS_PER_REV / (2 * math.pi)
                     + CENTER_TICK + np.asarray(self.offsets)).astype(np.int64)
 
   def from_ticks(self, ticks) -> np.ndarray:
     angle = (np.asarray(ticks, float) - CENTER_TICK - np.asarray(self.offsets)) * 2 * math.pi / TICKS_PER_REV
-    return np.asarray(self.directions) * angle * self._scale()
+    return np.asarray(self.directions) * angle * self.scale()
 
   def from_velocity_units(self, units) -> np.ndarray:
-    return np.asarray(self.directions) * np.asarray(units, float) * VELOCITY_UNIT_RAD_S * self._scale()
+    return np.asarray(self.directions) * np.asarray(units, float) * VELOCITY_UNIT_RAD_S * self.scale()
 
 
 def _signed32(raw: int) -> int:
@@ -87,7 +88,7 @@ class BusImu:
   def read(self):
     b = self.backend
     data, result, error = b.packet.readTxRx(b.port, self.dxl_id, self.address, 44)
-    if result != b._sdk.COMM_SUCCESS:
+    if result != b.sdk.COMM_SUCCESS:
       raise ConnectionError(f"IMU {self.dxl_id}: {b.describe(result)}")
     if error & dxl.ERR_ALERT:
       raise ConnectionError(f"IMU {self.dxl_id} hardware error (status error byte {error:#04x})")
@@ -109,7 +110,7 @@ class DynamixelBackend:
     import dynamixel_sdk as sdk
     from dynamixel_sdk import port_handler
     port_handler.LATENCY_TIMER = self.config.latency_timer_ms  # see RobotConfig.latency_timer_ms
-    self._sdk = sdk
+    self.sdk = sdk
     self.port = sdk.PortHandler(self.port_name)
     self.packet = sdk.PacketHandler(2.0)
     try:
@@ -148,12 +149,12 @@ class DynamixelBackend:
   def describe(self, result: int) -> str:
     """The SDK's text for a communication result, naming a corrupted reply as a CRC error."""
     text = self.packet.getTxRxResult(result)
-    if result == self._sdk.COMM_RX_CORRUPT:
+    if result == self.sdk.COMM_RX_CORRUPT:
       text += " (CRC or framing error)"
     return text
 
   def read(self) -> Measurement:
-    sdk = self._sdk
+    sdk = self.sdk
     t = time.perf_counter() - self._t0
     try:
       quat, gyro, acc, stamp = self.imu.read()

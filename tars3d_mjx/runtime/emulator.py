@@ -21,7 +21,7 @@ import tty
 import numpy as np
 
 from tars3d_mjx.runtime import dxl_protocol as dxl
-from tars3d_mjx.runtime.dynamixel import CENTER_TICK, VELOCITY_UNIT_RAD_S, RobotConfig
+from tars3d_mjx.runtime.dynamixel import VELOCITY_UNIT_RAD_S, RobotConfig
 
 FAULTS = ("drop", "crc", "hardware_error", "latency", "stale_imu")
 MODEL_NUMBER_XL430 = 1060
@@ -63,7 +63,7 @@ class _Bus:
   # ---------------------------------------------------------------- bus
   def _refresh_present(self) -> None:
     m = self.sim.read()
-    scale = self.config._scale()
+    scale = self.config.scale()
     ticks = self.config.to_ticks(m.joint_pos)
     units = np.round(np.asarray(self.config.directions) * m.joint_vel / scale / VELOCITY_UNIT_RAD_S).astype(np.int64)
     for dxl_id, k in self._index.items():

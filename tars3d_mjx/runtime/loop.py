@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -13,39 +12,12 @@ from tars3d_mjx import constants as c
 from tars3d_mjx import observation as obs_lib
 from tars3d_mjx.runtime.estimator import ComplementaryEstimator, leg_rotations
 from tars3d_mjx.runtime.safety import safe_targets
+from tars3d_mjx.spec import TaskSpec
 
 SAFE_STATES = ("hold", "torque_off")
 
 
-@dataclass
-class RobotSpec:
-  """What the loop needs to know of the task and the action mapping (from a policy file or an env)."""
-  ctrl_low: np.ndarray   # [7] = the joint ranges (actuator ctrlrange equals jnt_range)
-  ctrl_high: np.ndarray
-  max_step: np.ndarray
-  locked_mask: np.ndarray
-  locked_value: np.ndarray
-  up_kind: str                 # "legs" (walk) or "axle" (roll)
-  target_dir: np.ndarray       # [2] unit direction of the far target
-  target_distance_m: float = 1000.0
-  angular_velocity_scale: float = 0.25
-  dof_vel_scale: float = 0.2
-
-  @classmethod
-  def from_env(cls, env) -> "RobotSpec":
-    cfg = env.config
-    return cls(np.asarray(env._ctrl_lo), np.asarray(env._ctrl_hi), np.asarray(env._max_step),
-               np.asarray(env._locked), np.asarray(env._locked_value), env.UP_KIND,
-               np.asarray(env._target_dir), cfg.task.target_distance_m,
-               cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)
-
-  @classmethod
-  def from_policy(cls, policy) -> "RobotSpec":
-    return cls(policy.ctrl_low, policy.ctrl_high, policy.max_step, policy.locked_mask, policy.locked_value,
-               **policy.task)
-
-
-def observe(spec: RobotSpec, est, meas, target_xy, last_action) -> np.ndarray:
+def observe(spec: TaskSpec, est, meas, target_xy, last_action) -> np.ndarray:
   """The policy's observation on the robot, through the env's own builder."""
   frame, axle, forward = obs_lib.heading_frame(np, est.rot)
   yaw, roll, pitch = obs_lib.frame_angles(np, est.rot, frame)
@@ -78,7 +50,7 @@ def check_fault(meas, period_start_s: float | None, now_s: float | None, max_imu
   return ""
 
 
-def run(policy, backend, spec: RobotSpec, duration_s: float, realtime: bool = False,
+def run(policy, backend, spec: TaskSpec, duration_s: float, realtime: bool = False,
         safe_state: str = "hold", log_path=None, status=None, max_imu_age_s: float = 0.05,
         max_overrun_s: float = 0.02) -> dict:
   """Run the loop for duration_s; returns a summary (speed, jitter, faults).
@@ -90,7 +62,7 @@ def run(policy, backend, spec: RobotSpec, duration_s: float, realtime: bool = Fa
     raise ValueError(f"unknown safe state {safe_state!r}; valid: {', '.join(SAFE_STATES)}")
   steps = int(round(duration_s / c.CONTROL_DT_S))
   faults = []
-  for attempt in range(10):  # the starting pose must be read: nothing is commanded before it
+  for _attempt in range(10):  # the starting pose must be read: nothing is commanded before it
     first = backend.read()
     if first.ok:
       break

@@ -5,24 +5,23 @@ File schema (SCHEMA_VERSION 1), every entry a numpy array:
   obs_mean [obs], obs_std [obs]                    Brax running-statistics normaliser
   layer_{i}_kernel [in, out], layer_{i}_bias [out]  policy MLP; the last layer outputs loc and scale
   obs_layout_names, obs_layout_sizes               must match tars3d_mjx.observation.OBS_LAYOUT
-  joint_names, ctrl_low, ctrl_high, max_step       action mapping and rate limits per control step
-  locked_mask, locked_value                         hips held at fixed targets (roll prior)
   source_checksum                                   sha256 of the checkpoint files exported
-  up_kind, target_dir, target_distance_m, angular_velocity_scale, dof_vel_scale   task facts
+  the fields of `tars3d_mjx.spec.TaskSpec`          action mapping, rate limits, task facts
 """
 
 from __future__ import annotations
 
-import pathlib
 from dataclasses import dataclass
+import pathlib
 
 import numpy as np
 
+from tars3d_mjx.spec import FIELDS as SPEC_FIELDS
+from tars3d_mjx.spec import TaskSpec
+
 SCHEMA_VERSION = 1
-REQUIRED = ("schema_version", "obs_size", "action_size", "control_dt_s", "layer_count", "activation",
-            "obs_mean", "obs_std", "obs_layout_names", "obs_layout_sizes", "joint_names", "ctrl_low",
-            "ctrl_high", "max_step", "locked_mask", "locked_value", "source_checksum", "up_kind",
-            "target_dir", "target_distance_m", "angular_velocity_scale", "dof_vel_scale")
+REQUIRED = ("schema_version", "obs_size", "action_size", "layer_count", "activation", "obs_mean", "obs_std",
+            "obs_layout_names", "obs_layout_sizes", "source_checksum") + SPEC_FIELDS
 
 
 class PolicyFileError(ValueError):
@@ -40,15 +39,8 @@ class Policy:
   kernels: list
   biases: list
   action_size: int
-  control_dt_s: float
-  joint_names: tuple
-  ctrl_low: np.ndarray
-  ctrl_high: np.ndarray
-  max_step: np.ndarray
-  locked_mask: np.ndarray
-  locked_value: np.ndarray
+  spec: TaskSpec
   source_checksum: str
-  task: dict  # up_kind, target_dir, target_distance_m, angular_velocity_scale, dof_vel_scale
 
   @classmethod
   def load(cls, path) -> "Policy":
@@ -82,14 +74,12 @@ class Policy:
     n = int(data["layer_count"])
     kernels = [data[f"layer_{i}_kernel"].astype(np.float32) for i in range(n)]
     biases = [data[f"layer_{i}_bias"].astype(np.float32) for i in range(n)]
+    try:
+      spec = TaskSpec.from_arrays(data)
+    except ValueError as e:
+      raise PolicyFileError(f"{path}: {e}") from e
     return cls(data["obs_mean"].astype(np.float32), data["obs_std"].astype(np.float32), kernels, biases,
-               int(data["action_size"]), float(data["control_dt_s"]), tuple(data["joint_names"].tolist()),
-               data["ctrl_low"], data["ctrl_high"], data["max_step"], data["locked_mask"].astype(bool),
-               data["locked_value"], str(data["source_checksum"]),
-               {"up_kind": str(data["up_kind"]), "target_dir": data["target_dir"],
-                "target_distance_m": float(data["target_distance_m"]),
-                "angular_velocity_scale": float(data["angular_velocity_scale"]),
-                "dof_vel_scale": float(data["dof_vel_scale"])})
+               int(data["action_size"]), spec, str(data["source_checksum"]))
 
   def action(self, obs) -> np.ndarray:
     """Deterministic action in [-1, 1], [..., action_size], from observations [..., obs]."""

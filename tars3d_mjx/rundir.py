@@ -1,0 +1,184 @@
+"""Run directories: the saved config that rebuilds a run's env and policy, and atomic Orbax
+checkpoints of the FULL training state (normaliser, policy, value, optimizer state with the
+adapted learning rate, step count).
+
+Run directory:
+  config.json           task, env config, PPO config: enough to rebuild env and policy
+  checkpoints/<step>/   Orbax PyTree of the training state, plus COMPLETE (written last)
+  metrics.jsonl         one JSON line per evaluation and per training log
+  tb/                   TensorBoard scalars
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import pathlib
+import shutil
+import time
+
+import jax
+import ml_collections
+import numpy as np
+
+from tars3d_mjx.config import apply_overrides
+from tars3d_mjx.io import atomic_write_text
+
+CHECKPOINT_DIR = "checkpoints"
+COMPLETE_MARKER = "COMPLETE"
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.jsonl"
+
+
+def checkpoint_steps(run_dir) -> list[int]:
+  """Steps of the complete checkpoints in `run_dir`, ascending. Half-written ones (no
+  COMPLETE marker, or Orbax's temporary folders) are skipped."""
+  root = pathlib.Path(run_dir) / CHECKPOINT_DIR
+  if not root.is_dir():
+    return []
+  return sorted(int(p.name) for p in root.iterdir()
+                if p.name.isdigit() and (p / COMPLETE_MARKER).is_file())
+
+
+def checkpointer():
+  """An Orbax PyTree checkpointer for this process alone. By default Orbax makes every process
+  of a multi-host job meet at barriers inside save/restore; in Brax's loop only process 0
+  saves, so those barriers would wait forever on the others (they are training)."""
+  import orbax.checkpoint as ocp
+  me = ocp.options.MultiprocessingOptions(primary_host=jax.process_index(), active_processes={jax.process_index()})
+  return ocp.Checkpointer(ocp.PyTreeCheckpointHandler(multiprocessing_options=me), multiprocessing_options=me)
+
+
+def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
+  """Write the unreplicated training state atomically: Orbax writes to a temporary folder
+  and renames it; COMPLETE is written (atomically) only after that."""
+  import flax.serialization
+  root = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR
+  root.mkdir(parents=True, exist_ok=True)
+  path = root / f"{step:012d}"
+  if path.exists():  # a half-written leftover of a killed run
+    shutil.rmtree(path)
+  tree = jax.tree_util.tree_map(np.asarray, flax.serialization.to_state_dict(training_state))
+  checkpointer().save(path, tree)
+  lr = learning_rate_of(training_state)
+  atomic_write_text(path / COMPLETE_MARKER, json.dumps({"step": step, "learning_rate": lr, "time": time.time()}))
+  return path
+
+
+def load_checkpoint_tree(run_dir, step: int | None = None) -> tuple[int, dict]:
+  """(step, state dict) of a complete checkpoint (the latest by default)."""
+  steps = checkpoint_steps(run_dir)
+  if not steps:
+    raise FileNotFoundError(f"no complete checkpoint in {pathlib.Path(run_dir) / CHECKPOINT_DIR}")
+  step = steps[-1] if step is None else step
+  if step not in steps:
+    raise FileNotFoundError(f"no complete checkpoint at step {step}; complete steps: {steps}")
+  path = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR / f"{step:012d}"
+  return step, checkpointer().restore(path)
+
+
+def learning_rate_of(training_state) -> float | None:
+  """The (adapted) learning rate held in a training state's optimizer state, if any."""
+  found = []
+
+  def visit(x):
+    hp = getattr(x, "hyperparams", None)
+    if isinstance(hp, dict) and "learning_rate" in hp:
+      found.append(float(np.asarray(hp["learning_rate"]).reshape(-1)[0]))
+    return x
+
+  jax.tree_util.tree_map(visit, training_state.optimizer_state,
+                         is_leaf=lambda x: hasattr(x, "hyperparams"))
+  return found[0] if found else None
+
+
+def inference_params(tree: dict):
+  """(normaliser, policy, value) params, as Brax's `make_inference_fn` takes them, from a
+  checkpoint's state dict."""
+  from tars3d_mjx import compat
+  compat.import_mjx()
+  from brax.training.acme import running_statistics
+  import flax.serialization
+  n = tree["normalizer_params"]
+  template = running_statistics.RunningStatisticsState(
+      count=np.zeros(()), mean=np.zeros(1), summed_variance=np.zeros(1), std=np.zeros(1))
+  normalizer = flax.serialization.from_state_dict(template, n)
+  normalizer = jax.tree_util.tree_map(np.asarray, normalizer)
+  return normalizer, tree["params"]["policy"], tree["params"]["value"]
+
+
+def checkpoint_checksum(run_dir, step: int) -> str:
+  """sha256 over a checkpoint's files (names and bytes): what an exported policy came from."""
+  root = pathlib.Path(run_dir) / CHECKPOINT_DIR / f"{step:012d}"
+  h = hashlib.sha256()
+  for f in sorted(p for p in root.rglob("*") if p.is_file()):
+    h.update(str(f.relative_to(root)).encode())
+    h.update(f.read_bytes())
+  return h.hexdigest()
+
+
+def env_steps(training_state) -> int:
+  """A training state's env step count (Brax may keep it as two uint32 halves)."""
+  steps = training_state.env_steps
+  if hasattr(steps, "hi"):
+    return (int(np.asarray(steps.hi)) << 32) + int(np.asarray(steps.lo))
+  return int(np.asarray(steps))
+
+
+# ---------------------------------------------------------------------------- config.json
+def write_run_config(run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None, init_from=None,
+                     size: str | None = None) -> None:
+  """config.json; `resume_overrides` lists the PPO and reward settings changed on each resume, with its step."""
+  payload = {"task": task, "env_config": env_cfg.to_dict(), "ppo_config": ppo_cfg.to_dict()}
+  if size:
+    payload["size"] = size
+  if resume_overrides:
+    payload["resume_overrides"] = resume_overrides
+  if init_from:
+    payload["init_from"] = init_from
+  atomic_write_text(pathlib.Path(run_dir) / CONFIG_FILE, json.dumps(payload, indent=2, default=list))
+
+
+def read_run_config(run_dir) -> dict:
+  path = pathlib.Path(run_dir) / CONFIG_FILE
+  if not path.is_file():
+    raise FileNotFoundError(f"{path} not found: is {run_dir} a tars3d run directory?")
+  return json.loads(path.read_text())
+
+
+def tuples(value):
+  """JSON lists back to the tuples the configs hold."""
+  if isinstance(value, list):
+    return tuple(tuples(v) for v in value)
+  if isinstance(value, dict):
+    return {k: tuples(v) for k, v in value.items()}
+  return value
+
+
+# Env config keys added after runs were saved, with the value that reproduces how those runs were
+# trained (the behaviour before the key existed). A saved config without them gets these.
+ADDED_ENV_KEYS = {
+    "termination.min_up_proj": 0.0,  # walk's "went over its feet" fall; runs before it had none
+    "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
+    "physics.solver_iterations": 2,  # the solver settings before they were config keys
+    "physics.max_contact_points": 8,
+    # Runs trained on a heightfield before the spheres came touched it with the plates; a run
+    # trained on the plane never met one, so on rough ground (eval --terrain-amplitude) it gets
+    # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
+    "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
+}
+
+
+def env_from_run(run: dict, overrides: dict | None = None):
+  """The env a run was trained in, from its saved config alone (with `overrides` on top)."""
+  import tars3d_mjx
+  env_cfg = ml_collections.ConfigDict(tuples(run["env_config"]))
+  for dotted, value in ADDED_ENV_KEYS.items():
+    *parents, leaf = dotted.split(".")
+    node = env_cfg
+    for key in parents:
+      node = node[key]
+    if leaf not in node:
+      node[leaf] = value(env_cfg) if callable(value) else value
+  env_cfg = apply_overrides(env_cfg, overrides, what=f"{run['task']} env config")
+  return tars3d_mjx.make_env(run["task"], config=env_cfg)
