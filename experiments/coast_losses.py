@@ -1,4 +1,4 @@
-"""How fast the rolling robot loses speed (benchmarks/RESULTS.md, "Why the scripted roll stays
+"""How fast the rolling robot loses speed (experiments/README.md, "Why the scripted roll stays
 near 0.28 m/s").
 
 C MuJoCo on the same MJCF: outer hips at 90 deg, slides centred, set rolling at 3.6 rad/s
@@ -6,7 +6,7 @@ C MuJoCo on the same MJCF: outer hips at 90 deg, slides centred, set rolling at 
 for finer foot arcs, and without the servo damping. With --mjx, also the scripted pattern in
 the MJX `roll` env started at 0, 2, 3.6 and 4.5 rad/s (mean speed over s 0-1, 1-2 and 4-5).
 
-Usage: python benchmarks/coast_losses.py [--mjx]
+Usage: python experiments/coast_losses.py [--mjx]
 """
 
 import argparse

@@ -7,7 +7,7 @@ are l cos(theta) and l (sin(theta) + sin(alpha)) for theta in [-alpha, alpha]. E
 phase-shifted to best match the analytic height; RMS differences are over the cycle.
 Writes a PNG and JSON, prints a table.
 
-Usage: python benchmarks/com_comparison.py [--run-dir runs/roll] [--out benchmarks/com_comparison]
+Usage: python experiments/com_comparison.py [--run-dir runs/roll] [--out experiments/com_comparison]
 """
 
 import argparse
@@ -85,7 +85,7 @@ def align(turn, x, z, model_h, model_x):
 def main():
   parser = argparse.ArgumentParser()
   parser.add_argument("--run-dir", help="a trained `roll` run (its latest checkpoint)")
-  parser.add_argument("--out", default="benchmarks/com_comparison")
+  parser.add_argument("--out", default="experiments/com_comparison")
   args = parser.parse_args()
   env = tars3d_mjx.make_env("roll")
   gaits = {"scripted controller": (env, lambda o: controllers.wheel_roll_action(jnp, o))}

@@ -1,7 +1,7 @@
 """Raw `mjx.step` throughput of solver / contact variants of the TARS3D model vs Brax's ant.
 
 Used to choose the simulation settings in `tars3d_mjx/constants.py`; prints a table and
-writes JSON. Usage: python benchmarks/contact_variants.py [--num-envs 2048] [--json out.json]
+writes JSON. Usage: python experiments/contact_variants.py [--num-envs 2048] [--json out.json]
 """
 
 import argparse

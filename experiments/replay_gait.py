@@ -2,10 +2,10 @@
 
 Prints, until the episode's first fall or its end: the distance, the net turns about the axle
 (rolling: many; walking: ~0), the range of the IMU leg's pitch about the axle, each hip's and
-each foot frame's range, and the axle height's range. This is how a `walk` run that rolled end
-over end was told apart from a walker (benchmarks/RESULTS.md).
+each foot frame's range, and the axle height's range: it tells a `walk` policy that rolls end
+over end from one that walks.
 
-Usage: python benchmarks/replay_gait.py RUN_DIR [--seconds 10] [--seed 0] [--skip 0] [--json out.json]
+Usage: python experiments/replay_gait.py RUN_DIR [--seconds 10] [--seed 0] [--skip 0] [--json out.json]
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 every combination rolls 10 s in one vmapped MJX run from the deterministic start. Prints a
 table of distance and falls.
 
-Usage: python benchmarks/roll_pattern_grid.py
+Usage: python experiments/roll_pattern_grid.py
 """
 
 import itertools

@@ -5,7 +5,7 @@ For each extension and (virtual, Asano) slope, the period-one gait is continued 
 point-foot gait to R/L = R / (R + s). Prints step length, step time, speed, stability and
 whether the heel-strike angle stays on the 45 deg sole; writes JSON.
 
-Usage: python benchmarks/round_foot_walk.py [--json benchmarks/round_foot_walk.json]
+Usage: python experiments/round_foot_walk.py [--json experiments/round_foot_walk.json]
 """
 
 import argparse
@@ -19,7 +19,7 @@ GAMMAS = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
 
 def main():
   parser = argparse.ArgumentParser()
-  parser.add_argument("--json", default="benchmarks/round_foot_walk.json")
+  parser.add_argument("--json", default="experiments/round_foot_walk.json")
   args = parser.parse_args()
   rows = round_foot.tars_walk(EXTENSIONS_M, GAMMAS)
   print("| s mm | R/L | gamma | theta deg | step mm | step s | speed m/s | max abs(lambda) | on the sole |")

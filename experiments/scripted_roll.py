@@ -4,7 +4,7 @@ Measures speed, falls and cost of transport over parallel 10 s episodes, then co
 axle (CoM) height over one spoke cycle with the analytic model's l cos(theta), after phase
 alignment, and saves a plot. Prints a table; writes JSON and PNG.
 
-Usage: python benchmarks/scripted_roll.py [--episodes 8] [--out benchmarks/scripted_roll] [--set physics.integrator=euler ...]
+Usage: python experiments/scripted_roll.py [--episodes 8] [--out experiments/scripted_roll] [--set physics.integrator=euler ...]
 """
 
 import argparse
@@ -50,7 +50,7 @@ def com_cycle_comparison(env, seconds=10.0, settle_s=3.0, bins=48):
 def main():
   parser = argparse.ArgumentParser()
   parser.add_argument("--episodes", type=int, default=8)
-  parser.add_argument("--out", default="benchmarks/scripted_roll")
+  parser.add_argument("--out", default="experiments/scripted_roll")
   parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="roll env config overrides")
   args = parser.parse_args()
   from tars3d_mjx.config import parse_assignments

@@ -6,10 +6,10 @@ trace of the same starts, the share of episodes that got going (made their first
 those still stepping after `--settle` s (two swaps or more) and not fallen: the steady speed after `--settle` s, the step length and period, set
 beside the kinematic prediction of a rocker on soles centred on the axle (the stance pair turns
 2 x swap_angle between swaps, so the axle travels (R + extension) x 2 swap_angle a step) and
-beside the passive round-foot walker's step time (benchmarks/round_foot_walk.json). Saves a plot
+beside the passive round-foot walker's step time (experiments/round_foot_walk.json). Saves a plot
 of every episode's travel. Prints a table; writes JSON and PNG.
 
-Usage: python benchmarks/scripted_walk.py [--episodes 64] [--settle 4] [--out benchmarks/scripted_walk]
+Usage: python experiments/scripted_walk.py [--episodes 64] [--settle 4] [--out experiments/scripted_walk]
        [--param swap_angle=0.33 ...] [--video walk.gif]
 """
 

@@ -11,8 +11,8 @@ search, with `evaluate.rollout_metrics` (speed, falls, cost of transport, axle t
 
 Prints one line per generation and the validation table; writes JSON.
 
-Usage: python benchmarks/walk_search.py [--generations 10] [--population 48] [--seeds 4]
-       [--seconds 10] [--validate 32] [--json benchmarks/walk_search.json] [--init earlier.json]
+Usage: python experiments/walk_search.py [--generations 10] [--population 48] [--seeds 4]
+       [--seconds 10] [--validate 32] [--json experiments/walk_search.json] [--init earlier.json]
 """
 
 import argparse
@@ -48,7 +48,7 @@ def main():
   ap.add_argument("--seeds", type=int, default=4)
   ap.add_argument("--seconds", type=float, default=10.0)
   ap.add_argument("--validate", type=int, default=32)
-  ap.add_argument("--json", default="benchmarks/walk_search.json")
+  ap.add_argument("--json", default="experiments/walk_search.json")
   ap.add_argument("--init", help="start from the final settings of an earlier search's JSON")
   args = ap.parse_args()
   if args.population % CHUNK or args.elite >= args.population:

@@ -48,7 +48,8 @@ def _cmd_train(args) -> int:
     task = args.task or "roll"
     out, resume = args.out or f"runs/{task}", False
   size = None if args.size in (None, "auto") else args.size
-  summary = training.train(args.task or "roll", out, env, ppo, size=size, resume=resume, init_from=args.init_from)
+  summary = training.train(args.task or "roll", out, env, ppo, size=size, resume=resume, init_from=args.init_from,
+                           compile_cache=not args.no_compile_cache)
   print(summary_text(summary))
   return 0
 
@@ -195,6 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
                  help="auto (default): full on a GPU (2048 envs, the paper's network), small on a CPU (256 envs, "
                       "rolls in about 15 min on 2 cores); tiny: a smoke test that does not learn")
   p.add_argument("--out", help="run directory (default runs/TASK)")
+  p.add_argument("--no-compile-cache", action="store_true", help="compile everything afresh: no JAX persistent "
+                 "compilation cache (default: ~/.cache/tars3d/jax, or $TARS3D_COMPILE_CACHE; 'off' disables it too)")
   p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint "
                  "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99; "
                  "with --set, the reward's, e.g. reward.target_speed_m_s=0.25)")

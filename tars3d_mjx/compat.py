@@ -23,7 +23,6 @@ import sys
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 BRAX_VERSION_HOOKED = "0.14.2"  # the Brax whose PPO loop `training_state_hook` was written against
 
@@ -45,6 +44,32 @@ BRAX_PMAP_AXIS = "i"
 def _pmap_layout(devices: tuple, axis_name: str):
   """The sharding `jax.pmap` gives its outputs on `devices`, read off a trivial pmap."""
   return jax.pmap(lambda x: x, axis_name=axis_name, devices=list(devices))(jnp.zeros((len(devices),))).sharding
+
+
+CACHE_ENV = "TARS3D_COMPILE_CACHE"  # a folder for JAX's persistent compilation cache, or "off"
+
+
+def default_cache_dir() -> str | None:
+  """Where compiled programs are kept between runs: $TARS3D_COMPILE_CACHE, else a per-user
+  folder (~/.cache/tars3d/jax, under $XDG_CACHE_HOME where set); None when it is "off"."""
+  import os
+  import pathlib
+  value = os.environ.get(CACHE_ENV)
+  if value is not None:
+    return None if value.strip().lower() in ("", "off", "0", "false", "none") else value
+  root = pathlib.Path(os.environ.get("XDG_CACHE_HOME") or pathlib.Path.home() / ".cache")
+  return str(root / "tars3d" / "jax")
+
+
+def enable_compilation_cache(path: str | None) -> bool:
+  """JAX's persistent compilation cache in `path` (None: leave it off): a second run of the
+  same config loads the training, evaluation and env programs instead of compiling them."""
+  if path is None:
+    return False
+  jax.config.update("jax_compilation_cache_dir", str(path))
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)  # only what is worth a file
+  jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+  return True
 
 
 def device_put_replicated(x, devices):

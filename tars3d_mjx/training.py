@@ -136,16 +136,20 @@ def _say(message: str) -> None:
 
 
 def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: dict | None = None,
-          size: str | None = None, resume: bool = False, progress: bool = True, init_from=None) -> dict:
+          size: str | None = None, resume: bool = False, progress: bool = True, init_from=None,
+          compile_cache: bool | str = True) -> dict:
   """Train (or resume) a run; returns a summary with the final step and metrics.
 
   `size`: one of `ppo_config.SIZES`, or None for the backend's default (full on a GPU, small on
   a CPU). `init_from`: a run directory whose latest checkpoint's normaliser, policy and value
   start this new run (e.g. the `roll` policy on the `terrain` task); its optimizer and step
-  count start fresh. `progress`: the progress bar and the status lines on stderr."""
+  count start fresh. `progress`: the progress bar and the status lines on stderr. `compile_cache`:
+  True for JAX's persistent compilation cache in `compat.default_cache_dir()`, a folder, or
+  False."""
   import tars3d_mjx
   compat.import_mjx()
   compat.check_brax_version()
+  compat.enable_compilation_cache(compat.default_cache_dir() if compile_cache is True else compile_cache or None)
   from brax.training.agents.ppo import train as ppo_train
   compat.install()
   t_launch = time.time()

@@ -1,11 +1,20 @@
 """Shared fixtures: each env and each jitted function is built once per test session."""
 
 import functools
+import os
+import tempfile
 
 import jax
 import pytest
 
 import tars3d_mjx
+from tars3d_mjx import compat
+
+# One persistent compilation cache for the session, this process and the subprocesses it starts
+# (the killed training run, the CLI): a program compiled once loads in the others. A fresh folder
+# each session, so a test never passes on a program compiled by older code.
+os.environ[compat.CACHE_ENV] = tempfile.mkdtemp(prefix="tars3d-test-jax-cache-")
+compat.enable_compilation_cache(os.environ[compat.CACHE_ENV])
 
 NUM_ENVS = 4
 

@@ -131,7 +131,7 @@ def test_cli_analytic(tmp_path, capsys):
   import json
   hybrid = json.loads((tmp_path / "r.json").read_text())["hybrid_cycle"]
   assert hybrid["alternates"] and hybrid["steps"][0]["pre_rate_rad_s"] == pytest.approx(3.1, abs=1e-3)
-  with pytest.raises(ValueError, match="mass_kg must be > 0"):
+  with pytest.raises(SystemExit, match="^tars3d analytic: mass_kg must be > 0, got -1.0$"):
     cli.main(["analytic", "roll", "--mass", "-1"])
 
 

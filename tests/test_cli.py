@@ -39,3 +39,39 @@ def test_bench_json_keeps_rows_measured_before_a_cut(tmp_path, monkeypatch):
   rows = json.loads(out.read_text())["rows"]
   assert [r["env"] for r in rows] == ["ant", "walk"]
   assert rows[1]["ratio_to_ant"] == pytest.approx(0.6)
+
+
+def test_help_and_the_parser_do_not_import_jax():
+  import subprocess
+  import sys
+  code = ("import sys; from tars3d_mjx import cli; cli.build_parser().format_help(); "
+          "print(sorted(m for m in ('jax', 'mujoco', 'brax') if m in sys.modules))")
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+  assert out.stdout.strip() == "[]"
+
+
+def test_building_an_env_prints_nothing_about_optional_backends():
+  import subprocess
+  import sys
+  code = "import tars3d_mjx; tars3d_mjx.make_env('roll')"
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+  assert "warp" not in out.stdout.lower() and "warp" not in out.stderr.lower(), out.stdout + out.stderr
+
+
+def test_user_mistakes_end_in_one_line(tmp_path):
+  with pytest.raises(SystemExit, match=r"^tars3d export: no complete checkpoint in .*nowhere/checkpoints$"):
+    cli.main(["export", str(tmp_path / "nowhere")])
+  with pytest.raises(SystemExit, match=r"--timesteps 0 must be at least 1"):
+    cli.main(["train", "--timesteps", "0"])
+  with pytest.raises(SystemExit, match=r"--resume .*: --task, --size cannot apply"):
+    cli.main(["train", "--resume", str(tmp_path), "--task", "walk", "--size", "tiny"])
+  with pytest.raises(SystemExit, match=r"tars3d train: .*'reward.scales.alive' must be a finite number, got nan"):
+    cli.main(["train", "--size", "tiny", "--out", str(tmp_path / "r"), "--set", "reward.scales.alive=nan"])
+  assert not (tmp_path / "r").exists()  # nothing half-made
+
+
+def test_summary_names_the_next_commands():
+  text = cli.summary_text({"run_dir": "runs/roll", "step": 10, "total_steps": 10, "wall_s": 60.0,
+                           "last_eval": {"eval/mean_forward_speed_m_s": 0.41, "eval/avg_episode_length": 1000.0}})
+  assert "0.410 m/s" in text and "tars3d eval runs/roll" in text and "tars3d export runs/roll" in text
+  assert "tensorboard --logdir runs/roll/tb" in text

@@ -75,7 +75,8 @@ def test_nonfinite_state_never_leaves_the_env(compiled_env):
 
 def test_heading_offset_moves_the_target():
   env = tars3d_mjx.make_env("walk", {"task.heading_offset_deg": 90.0})
-  state = env.reset(jax.random.PRNGKey(0))
+  np.testing.assert_allclose(env.task_spec.target_dir, [0.0, 1.0], atol=1e-7)
+  state = jax.jit(env.reset)(jax.random.PRNGKey(0))
   np.testing.assert_allclose(state.info["target_xy"], [0.0, 1000.0], atol=1e-3)
   assert float(state.obs[OBS_SLICES["angle_to_target"]][0]) == pytest.approx(np.pi / 2, abs=1e-3)
 

@@ -81,9 +81,10 @@ def test_runtime_observation_equals_env_observation(roll_env):
   Compared at reset, where the env has run mjx.forward: after a step, MuJoCo's kinematics
   (xmat, site_xpos) describe the state before the last substep's integration, 2 ms stale."""
   from tars3d_mjx.runtime.estimator import Estimate, quat_to_mat
-  env = roll_env
+  env, reset, _ = compiled("roll")  # the session's compiled batch reset; the first env of 4
   spec = env.task_spec
-  state = env.reset(jax.random.PRNGKey(4))  # random joints and velocities
+  batch = reset(jax.random.split(jax.random.PRNGKey(4), 4))  # random joints and velocities
+  state = jax.tree_util.tree_map(lambda x: x[0], batch)
   backend = SimBackend()
   backend.data.qpos[:] = np.asarray(state.pipeline_state.qpos)
   backend.data.qvel[:] = np.asarray(state.pipeline_state.qvel)

@@ -116,15 +116,15 @@ def test_init_from_is_refused_where_it_cannot_apply(tmp_path, tiny_roll_run):
 
 def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes; and a
-  run started from another run's policy (--init-from: the session's tiny roll run on the walk
-  task; the terrain task compiles too slowly for CI)."""
+  run started from another run's policy (--init-from the session's tiny roll run; the same task,
+  so the resumed run loads the fixture's compiled programs from the compilation cache)."""
   SOURCE = tiny_roll_run
   run_dir = tmp_path / "run"
   # The killed run is data-parallel over two (emulated) CPU devices, Brax's pmap path; the
   # resumed one runs on this process's single device.
   env = dict(os.environ, PYTHONPATH=str(REPO), XLA_FLAGS="--xla_force_host_platform_device_count=2")
   # 3 epochs of 160 steps; killed as soon as the first checkpoint is complete.
-  cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "walk", "--size", "tiny",
+  cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "roll", "--size", "tiny",
          "--out", str(run_dir), "--ppo", "num_evals=4", "num_timesteps=480", "--init-from", str(SOURCE)]
   proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
   deadline = time.time() + 600
@@ -156,16 +156,9 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   assert before and all(r["num_devices"] == 2 for r in before)
   assert all(r["step"] > 0 for r in before)  # Brax's evaluation before training sees the fresh policy: not logged
-  # Resumed with a longer horizon and a capped progress reward: settings that keep the saved
-  # state's shapes, and the reward's, may change.
-  summary = training.train("roll", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.98},
-                           resume=True, progress=False)
-  run = rundir.read_run_config(run_dir)
-  assert run["task"] == "walk" and run["init_from"]["task"] == "roll"  # the saved task, not the argument
-  assert run["ppo_config"]["discounting"] == 0.98
-  assert run["env_config"]["reward"]["target_speed_m_s"] == 0.3
-  assert run["resume_overrides"] == [{"from_step": steps[-1], "ppo": {"discounting": 0.98},
-                                      "env": {"reward.target_speed_m_s": 0.3}}]
+  # Resumed as saved: the same programs as the session's tiny roll run, loaded from the cache.
+  summary = training.train("walk", run_dir, resume=True, progress=False)
+  assert rundir.read_run_config(run_dir)["task"] == "roll"  # the saved task, not the argument
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]
   assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
@@ -183,15 +176,36 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   with pytest.raises(ValueError, match=r"physics.\* settings only, got reward.scales.alive; valid: physics.integrator, "
                                        r"physics.max_contact_points, physics.solver_iterations"):
     evaluate.evaluate(run_dir, physics={"reward.scales.alive": 1.0})
-  seen = []  # the env the rollouts ran in: the run's, with the physics overrides on top
-  rollout = evaluate.rollout_metrics
-  monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or rollout(env, *a))
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480)
+  assert metrics["step"] == 480 and metrics["seed"] == 1
+  assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
+  # Under other physics: the run's env with the physics overrides on top (the rollouts themselves
+  # are the ones just run, so they are not compiled again here).
+  seen = []
+  monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or {"episodes": 2})
   other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480, physics=other)
   assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
   assert seen[0].config.reward.scales.alive == rundir.env_from_run(rundir.read_run_config(run_dir)).config.reward.scales.alive
-  assert metrics["step"] == 480 and metrics["seed"] == 1 and metrics["physics"] == other
-  assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
+  assert metrics["physics"] == other
+
+
+def test_resume_records_changed_settings(tmp_path, tiny_roll_run):
+  """A longer horizon and a capped progress reward: settings that keep the saved state's shapes,
+  and the reward's, may change on resume; config.json records them with the step they start at.
+  (The tiny run is finished, so nothing trains here.)"""
+  import shutil
+  run_dir = tmp_path / "run"
+  shutil.copytree(tiny_roll_run, run_dir)
+  last = rundir.checkpoint_steps(run_dir)[-1]
+  summary = training.train("walk", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.98},
+                           resume=True, progress=False)
+  assert summary["step"] == last
+  run = rundir.read_run_config(run_dir)
+  assert run["task"] == "roll" and run["ppo_config"]["discounting"] == 0.98
+  assert run["env_config"]["reward"]["target_speed_m_s"] == 0.3
+  assert run["resume_overrides"] == [{"from_step": last, "ppo": {"discounting": 0.98},
+                                      "env": {"reward.target_speed_m_s": 0.3}}]
 
 
 def test_time_to_rolling_reads_the_recorded_h100_run(capsys, tmp_path):
@@ -206,12 +220,12 @@ def test_time_to_rolling_reads_the_recorded_h100_run(capsys, tmp_path):
   hit = ttr.first_at_bar(records, 0.45, 0.95, 1000)
   assert (hit["step"], hit["wall_s"]) == (30, 120.0) and hit["speed_m_s"] == pytest.approx(0.46)
   assert ttr.first_at_bar(records, 0.5, 0.95, 1000) is None
-  run = tmp_path / "roll_h100"  # the recorded run's log and config, as a run directory
+  run = tmp_path / "roll_h200"  # the recorded run's log and config, as a run directory
   run.mkdir()
-  for name, source in (("metrics.jsonl", "roll_h100_metrics.jsonl"), ("config.json", "roll_h100_config.json")):
+  for name, source in (("metrics.jsonl", "roll_h200_metrics.jsonl"), ("config.json", "roll_h200_config.json")):
     (run / name).write_text((REPO / "benchmarks/results" / source).read_text())
   ttr.main([str(run)])
-  assert "| 0.527 m/s | 10,035,200 | 188 |" in capsys.readouterr().out
+  assert "| 0.466 m/s | 10,035,200 | 133 |" in capsys.readouterr().out
 
 
 def test_resume_refuses_settings_that_change_the_state(tmp_path, capsys):

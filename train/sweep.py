@@ -40,16 +40,16 @@ def main(argv=None) -> None:
   parser.add_argument("--grid", nargs="*", default=[], metavar="KEY=V1,V2")
   parser.add_argument("--runs", help="JSON file: a list of override dicts")
   parser.add_argument("--out", default="sweeps")
-  parser.add_argument("--size", choices=("auto", "full", "tiny"), default="auto")
+  parser.add_argument("--size", choices=("auto", "full", "small", "tiny"), default="auto")
   args = parser.parse_args(argv)
   runs = json.loads(pathlib.Path(args.runs).read_text()) if args.runs else grid(args.grid)
   for overrides in runs:  # fail on any bad key before anything compiles
     apply_overrides(tars3d_mjx.default_config(args.task), overrides, what=f"{args.task} env config")
-  full = {"auto": None, "full": True, "tiny": False}[args.size]
+  size = None if args.size == "auto" else args.size
   for overrides in runs:
     run_dir = pathlib.Path(args.out) / args.task / run_name(overrides)
     resume = bool(rundir.checkpoint_steps(run_dir))
-    summary = training.train(args.task, run_dir, overrides, full=full, resume=resume)
+    summary = training.train(args.task, run_dir, overrides, size=size, resume=resume)
     print(f"{run_dir}: step {summary['step']:,} of {summary['total_steps']:,}")
 
 

@@ -119,24 +119,13 @@ class DynamixelBackend:
       raise ConnectionError(f"cannot open {self.port_name} at {self.config.baudrate} baud: {e}") from e
     if not opened:
       raise ConnectionError(f"cannot open {self.port_name} at {self.config.baudrate} baud")
-    for dxl_id in self.config.ids:
-      # A servo that has just powered up, or a bus emulator still starting on a loaded machine
-      # (seen twice on the 2-core CPU with a training job beside it), can miss one ping.
-      for _ in range(PING_TRIES):
-        _, result, error = self.packet.ping(self.port, dxl_id)
-        if result == sdk.COMM_SUCCESS:
-          break
-      if result != sdk.COMM_SUCCESS:
-        raise ConnectionError(f"servo {dxl_id} does not answer on {self.port_name}: "
-                              f"{self.packet.getTxRxResult(result)}")
-      for addr, size, value in ((dxl.ADDR_TORQUE_ENABLE, 1, 0), (dxl.ADDR_OPERATING_MODE, 1, dxl.POSITION_MODE),
-                                (dxl.ADDR_PROFILE_VELOCITY, 4, self.config.profile_velocity),
-                                (dxl.ADDR_TORQUE_ENABLE, 1, 1)):
-        write = self.packet.write1ByteTxRx if size == 1 else self.packet.write4ByteTxRx
-        result, error = write(self.port, dxl_id, addr, value)
-        if result != sdk.COMM_SUCCESS or error:
-          raise ConnectionError(f"servo {dxl_id}: setup write to {addr} failed "
-                                f"({self.packet.getTxRxResult(result)}, error {error})")
+    try:
+      for dxl_id in self.config.ids:
+        self._set_up(dxl_id)
+    except BaseException:
+      self.torque_off()  # a set-up that fails midway leaves no servo torqued, and the port closed
+      self.close()
+      raise
     self._writer = sdk.GroupSyncWrite(self.port, self.packet, dxl.ADDR_GOAL_POSITION, 4)
     if self.imu is None:
       self.imu = BusImu()
@@ -145,6 +134,29 @@ class DynamixelBackend:
     _, _, _, stamp = self.imu.read()
     self._t0 = time.perf_counter()
     self._imu_t0 = stamp  # the IMU's clock, aligned to ours at start
+
+  def _set_up(self, dxl_id: int) -> None:
+    """Ping one servo, then torque off, position mode, profile velocity, torque on. A servo that
+    has just powered up, or a bus emulator still starting on a loaded machine, can miss one
+    packet: every exchange gets PING_TRIES tries."""
+    sdk = self.sdk
+    for _ in range(PING_TRIES):
+      _, result, error = self.packet.ping(self.port, dxl_id)
+      if result == sdk.COMM_SUCCESS:
+        break
+    if result != sdk.COMM_SUCCESS:
+      raise ConnectionError(f"servo {dxl_id} does not answer on {self.port_name}: {self.packet.getTxRxResult(result)}")
+    for addr, size, value in ((dxl.ADDR_TORQUE_ENABLE, 1, 0), (dxl.ADDR_OPERATING_MODE, 1, dxl.POSITION_MODE),
+                              (dxl.ADDR_PROFILE_VELOCITY, 4, self.config.profile_velocity),
+                              (dxl.ADDR_TORQUE_ENABLE, 1, 1)):
+      write = self.packet.write1ByteTxRx if size == 1 else self.packet.write4ByteTxRx
+      for _ in range(PING_TRIES):
+        result, error = write(self.port, dxl_id, addr, value)
+        if result == sdk.COMM_SUCCESS and not error:
+          break
+      if result != sdk.COMM_SUCCESS or error:
+        raise ConnectionError(f"servo {dxl_id}: setup write to {addr} failed "
+                              f"({self.packet.getTxRxResult(result)}, error {error})")
 
   def describe(self, result: int) -> str:
     """The SDK's text for a communication result, naming a corrupted reply as a CRC error."""
