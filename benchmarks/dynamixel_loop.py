@@ -26,14 +26,21 @@ def main():
   try:
     backend = DynamixelBackend(emulator.port_name)
     start = emulator.ground_truth()["centre"]
-    summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, env.task_spec,
-                       args.seconds, realtime=True)
+    summary = loop.run(
+      lambda o: controllers.wheel_roll_action(np, o), backend, env.task_spec, args.seconds, realtime=True
+    )
     moved = emulator.ground_truth()["centre"] - start
   finally:
     emulator.close()
-  rows = {"seconds": args.seconds, "steps": summary["steps"], "loop jitter p99 (ms)": summary["jitter_p99_ms"],
-          "period p99 (ms)": summary["period_p99_ms"], "faults": len(summary["faults"]),
-          "forward distance (m)": float(moved[0]), "forward speed (m/s)": float(moved[0] / args.seconds)}
+  rows = {
+    "seconds": args.seconds,
+    "steps": summary["steps"],
+    "loop jitter p99 (ms)": summary["jitter_p99_ms"],
+    "period p99 (ms)": summary["period_p99_ms"],
+    "faults": len(summary["faults"]),
+    "forward distance (m)": float(moved[0]),
+    "forward speed (m/s)": float(moved[0] / args.seconds),
+  }
   for k, v in rows.items():
     print(f"{k:<24} {v:.4g}" if isinstance(v, float) else f"{k:<24} {v}")
   if args.json:

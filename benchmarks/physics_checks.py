@@ -36,9 +36,13 @@ def drop(overrides: dict, seconds: float = 3.0) -> dict:
 
   run = jax.jit(lambda d: jax.lax.scan(body, d, None, length=int(seconds / m.opt.timestep)))
   data, (dist, qvel) = run(data)
-  joints = np.sqrt((np.asarray(qvel)[-int(1.0 / m.opt.timestep):, 6:] ** 2).mean(axis=0))
-  return {"finite": bool(np.all(np.isfinite(np.asarray(data.qpos)))), "axle_z_m": float(data.qpos[2]),
-          "worst_penetration_m": float(dist.min()), "joint_rms_vel_max": float(joints.max())}
+  joints = np.sqrt((np.asarray(qvel)[-int(1.0 / m.opt.timestep) :, 6:] ** 2).mean(axis=0))
+  return {
+    "finite": bool(np.all(np.isfinite(np.asarray(data.qpos)))),
+    "axle_z_m": float(data.qpos[2]),
+    "worst_penetration_m": float(dist.min()),
+    "joint_rms_vel_max": float(joints.max()),
+  }
 
 
 def random_actions(task: str, overrides: dict, num_envs: int, steps: int = 1000) -> dict:
@@ -55,6 +59,7 @@ def random_actions(task: str, overrides: dict, num_envs: int, steps: int = 1000)
       done = s.done > 0
       s = jax.tree_util.tree_map(lambda x, y: jnp.where(done.reshape(done.shape + (1,) * (x.ndim - 1)), y, x), s, fresh)
       return (s, nonfinite + s.metrics["nonfinite"].sum(), ended + done.sum()), ()
+
     return jax.lax.scan(body, (state, 0.0, 0), jax.random.split(key, steps))[0][1:]
 
   nonfinite, ended = jax.jit(run)(jax.random.PRNGKey(0))
@@ -63,9 +68,16 @@ def random_actions(task: str, overrides: dict, num_envs: int, steps: int = 1000)
 
 def main():
   ap = argparse.ArgumentParser()
-  ap.add_argument("--settings", nargs="*", default=["", "physics.integrator=implicitfast,physics.solver_iterations=2",
-                                                    "physics.integrator=implicitfast,physics.solver_iterations=1"],
-                  help='comma-separated overrides per setting; "" is the default physics')
+  ap.add_argument(
+    "--settings",
+    nargs="*",
+    default=[
+      "",
+      "physics.integrator=implicitfast,physics.solver_iterations=2",
+      "physics.integrator=implicitfast,physics.solver_iterations=1",
+    ],
+    help='comma-separated overrides per setting; "" is the default physics',
+  )
   ap.add_argument("--tasks", nargs="*", default=["walk", "roll"])
   ap.add_argument("--num-envs", type=int, default=128)
   ap.add_argument("--json")
@@ -78,8 +90,11 @@ def main():
     rows.append(row)
     d = row["drop"]
     rnd = "  ".join(f"{t}: {r['nonfinite']} non-finite, {r['episodes_ended']} ended" for t, r in row["random"].items())
-    print(f"{row['setting']:<60} drop: axle {d['axle_z_m'] * 1e3:6.1f} mm, worst {d['worst_penetration_m'] * 1e3:5.1f} mm, "
-          f"joints {d['joint_rms_vel_max']:.3f} (RMS, last 1 s)  |  {rnd}", flush=True)
+    print(
+      f"{row['setting']:<60} drop: axle {d['axle_z_m'] * 1e3:6.1f} mm, worst {d['worst_penetration_m'] * 1e3:5.1f} mm, "
+      f"joints {d['joint_rms_vel_max']:.3f} (RMS, last 1 s)  |  {rnd}",
+      flush=True,
+    )
   if args.json:
     atomic_write_text(args.json, json.dumps({"num_envs": args.num_envs, "rows": rows}, indent=2))
 

@@ -26,6 +26,7 @@ def run_one(env, num_envs: int, epochs: int, updates: int, size: str = "full", d
   from brax.training.agents.ppo import train as ppo_train
 
   from tars3d_mjx import ppo_config
+
   cfg = ppo_config.ppo_config("roll", size)
   cfg.num_envs = num_envs
   ppo_config.fit_batch_to_envs(cfg)
@@ -40,12 +41,26 @@ def run_one(env, num_envs: int, epochs: int, updates: int, size: str = "full", d
     if "training/sps" in metrics:
       sps.append(float(metrics["training/sps"]))
 
-  ppo_train.train(environment=env, num_timesteps=epochs * updates * per_step, num_evals=epochs + 1,
-                  **ppo_config.ppo_train_kwargs(cfg), seed=0, progress_fn=progress, log_training_metrics=False,
-                  run_evals=False)
-  return {"num_envs": num_envs, "devices": cfg.max_devices_per_host, "batch_size": cfg.batch_size,
-          "num_minibatches": cfg.num_minibatches, "steps_per_s": sum(sps[2:]) / len(sps[2:]), "all_epoch_sps": sps,
-          "first_epoch_end_s": times[0][1] if times else None, "total_s": time.time() - t0}
+  ppo_train.train(
+    environment=env,
+    num_timesteps=epochs * updates * per_step,
+    num_evals=epochs + 1,
+    **ppo_config.ppo_train_kwargs(cfg),
+    seed=0,
+    progress_fn=progress,
+    log_training_metrics=False,
+    run_evals=False,
+  )
+  return {
+    "num_envs": num_envs,
+    "devices": cfg.max_devices_per_host,
+    "batch_size": cfg.batch_size,
+    "num_minibatches": cfg.num_minibatches,
+    "steps_per_s": sum(sps[2:]) / len(sps[2:]),
+    "all_epoch_sps": sps,
+    "first_epoch_end_s": times[0][1] if times else None,
+    "total_s": time.time() - t0,
+  }
 
 
 def main() -> None:
@@ -54,20 +69,27 @@ def main() -> None:
   parser.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192])
   parser.add_argument("--epochs", type=int, default=4, help="epochs; those after the second are timed")
   parser.add_argument("--updates", type=int, default=10, help="PPO updates per epoch")
-  parser.add_argument("--devices", type=int, nargs="+", default=[0],
-                      help="local devices to train on (Brax's max_devices_per_host; 0: all), e.g. 1 2 4 8 for scaling")
+  parser.add_argument(
+    "--devices",
+    type=int,
+    nargs="+",
+    default=[0],
+    help="local devices to train on (Brax's max_devices_per_host; 0: all), e.g. 1 2 4 8 for scaling",
+  )
   parser.add_argument("--tiny", action="store_true", help="the tiny CPU PPO config (a smoke run)")
   parser.add_argument("--json")
   args = parser.parse_args()
   if args.epochs < 3:
     parser.error(f"--epochs {args.epochs}: at least 3 (the first two compile)")
   from tars3d_mjx import compat
+
   compat.import_mjx()
   compat.install()
   from brax import envs as brax_envs
 
   import tars3d_mjx
   from tars3d_mjx.io import atomic_write_text
+
   device = str(jax.devices()[0].device_kind)
   rows = []
 
@@ -79,22 +101,39 @@ def main() -> None:
     if devices > jax.local_device_count():
       parser.error(f"--devices {devices}: this host has {jax.local_device_count()}")
     for n in args.num_envs:
-      ant = run_one(brax_envs.get_environment("ant", backend="mjx"), n, args.epochs, args.updates, "tiny" if args.tiny else "full", devices)
+      ant = run_one(
+        brax_envs.get_environment("ant", backend="mjx"),
+        n,
+        args.epochs,
+        args.updates,
+        "tiny" if args.tiny else "full",
+        devices,
+      )
       rows.append({"env": "ant", **ant})
-      print(f"ant {n} envs, {ant['devices']} devices: {ant['steps_per_s']:,.0f} steps/s ({ant['total_s']:.0f} s)", flush=True)
+      print(
+        f"ant {n} envs, {ant['devices']} devices: {ant['steps_per_s']:,.0f} steps/s ({ant['total_s']:.0f} s)",
+        flush=True,
+      )
       save()
       for task in args.tasks:
         r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, "tiny" if args.tiny else "full", devices)
         r = {"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]}
         rows.append(r)
-        print(f"{task} {n} envs, {r['devices']} devices: {r['steps_per_s']:,.0f} steps/s, "
-              f"{r['ratio_to_ant']:.2f} x ant ({r['total_s']:.0f} s)", flush=True)
+        print(
+          f"{task} {n} envs, {r['devices']} devices: {r['steps_per_s']:,.0f} steps/s, "
+          f"{r['ratio_to_ant']:.2f} x ant ({r['total_s']:.0f} s)",
+          flush=True,
+        )
         save()
   print(f"\nPPO env steps/s, {device}, jax {jax.__version__}")
-  print("| env | envs | devices | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+  print(
+    "| env | envs | devices | batch x minibatches | steps/s | / ant | total s |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: |"
+  )
   for r in rows:
     ratio = f"**{r['ratio_to_ant']:.2f}**" if "ratio_to_ant" in r else ""
-    print(f"| {r['env']} | {r['num_envs']} | {r['devices']} | {r['batch_size']} x {r['num_minibatches']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |")
+    print(
+      f"| {r['env']} | {r['num_envs']} | {r['devices']} | {r['batch_size']} x {r['num_minibatches']} | {r['steps_per_s']:,.0f} | {ratio} | {r['total_s']:.0f} |"
+    )
 
 
 if __name__ == "__main__":

@@ -57,48 +57,94 @@ def policies() -> list[dict]:
 
 def _eval_cells(ev: dict) -> list[str]:
   falls = round(ev["fall_rate"] * ev["episodes"])
-  return [f"{ev['forward_speed_m_s']:.3f} m/s", f"{falls} / {ev['episodes']}", f"{ev['cost_of_transport']:.2f}",
-          f"{ev['heading_drift_deg']:.1f}°", f"{ev['axle_turns']:.2f}" if "axle_turns" in ev else "-"]
+  return [
+    f"{ev['forward_speed_m_s']:.3f} m/s",
+    f"{falls} / {ev['episodes']}",
+    f"{ev['cost_of_transport']:.2f}",
+    f"{ev['heading_drift_deg']:.1f}°",
+    f"{ev['axle_turns']:.2f}" if "axle_turns" in ev else "-",
+  ]
 
 
 def policy_section(cards: list[dict]) -> str:
-  rows = [[f"[`{p['name']}`](../policies/{p['name']}.md)", p["task"], p["card"], p["date"], f"{p['train']['env_steps']:,}",
-           f"{p['train']['wall_s'] / 60:.1f} min", *_eval_cells(p["eval"])] for p in cards]
-  head = ["policy", "task", "trained on", "date", "env steps", "wall (with compilation)", "forward speed", "falls",
-          "CoT (mech.)", "heading drift", "turns about the axle"]
-  return ("## Pretrained policies (`policies/`)\n\n"
-          "Each policy is an exported `policies/<name>.npz` (numpy only, `tars3d run --policy`) with a model card "
-          "`policies/<name>.md` that gives its training command, evaluation command and JSON. Evaluations are "
-          "deterministic 10 s episodes from the env's reset noise (`tars3d eval`); \"turns\" counts the body's net "
-          "turns about the axle per episode (a roller turns, a walker does not).\n\n"
-          + _table(head, rows, "llllrrrrrrr"))
+  rows = [
+    [
+      f"[`{p['name']}`](../policies/{p['name']}.md)",
+      p["task"],
+      p["card"],
+      p["date"],
+      f"{p['train']['env_steps']:,}",
+      f"{p['train']['wall_s'] / 60:.1f} min",
+      *_eval_cells(p["eval"]),
+    ]
+    for p in cards
+  ]
+  head = [
+    "policy",
+    "task",
+    "trained on",
+    "date",
+    "env steps",
+    "wall (with compilation)",
+    "forward speed",
+    "falls",
+    "CoT (mech.)",
+    "heading drift",
+    "turns about the axle",
+  ]
+  return (
+    "## Pretrained policies (`policies/`)\n\n"
+    "Each policy is an exported `policies/<name>.npz` (numpy only, `tars3d run --policy`) with a model card "
+    "`policies/<name>.md` that gives its training command, evaluation command and JSON. Evaluations are "
+    "deterministic 10 s episodes from the env's reset noise (`tars3d eval`); \"turns\" counts the body's net "
+    "turns about the axle per episode (a roller turns, a walker does not).\n\n" + _table(head, rows, "llllrrrrrrr")
+  )
 
 
 def model_card(p: dict) -> str:
   ev = p["eval"]
-  lines = [f"# `{p['name']}`: {p['summary']}", "",
-           f"- task: `{p['task']}`; physics: {p['physics']}",
-           f"- trained on: {p['card']}, {p['date']}, {p['train']['env_steps']:,} env steps, "
-           f"{p['train']['wall_s'] / 60:.1f} min wall time with compilation",
-           f"- code: commit `{p['commit']}`",
-           f"- network: MLP {'x'.join(str(n) for n in p['network'])} ELU (policy), observation {p['obs_size']}, "
-           f"{p['action_size']} joint targets",
-           "", "Training command:", "", "```bash", p["command"], "```", "",
-           f"Evaluation ({ev['episodes']} episodes of {ev['seconds']:g} s, seed {ev.get('seed', 0)}; "
-           f"JSON `policies/{p['name']}.json`):", "",
-           _table(["forward speed", "falls", "CoT (mech.)", "heading drift", "turns about the axle"], [_eval_cells(ev)]),
-           "", "```bash", p["eval_command"], "```", ""]
+  lines = [
+    f"# `{p['name']}`: {p['summary']}",
+    "",
+    f"- task: `{p['task']}`; physics: {p['physics']}",
+    f"- trained on: {p['card']}, {p['date']}, {p['train']['env_steps']:,} env steps, "
+    f"{p['train']['wall_s'] / 60:.1f} min wall time with compilation",
+    f"- code: commit `{p['commit']}`",
+    f"- network: MLP {'x'.join(str(n) for n in p['network'])} ELU (policy), observation {p['obs_size']}, "
+    f"{p['action_size']} joint targets",
+    "",
+    "Training command:",
+    "",
+    "```bash",
+    p["command"],
+    "```",
+    "",
+    f"Evaluation ({ev['episodes']} episodes of {ev['seconds']:g} s, seed {ev.get('seed', 0)}; "
+    f"JSON `policies/{p['name']}.json`):",
+    "",
+    _table(["forward speed", "falls", "CoT (mech.)", "heading drift", "turns about the axle"], [_eval_cells(ev)]),
+    "",
+    "```bash",
+    p["eval_command"],
+    "```",
+    "",
+  ]
   if p.get("notes"):
     lines += [p["notes"], ""]
-  lines += ["Run it: `tars3d run --policy policies/" + p["name"] + ".npz --backend sim` (or `--backend dynamixel`).", ""]
+  lines += [
+    "Run it: `tars3d run --policy policies/" + p["name"] + ".npz --backend sim` (or `--backend dynamixel`).",
+    "",
+  ]
   return "\n".join(lines)
 
 
 def _eval_line(ev: dict, name: str) -> str:
   falls = round(ev["fall_rate"] * ev["episodes"])
-  return (f"`tars3d eval` of the last checkpoint ({ev['episodes']} episodes, JSON `benchmarks/results/{name}`): "
-          f"{ev['forward_speed_m_s']:.3f} m/s, {falls} of {ev['episodes']} fell, CoT {ev['cost_of_transport']:.2f}, "
-          f"{ev['axle_turns']:.2f} turns about the axle.")
+  return (
+    f"`tars3d eval` of the last checkpoint ({ev['episodes']} episodes, JSON `benchmarks/results/{name}`): "
+    f"{ev['forward_speed_m_s']:.3f} m/s, {falls} of {ev['episodes']} fell, CoT {ev['cost_of_transport']:.2f}, "
+    f"{ev['axle_turns']:.2f} turns about the axle."
+  )
 
 
 # ---------------------------------------------------------------------------- throughput
@@ -111,14 +157,19 @@ def bench_section() -> str:
         continue  # variant rows (other solver settings) are not the default's figures
       ratio = "1 (baseline)" if r["ratio_to_ant"] is None else f"**{r['ratio_to_ant']:.2f}**"
       rows.append([r["env"], str(r["num_envs"]), f"{r['physics_steps_per_s'] / 1e6:.2f} M", ratio])
-  command = ("python3 -m tars3d_mjx.cli bench --envs walk roll terrain --num-envs 2048 --json bench_h100_2048.json\n"
-             "python3 -m tars3d_mjx.cli bench --envs walk roll terrain --num-envs 8192 --json bench_h100_8192.json")
-  return ("## Physics throughput against Brax's MJX ant (`tars3d bench`)\n\n"
-          "Random actions under `jit(vmap(step))`, 100 control steps per call, timed after a compile call and a "
-          "warm-up call; Brax's MJX `ant` in the same command is the baseline. The default physics (Euler, 1 Newton "
-          "iteration, the settings Brax's ant uses); terrain on its sphere feet.\n\n"
-          + _table(["env", "envs", "physics steps/s", "× ant"], rows) + "\n\n"
-          + _source(H100, "2026-12-15", command, *paths))
+  command = (
+    "python3 -m tars3d_mjx.cli bench --envs walk roll terrain --num-envs 2048 --json bench_h100_2048.json\n"
+    "python3 -m tars3d_mjx.cli bench --envs walk roll terrain --num-envs 8192 --json bench_h100_8192.json"
+  )
+  return (
+    "## Physics throughput against Brax's MJX ant (`tars3d bench`)\n\n"
+    "Random actions under `jit(vmap(step))`, 100 control steps per call, timed after a compile call and a "
+    "warm-up call; Brax's MJX `ant` in the same command is the baseline. The default physics (Euler, 1 Newton "
+    "iteration, the settings Brax's ant uses); terrain on its sphere feet.\n\n"
+    + _table(["env", "envs", "physics steps/s", "× ant"], rows)
+    + "\n\n"
+    + _source(H100, "2026-12-15", command, *paths)
+  )
 
 
 def ppo_section() -> str:
@@ -127,15 +178,21 @@ def ppo_section() -> str:
   for path in paths:
     for r in _load(path)["rows"]:
       ratio = "1 (baseline)" if "ratio_to_ant" not in r else f"**{r['ratio_to_ant']:.2f}**"
-      rows.append([r["env"], str(r["num_envs"]), f"{r['batch_size']} x {r['num_minibatches']}",
-                   f"{r['steps_per_s']:,.0f}", ratio])
-  command = ("python3 benchmarks/ppo_throughput.py --tasks roll --num-envs 2048 --json ppo_throughput_h100_2048.json\n"
-             "python3 benchmarks/ppo_throughput.py --tasks roll --num-envs 8192 --json ppo_throughput_h100_8192.json")
-  return ("## PPO training throughput against Brax's ant (`benchmarks/ppo_throughput.py`)\n\n"
-          "Brax's `ppo.train` with the full config on both envs; env steps per second of training, the mean over "
-          "the epochs after the two that compile, evaluations off.\n\n"
-          + _table(["env", "envs", "batch x minibatches", "env steps/s", "× ant"], rows) + "\n\n"
-          + _source(H100, "2026-12-15", command, *paths))
+      rows.append(
+        [r["env"], str(r["num_envs"]), f"{r['batch_size']} x {r['num_minibatches']}", f"{r['steps_per_s']:,.0f}", ratio]
+      )
+  command = (
+    "python3 benchmarks/ppo_throughput.py --tasks roll --num-envs 2048 --json ppo_throughput_h100_2048.json\n"
+    "python3 benchmarks/ppo_throughput.py --tasks roll --num-envs 8192 --json ppo_throughput_h100_8192.json"
+  )
+  return (
+    "## PPO training throughput against Brax's ant (`benchmarks/ppo_throughput.py`)\n\n"
+    "Brax's `ppo.train` with the full config on both envs; env steps per second of training, the mean over "
+    "the epochs after the two that compile, evaluations off.\n\n"
+    + _table(["env", "envs", "batch x minibatches", "env steps/s", "× ant"], rows)
+    + "\n\n"
+    + _source(H100, "2026-12-15", command, *paths)
+  )
 
 
 def curve_section(name: str, title: str, card: str, date: str, command: str) -> str:
@@ -145,13 +202,22 @@ def curve_section(name: str, title: str, card: str, date: str, command: str) -> 
   rows = []
   for r in evals:
     length = max(r.get("eval/avg_episode_length", 1.0), 1.0)
-    rows.append([f"{r['step'] / 1e6:.2f}M", f"{r['wall_s']:.0f}", f"{r['eval/episode_forward_speed'] / length:.3f}",
-                 f"{length:.0f}"])
-  return (f"### {title}\n\n"
-          "Brax's deterministic evaluations during training (mean forward speed per alive step; seconds from "
-          "launch, compilation included):\n\n"
-          + _table(["env steps", "s from launch", "m/s", "episode steps (of 1000)"], rows) + "\n\n"
-          + _source(card, date, command, path))
+    rows.append(
+      [
+        f"{r['step'] / 1e6:.2f}M",
+        f"{r['wall_s']:.0f}",
+        f"{r['eval/episode_forward_speed'] / length:.3f}",
+        f"{length:.0f}",
+      ]
+    )
+  return (
+    f"### {title}\n\n"
+    "Brax's deterministic evaluations during training (mean forward speed per alive step; seconds from "
+    "launch, compilation included):\n\n"
+    + _table(["env steps", "s from launch", "m/s", "episode steps (of 1000)"], rows)
+    + "\n\n"
+    + _source(card, date, command, path)
+  )
 
 
 # ---------------------------------------------------------------------------- CPU checks
@@ -161,59 +227,109 @@ def physics_checks_section() -> str:
   rows = []
   for r in data["rows"]:
     d, rnd = r["drop"], r["random"]
-    rows.append([r["setting"].replace(",", ", "), "yes" if d["finite"] else "**no**", f"{d['axle_z_m'] * 1e3:.1f} mm",
-                 f"{-d['worst_penetration_m'] * 1e3:.1f} mm", f"{d['joint_rms_vel_max']:.3f}",
-                 str(rnd["walk"]["nonfinite"] + rnd["roll"]["nonfinite"])])
-  return ("## Physics checks (`benchmarks/physics_checks.py`)\n\n"
-          f"A 3 s drop onto the plane and random actions in walk and roll, {data['num_envs']} envs, under each "
-          "solver setting: the checks behind the default (`default` = Euler, 1 Newton iteration).\n\n"
-          + _table(["setting", "drop finite", "axle height at rest", "worst penetration", "joints' RMS velocity (rad/s, m/s)",
-                    "non-finite steps (random)"], rows, "lrrrrr") + "\n\n"
-          + _source(CPU, "2026-12-15", "python benchmarks/physics_checks.py --json benchmarks/results/physics_checks.json", path))
+    rows.append(
+      [
+        r["setting"].replace(",", ", "),
+        "yes" if d["finite"] else "**no**",
+        f"{d['axle_z_m'] * 1e3:.1f} mm",
+        f"{-d['worst_penetration_m'] * 1e3:.1f} mm",
+        f"{d['joint_rms_vel_max']:.3f}",
+        str(rnd["walk"]["nonfinite"] + rnd["roll"]["nonfinite"]),
+      ]
+    )
+  return (
+    "## Physics checks (`benchmarks/physics_checks.py`)\n\n"
+    f"A 3 s drop onto the plane and random actions in walk and roll, {data['num_envs']} envs, under each "
+    "solver setting: the checks behind the default (`default` = Euler, 1 Newton iteration).\n\n"
+    + _table(
+      [
+        "setting",
+        "drop finite",
+        "axle height at rest",
+        "worst penetration",
+        "joints' RMS velocity (rad/s, m/s)",
+        "non-finite steps (random)",
+      ],
+      rows,
+      "lrrrrr",
+    )
+    + "\n\n"
+    + _source(
+      CPU, "2026-12-15", "python benchmarks/physics_checks.py --json benchmarks/results/physics_checks.json", path
+    )
+  )
 
 
 def dynamixel_section() -> str:
   path = RESULTS_DIR / "dynamixel_loop.json"
   r = _load(path)["rows"]
   rows = [[k, f"{v:.3f}" if isinstance(v, float) else str(v)] for k, v in r.items()]
-  return ("## The 100 Hz loop over the servo bus (`benchmarks/dynamixel_loop.py`)\n\n"
-          "The runtime's `dynamixel` backend, through the real `dynamixel-sdk`, against the Protocol 2.0 servo-bus "
-          "emulator (a pty, MuJoCo behind it), paced in real time, the scripted roll as the policy.\n\n"
-          + _table(["quantity", "value"], rows) + "\n\n"
-          + _source(CPU, "2026-12-15", "python benchmarks/dynamixel_loop.py --json benchmarks/results/dynamixel_loop.json", path))
+  return (
+    "## The 100 Hz loop over the servo bus (`benchmarks/dynamixel_loop.py`)\n\n"
+    "The runtime's `dynamixel` backend, through the real `dynamixel-sdk`, against the Protocol 2.0 servo-bus "
+    "emulator (a pty, MuJoCo behind it), paced in real time, the scripted roll as the policy.\n\n"
+    + _table(["quantity", "value"], rows)
+    + "\n\n"
+    + _source(
+      CPU, "2026-12-15", "python benchmarks/dynamixel_loop.py --json benchmarks/results/dynamixel_loop.json", path
+    )
+  )
 
 
 # ---------------------------------------------------------------------------- pages
 def results_page() -> str:
   cards = policies()
   parts = [
-      "# Results",
-      "",
-      "Current figures only, generated by `python benchmarks/results.py` from the JSON files named in each "
-      "section (`tests/test_results.py` checks that this page matches them). Every command reruns the figure. "
-      "Ratios against Brax's ant come from the same command on the same card.",
-      "",
-      policy_section(cards),
-      "",
-      "## Training curves",
-      "",
-      curve_section("roll_h200", "Roll on one H200: the default `tars3d train --task roll` (the `policies/roll` run)",
-                    H200, "2026-12-16", next(p for p in cards if p["name"] == "roll")["command"]),
-      "",
-      curve_section("walk_h100", "Walk on one H100 (the `policies/walk` run)", H100, "2026-12-15",
-                    next(p for p in cards if p["name"] == "walk")["command"]),
-      "",
-      curve_section("walk_h200", "Walk on one H200: the default `tars3d train --task walk`", H200, "2026-12-16",
-                    'TRAIN_S=440 EVAL_S=90 EPISODES=64 bash benchmarks/train_concurrent.sh walk "--task walk"')
-      + "\n\n" + _eval_line(_load(RESULTS_DIR / "walk_h200_eval.json"), "walk_h200_eval.json")
-      + " Its settings are those of the `policies/walk` run (discounting 0.99, progress counted up to 0.25 m/s), "
-      "another seed of the randomness: it walks more slowly and falls more; the shipped walk policy stays the H100 one.",
-      "",
+    "# Results",
+    "",
+    "Current figures only, generated by `python benchmarks/results.py` from the JSON files named in each "
+    "section (`tests/test_results.py` checks that this page matches them). Every command reruns the figure. "
+    "Ratios against Brax's ant come from the same command on the same card.",
+    "",
+    policy_section(cards),
+    "",
+    "## Training curves",
+    "",
+    curve_section(
+      "roll_h200",
+      "Roll on one H200: the default `tars3d train --task roll` (the `policies/roll` run)",
+      H200,
+      "2026-12-16",
+      next(p for p in cards if p["name"] == "roll")["command"],
+    ),
+    "",
+    curve_section(
+      "walk_h100",
+      "Walk on one H100 (the `policies/walk` run)",
+      H100,
+      "2026-12-15",
+      next(p for p in cards if p["name"] == "walk")["command"],
+    ),
+    "",
+    curve_section(
+      "walk_h200",
+      "Walk on one H200: the default `tars3d train --task walk`",
+      H200,
+      "2026-12-16",
+      'TRAIN_S=440 EVAL_S=90 EPISODES=64 bash benchmarks/train_concurrent.sh walk "--task walk"',
+    )
+    + "\n\n"
+    + _eval_line(_load(RESULTS_DIR / "walk_h200_eval.json"), "walk_h200_eval.json")
+    + " Its settings are those of the `policies/walk` run (discounting 0.99, progress counted up to 0.25 m/s), "
+    "another seed of the randomness: it walks more slowly and falls more; the shipped walk policy stays the H100 one.",
+    "",
   ]
   if (RESULTS_DIR / "roll_cpu_metrics.jsonl").is_file():
-    parts += [curve_section("roll_cpu", "Roll on 2 CPU cores: the default `tars3d train` in a fresh clone (the `policies/roll_cpu` run)",
-                            CPU, next(p for p in cards if p["name"] == "roll_cpu")["date"],
-                            next(p for p in cards if p["name"] == "roll_cpu")["command"]), ""]
+    parts += [
+      curve_section(
+        "roll_cpu",
+        "Roll on 2 CPU cores: the default `tars3d train` in a fresh clone (the `policies/roll_cpu` run)",
+        CPU,
+        next(p for p in cards if p["name"] == "roll_cpu")["date"],
+        next(p for p in cards if p["name"] == "roll_cpu")["command"],
+      ),
+      "",
+    ]
   parts += [bench_section(), "", ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
   return "\n".join(parts)
 
@@ -221,19 +337,33 @@ def results_page() -> str:
 def readme_block() -> str:
   """The figures the README quotes, from the same JSON."""
   cards = {p["name"]: p for p in policies()}
-  bench = {(r["env"], r["num_envs"]): r for f in ("bench_h100_2048.json", "bench_h100_8192.json")
-           for r in _load(RESULTS_DIR / f)["rows"]}
-  lines = [README_START, "", "| policy | task | trained on | wall time | forward speed | falls |",
-           "| --- | --- | --- | ---: | ---: | ---: |"]
+  bench = {
+    (r["env"], r["num_envs"]): r
+    for f in ("bench_h100_2048.json", "bench_h100_8192.json")
+    for r in _load(RESULTS_DIR / f)["rows"]
+  }
+  lines = [
+    README_START,
+    "",
+    "| policy | task | trained on | wall time | forward speed | falls |",
+    "| --- | --- | --- | ---: | ---: | ---: |",
+  ]
   for name, p in cards.items():
     ev = p["eval"]
-    lines.append(f"| [`policies/{name}.npz`](policies/{name}.md) | {p['task']} | {p['card']} | "
-                 f"{p['train']['wall_s'] / 60:.1f} min | {ev['forward_speed_m_s']:.2f} m/s | "
-                 f"{round(ev['fall_rate'] * ev['episodes'])} / {ev['episodes']} |")
-  lines += ["", f"Physics on one {H100}: {bench[('roll', 2048)]['ratio_to_ant']:.2f}× Brax's MJX ant at 2048 envs and "
-                f"{bench[('roll', 8192)]['ratio_to_ant']:.2f}× at 8192 (roll); terrain "
-                f"{bench[('terrain', 2048)]['ratio_to_ant']:.2f}× and {bench[('terrain', 8192)]['ratio_to_ant']:.2f}×. "
-                "Commands and JSON: [`benchmarks/RESULTS.md`](benchmarks/RESULTS.md).", "", README_END]
+    lines.append(
+      f"| [`policies/{name}.npz`](policies/{name}.md) | {p['task']} | {p['card']} | "
+      f"{p['train']['wall_s'] / 60:.1f} min | {ev['forward_speed_m_s']:.2f} m/s | "
+      f"{round(ev['fall_rate'] * ev['episodes'])} / {ev['episodes']} |"
+    )
+  lines += [
+    "",
+    f"Physics on one {H100}: {bench[('roll', 2048)]['ratio_to_ant']:.2f}× Brax's MJX ant at 2048 envs and "
+    f"{bench[('roll', 8192)]['ratio_to_ant']:.2f}× at 8192 (roll); terrain "
+    f"{bench[('terrain', 2048)]['ratio_to_ant']:.2f}× and {bench[('terrain', 8192)]['ratio_to_ant']:.2f}×. "
+    "Commands and JSON: [`benchmarks/RESULTS.md`](benchmarks/RESULTS.md).",
+    "",
+    README_END,
+  ]
   return "\n".join(lines)
 
 

@@ -46,7 +46,9 @@ def main(argv=None) -> None:
     devices = next((r["num_devices"] * r.get("num_processes", 1) for r in records if "num_devices" in r), None)
     hit = first_at_bar(records, args.speed, args.min_length, steps)
     rows.append({"run": str(run), "devices": devices, **(hit or {"step": None, "wall_s": None})})
-  print(f"| run | devices | first eval at >= {args.speed} m/s | env steps | s from start |\n| --- | ---: | ---: | ---: | ---: |")
+  print(
+    f"| run | devices | first eval at >= {args.speed} m/s | env steps | s from start |\n| --- | ---: | ---: | ---: | ---: |"
+  )
   for r in rows:
     reached = f"{r['speed_m_s']:.3f} m/s" if r.get("speed_m_s") else "not reached"
     steps = f"{r['step']:,}" if r["step"] is not None else "-"
@@ -54,6 +56,7 @@ def main(argv=None) -> None:
     print(f"| {r['run']} | {r['devices']} | {reached} | {steps} | {wall} |")
   if args.json:
     from tars3d_mjx.io import atomic_write_text
+
     atomic_write_text(args.json, json.dumps(rows, indent=2))
 
 

@@ -23,6 +23,7 @@ def qpos_trace(task: str, policy_path: pathlib.Path, seconds: float):
 
   import tars3d_mjx
   from tars3d_mjx.runtime import Policy
+
   env = tars3d_mjx.make_env(task, {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
   policy = Policy.load(policy_path)
   step = jax.jit(env.step)
@@ -41,6 +42,7 @@ def main() -> None:
   from PIL import Image
 
   from tars3d_mjx import video
+
   tiles = []
   for task in ("walk", "roll"):
     model, qpos = qpos_trace(task, REPO / "policies" / f"{task}.npz", max(MOMENTS_S) + 0.1)

@@ -56,7 +56,10 @@ def scripted_from_speed():
 
   import tars3d_mjx
   from tars3d_mjx import controllers
-  env = tars3d_mjx.make_env("roll", overrides={"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
+
+  env = tars3d_mjx.make_env(
+    "roll", overrides={"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0}
+  )
 
   def run(w):
     s = env.reset(jax.random.PRNGKey(0))
@@ -66,11 +69,15 @@ def scripted_from_speed():
     def body(s, _):
       s = env.step(s, controllers.wheel_roll_action(jnp, s.obs))
       return s, s.metrics["forward_speed"]
+
     return jax.lax.scan(body, s, None, length=500)[1]
+
   f = jax.jit(run)
   for w in (0.0, 2.0, 3.6, 4.5):
     v = np.asarray(f(w))
-    print(f"scripted from {w} rad/s: mean speed s0-1 {v[:100].mean():.3f}, s1-2 {v[100:200].mean():.3f}, s4-5 {v[400:].mean():.3f} m/s")
+    print(
+      f"scripted from {w} rad/s: mean speed s0-1 {v[:100].mean():.3f}, s1-2 {v[100:200].mean():.3f}, s4-5 {v[400:].mean():.3f} m/s"
+    )
 
 
 def main():

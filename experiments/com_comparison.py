@@ -32,7 +32,9 @@ def record(env, policy, seconds=10.0):
     def body(s, _):
       s = env.step(s, policy(s.obs))
       return s, (s.pipeline_state.site_xpos[env.axle_site_id], controllers.leg_angles(jnp, s.obs)[0], s.done)
+
     return jax.lax.scan(body, s, None, length=int(seconds / env.dt))[1]
+
   return map(np.asarray, jax.jit(run)(jax.random.PRNGKey(0)))
 
 
@@ -46,7 +48,13 @@ def cycle_samples(env, policy, settle_s=3.0):
   centre, pitch = centre[k:end], np.unwrap(pitch[k:end])
   direction = np.sign(pitch[-1] - pitch[0]) or 1.0  # forward rolling turns the legs one way
   speed = (centre[-1, 0] - centre[0, 0]) / (len(centre) * env.dt)
-  return (pitch - pitch[0]) * direction, centre[:, 0], centre[:, 2], float(speed), (end * env.dt if done.any() else None)
+  return (
+    (pitch - pitch[0]) * direction,
+    centre[:, 0],
+    centre[:, 2],
+    float(speed),
+    (end * env.dt if done.any() else None),
+  )
 
 
 def bin_cycle(turn, x, z, offset):
@@ -91,6 +99,7 @@ def main():
   gaits = {"scripted controller": (env, lambda o: controllers.wheel_roll_action(jnp, o))}
   if args.run_dir:
     from tars3d_mjx import evaluate
+
     learned_env, policy, step = evaluate.load_policy(args.run_dir)
     gaits[f"learned policy ({step:,} steps)"] = (learned_env, lambda o: policy(o[None])[0])
   mid, model_h, model_x = analytic_curves(c.ARC_RADIUS_M)
@@ -98,19 +107,38 @@ def main():
   for name, (e, pol) in gaits.items():
     turn, xs, zs, v, fell = cycle_samples(e, pol)
     h, x, rms_h, rms_x = align(turn, xs, zs, model_h, model_x)
-    results[name] = {"height_m": h.tolist(), "travel_m": x.tolist(), "speed_m_s": v, "fell_at_s": fell,
-                     "height_rms_m": rms_h, "travel_rms_m": rms_x}
+    results[name] = {
+      "height_m": h.tolist(),
+      "travel_m": x.tolist(),
+      "speed_m_s": v,
+      "fell_at_s": fell,
+      "height_rms_m": rms_h,
+      "travel_rms_m": rms_x,
+    }
   print("| gait | speed m/s | fell at | CoM height RMS vs analytic (mm) | forward travel RMS (mm) |")
   print("| --- | ---: | ---: | ---: | ---: |")
   for name, r in results.items():
     fell = f"{r['fell_at_s']:.1f} s" if r["fell_at_s"] else "no fall"
     print(f"| {name} | {r['speed_m_s']:.3f} | {fell} | {r['height_rms_m'] * 1e3:.2f} | {r['travel_rms_m'] * 1e3:.2f} |")
   from tars3d_mjx.io import atomic_write_text
-  atomic_write_text(args.out + ".json", json.dumps({"phase": mid.tolist(), "analytic_height_m": model_h.tolist(),
-                                                    "analytic_travel_m": model_x.tolist(), "gaits": results}, indent=2))
+
+  atomic_write_text(
+    args.out + ".json",
+    json.dumps(
+      {
+        "phase": mid.tolist(),
+        "analytic_height_m": model_h.tolist(),
+        "analytic_travel_m": model_x.tolist(),
+        "gaits": results,
+      },
+      indent=2,
+    ),
+  )
   import matplotlib
+
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+
   fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
   axes[0].plot(mid, model_h * 1e3, "k-", lw=2, label="analytic rimless wheel")
   axes[1].plot(mid, model_x * 1e3, "k-", lw=2, label="analytic rimless wheel")

@@ -38,15 +38,17 @@ def variants():
         else:
           setattr(m.opt, k, v)
       return m
+
     return f
+
   return {
-      "current": edit(),
-      "euler": edit(integrator=mujoco.mjtIntegrator.mjINT_EULER),
-      "contacts4": edit(mcp=4),
-      "iter1_ls4": edit(iterations=1, ls_iterations=4),
-      "cg": edit(solver=mujoco.mjtSolver.mjSOL_CG),
-      "euler_contacts4": edit(integrator=mujoco.mjtIntegrator.mjINT_EULER, mcp=4),
-      "no_contact": edit(disableflags=mujoco.mjtDisableBit.mjDSBL_CONTACT),
+    "current": edit(),
+    "euler": edit(integrator=mujoco.mjtIntegrator.mjINT_EULER),
+    "contacts4": edit(mcp=4),
+    "iter1_ls4": edit(iterations=1, ls_iterations=4),
+    "cg": edit(solver=mujoco.mjtSolver.mjSOL_CG),
+    "euler_contacts4": edit(integrator=mujoco.mjtIntegrator.mjINT_EULER, mcp=4),
+    "no_contact": edit(disableflags=mujoco.mjtDisableBit.mjDSBL_CONTACT),
   }
 
 
@@ -56,6 +58,7 @@ def main():
   parser.add_argument("--json")
   args = parser.parse_args()
   from brax import envs as brax_envs
+
   # Brax's MJX ant as its env runs it: 1 Newton iteration, 4 line-search steps, no Euler damping.
   ant = brax_envs.get_environment("ant", backend="mjx").sys.mj_model
   rows = {"ant": steps_per_s(ant, args.num_envs)}

@@ -31,6 +31,7 @@ def replay(run_dir, seconds: float = 10.0, seed: int = 0, skip_s: float = 0.0) -
       s = env.step(s, policy(s.obs))
       d = s.pipeline_state
       return s, (d.site_xpos[env.axle_site_id], base_pitch(jnp, s.obs), d.qpos[env.qpos_index], s.done)
+
     return base_pitch(jnp, s.obs), jax.lax.scan(body, s, None, length=int(round(seconds / env.dt)))[1]
 
   pitch0, (centre, pitch, joints, done) = jax.jit(run)(jax.random.PRNGKey(seed))
@@ -38,16 +39,20 @@ def replay(run_dir, seconds: float = 10.0, seed: int = 0, skip_s: float = 0.0) -
   end = int(np.argmax(done)) + 1 if done.any() else len(done)  # steps up to and with the fall
   first = min(int(round(skip_s / env.dt)), end - 1)
   pitch = np.concatenate([[float(pitch0)], pitch])
-  turns = float(evaluate.axle_turns(pitch[:end + 1, None], np.ones((end, 1)))[0])
-  unwrapped = np.unwrap(pitch[1:end + 1])[first:]
+  turns = float(evaluate.axle_turns(pitch[: end + 1, None], np.ones((end, 1)))[0])
+  unwrapped = np.unwrap(pitch[1 : end + 1])[first:]
   hips, slides = np.degrees(joints[first:end, :3]), 1e3 * joints[first:end, 3:]
   return {
-      "run": str(run_dir), "step": step, "seconds": end * env.dt, "fell": bool(done.any()),
-      "distance_m": float(centre[end - 1, 0] - centre[0, 0]), "axle_turns": turns,
-      "pitch_deg": [float(np.degrees(unwrapped.min())), float(np.degrees(unwrapped.max()))],
-      "hips_deg": [[float(a), float(b)] for a, b in zip(hips.min(0), hips.max(0))],
-      "slides_mm": [[float(a), float(b)] for a, b in zip(slides.min(0), slides.max(0))],
-      "axle_height_mm": [float(1e3 * centre[first:end, 2].min()), float(1e3 * centre[first:end, 2].max())],
+    "run": str(run_dir),
+    "step": step,
+    "seconds": end * env.dt,
+    "fell": bool(done.any()),
+    "distance_m": float(centre[end - 1, 0] - centre[0, 0]),
+    "axle_turns": turns,
+    "pitch_deg": [float(np.degrees(unwrapped.min())), float(np.degrees(unwrapped.max()))],
+    "hips_deg": [[float(a), float(b)] for a, b in zip(hips.min(0), hips.max(0))],
+    "slides_mm": [[float(a), float(b)] for a, b in zip(slides.min(0), slides.max(0))],
+    "axle_height_mm": [float(1e3 * centre[first:end, 2].min()), float(1e3 * centre[first:end, 2].max())],
   }
 
 
@@ -61,12 +66,20 @@ def main(argv=None) -> None:
   args = parser.parse_args(argv)
   r = replay(args.run_dir, args.seconds, args.seed, args.skip)
   rng = lambda v, f="{:.0f}": f"{f.format(v[0])} ... {f.format(v[1])}"
-  print(f"{r['run']} (step {r['step']:,}): {r['seconds']:.2f} s{' until it fell' if r['fell'] else ''}, "
-        f"{r['distance_m']:+.3f} m, {r['axle_turns']:+.2f} turns about the axle")
+  print(
+    f"{r['run']} (step {r['step']:,}): {r['seconds']:.2f} s{' until it fell' if r['fell'] else ''}, "
+    f"{r['distance_m']:+.3f} m, {r['axle_turns']:+.2f} turns about the axle"
+  )
   print(f"  IMU pitch {rng(r['pitch_deg'])} deg, axle height {rng(r['axle_height_mm'])} mm")
-  print("  hips deg " + ", ".join(rng(v) for v in r["hips_deg"]) + "; slides mm " + ", ".join(rng(v) for v in r["slides_mm"]))
+  print(
+    "  hips deg "
+    + ", ".join(rng(v) for v in r["hips_deg"])
+    + "; slides mm "
+    + ", ".join(rng(v) for v in r["slides_mm"])
+  )
   if args.json:
     from tars3d_mjx.io import atomic_write_text
+
     atomic_write_text(args.json, json.dumps(r, indent=2))
 
 

@@ -19,8 +19,7 @@ GRID = list(itertools.product([0.0], [0.45, 0.5, 0.55, 0.6], [0.85, 0.92, 0.97],
 
 
 def main():
-  env = tars3d_mjx.make_env("roll", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0,
-                                     "noise.init_slide_m": 0.0})
+  env = tars3d_mjx.make_env("roll", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
 
   def run(p):
     s = env.reset(jax.random.PRNGKey(0))
@@ -29,6 +28,7 @@ def main():
       a = controllers.wheel_roll_action(jnp, s.obs, shift_m=p[3], phase_rad=p[0], stance_sin=p[1], carry_sin=p[2])
       s = env.step(s, a)
       return s, (s.pipeline_state.site_xpos[env.axle_site_id], s.done)
+
     return jax.lax.scan(body, s, None, length=int(10.0 / env.dt))[1]
 
   centre, done = map(np.asarray, jax.jit(jax.vmap(run))(jnp.array(GRID)))

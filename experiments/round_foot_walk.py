@@ -28,10 +28,13 @@ def main():
     if "error" in r:
       print(f"| {r['extension_m'] * 1e3:.0f} | {r['rho']:.3f} | {r['gamma']:g} | no gait found | | | | | |")
       continue
-    print(f"| {r['extension_m'] * 1e3:.0f} | {r['rho']:.3f} | {r['gamma']:g} | {abs(r['theta']) * 57.2958:.1f} | "
-          f"{r['step_length_m'] * 1e3:.1f} | {r['step_time_s']:.3f} | {r['speed_m_s']:.3f} | "
-          f"{max(r['eigenvalue_abs']):.3f} | {'yes' if r['fits_sole'] else 'no'} |")
+    print(
+      f"| {r['extension_m'] * 1e3:.0f} | {r['rho']:.3f} | {r['gamma']:g} | {abs(r['theta']) * 57.2958:.1f} | "
+      f"{r['step_length_m'] * 1e3:.1f} | {r['step_time_s']:.3f} | {r['speed_m_s']:.3f} | "
+      f"{max(r['eigenvalue_abs']):.3f} | {'yes' if r['fits_sole'] else 'no'} |"
+    )
   from tars3d_mjx.io import atomic_write_text
+
   atomic_write_text(args.json, json.dumps(rows, indent=2, default=float))
 
 

@@ -23,21 +23,28 @@ from tars3d_mjx.analytic import rolling
 def com_cycle_comparison(env, seconds=10.0, settle_s=3.0, bins=48):
   """(phase [bins], sim height [bins], analytic height [bins], RMS m): the axle height against
   the wheel's rotation modulo one spoke (2 alpha = 45 deg), sim phase-shifted to best match."""
+
   def run(rng):
     s = env.reset(rng)
 
     def body(s, _):
       s = env.step(s, controllers.wheel_roll_action(jnp, s.obs))
       return s, (s.pipeline_state.site_xpos[env.axle_site_id], controllers.leg_angles(jnp, s.obs)[0])
+
     return jax.lax.scan(body, s, None, length=int(seconds / env.dt))[1]
+
   centre, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(0)))
-  centre, pitch = centre[int(settle_s / env.dt):], np.unwrap(pitch[int(settle_s / env.dt):])
+  centre, pitch = centre[int(settle_s / env.dt) :], np.unwrap(pitch[int(settle_s / env.dt) :])
   p = rolling.WheelParams(length_m=c.ARC_RADIUS_M)
   phase = np.mod(pitch, 2 * p.alpha) / (2 * p.alpha)
   edges = np.linspace(0, 1, bins + 1)
   mid = (edges[:-1] + edges[1:]) / 2
-  sim = np.array([centre[(phase >= a) & (phase < b), 2].mean() if np.any((phase >= a) & (phase < b)) else np.nan
-                  for a, b in zip(edges[:-1], edges[1:])])
+  sim = np.array(
+    [
+      centre[(phase >= a) & (phase < b), 2].mean() if np.any((phase >= a) & (phase < b)) else np.nan
+      for a, b in zip(edges[:-1], edges[1:])
+    ]
+  )
   model = p.length_m * np.cos(-p.alpha + 2 * p.alpha * mid)  # spoke angle across one stance
   best = None
   for shift in range(bins):
@@ -54,6 +61,7 @@ def main():
   parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="roll env config overrides")
   args = parser.parse_args()
   from tars3d_mjx.config import parse_assignments
+
   env = tars3d_mjx.make_env("roll", parse_assignments(args.set))
   metrics = evaluate.rollout_metrics(env, lambda obs: controllers.wheel_roll_action(jnp, obs), args.episodes, 10.0)
   mid, sim, model, rms = com_cycle_comparison(env)
@@ -61,21 +69,23 @@ def main():
   p = rolling.WheelParams(length_m=c.ARC_RADIUS_M, pre_impact_rate=max(w, 1e-3))
   analytic = rolling.report(p)["derived"]
   rows = {
-      "scripted speed (m/s)": metrics["forward_speed_m_s"],
-      "scripted fall rate": metrics["fall_rate"],
-      "scripted CoT (mechanical)": metrics["cost_of_transport"],
-      "analytic CoT at the same wheel rate": analytic["cot"],
-      "analytic theta'_min (rad/s)": analytic["min_rate_rad_s"],
-      "scripted mean wheel rate v/l (rad/s)": w,
-      "CoM height RMS vs analytic over a cycle (mm)": rms * 1e3,
+    "scripted speed (m/s)": metrics["forward_speed_m_s"],
+    "scripted fall rate": metrics["fall_rate"],
+    "scripted CoT (mechanical)": metrics["cost_of_transport"],
+    "analytic CoT at the same wheel rate": analytic["cot"],
+    "analytic theta'_min (rad/s)": analytic["min_rate_rad_s"],
+    "scripted mean wheel rate v/l (rad/s)": w,
+    "CoM height RMS vs analytic over a cycle (mm)": rms * 1e3,
   }
   for k, v in rows.items():
     print(f"{k:<46} {v:.4g}")
   with open(args.out + ".json", "w") as f:
     json.dump({"metrics": metrics, "analytic": analytic, "com_rms_m": rms, "rows": rows}, f, indent=2)
   import matplotlib
+
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+
   fig, ax = plt.subplots(figsize=(6, 3.5))
   ax.plot(mid, model * 1e3, label="analytic rimless wheel (l cos theta)")
   ax.plot(mid, sim * 1e3, "o-", ms=3, label="scripted controller, MJX (phase aligned)")

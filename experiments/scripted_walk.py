@@ -33,6 +33,7 @@ ROOT = pathlib.Path(__file__).resolve().parent
 def parse_params(items) -> controllers.CompassWalkParams:
   """--param KEY=VALUE items over the defaults; a bad key or type fails naming the valid keys."""
   import ml_collections
+
   defaults = ml_collections.ConfigDict(controllers.CompassWalkParams()._asdict())
   try:
     cfg = config.apply_overrides(defaults, config.parse_assignments(items), what="compass walk")
@@ -54,8 +55,14 @@ def trace(env, p, episodes, seconds, seed):
       a, new = controllers.compass_walk_action(jnp, s.obs, mem, p)
       s = env.step(s, a)
       power = env.mechanical_power(s.pipeline_state)
-      return (s, new), (s.pipeline_state.site_xpos[env.axle_site_id], s.done, new.stance_outer != mem.stance_outer, power,
-                        s.pipeline_state.qpos)
+      return (s, new), (
+        s.pipeline_state.site_xpos[env.axle_site_id],
+        s.done,
+        new.stance_outer != mem.stance_outer,
+        power,
+        s.pipeline_state.qpos,
+      )
+
     _, out = jax.lax.scan(body, (s0, controllers.compass_walk_memory(jnp)), None, length=steps)
     return (s0.pipeline_state.site_xpos[env.axle_site_id],) + out
 
@@ -71,8 +78,11 @@ def main():
   ap.add_argument("--seed", type=int, default=0)
   ap.add_argument("--param", nargs="*", help="CompassWalkParams overrides, e.g. swap_angle=0.3")
   ap.add_argument("--out", default=str(ROOT / "scripted_walk"), help="writes OUT.json and OUT.png")
-  ap.add_argument("--video", help="also render the first walking episode to this .gif or .mp4 (needs GL: "
-                  "MUJOCO_GL=egl on a GPU, osmesa on a CPU)")
+  ap.add_argument(
+    "--video",
+    help="also render the first walking episode to this .gif or .mp4 (needs GL: "
+    "MUJOCO_GL=egl on a GPU, osmesa on a CPU)",
+  )
   args = ap.parse_args()
   if args.video:
     video_lib.check_video_path(args.video)  # a bad name fails before any compilation
@@ -80,8 +90,14 @@ def main():
     raise SystemExit(f"--settle must be in [0, --seconds); got {args.settle}")
   p = parse_params(args.param)
   env = tars3d_mjx.make_env("walk")
-  metrics = evaluate.rollout_metrics(env, jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, p)),
-                                     args.episodes, args.seconds, seed=args.seed, memory=controllers.compass_walk_memory(jnp))
+  metrics = evaluate.rollout_metrics(
+    env,
+    jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, p)),
+    args.episodes,
+    args.seconds,
+    seed=args.seed,
+    memory=controllers.compass_walk_memory(jnp),
+  )
   start, x, done, swap, power, qpos = trace(env, p, args.episodes, args.seconds, args.seed)
   dt = env.dt
   fell = done.any(1)
@@ -100,38 +116,54 @@ def main():
 
   def stat(a):
     return {"mean": float(np.mean(a)), "std": float(np.std(a))} if len(a) else None
+
   out = {
-      "params": p._asdict(), "episodes": args.episodes, "seconds": args.seconds, "settle_s": args.settle,
-      "rollout_metrics": metrics,
-      "started_fraction": float(started.mean()), "fell_fraction": float(fell.mean()),
-      "stepping_after_settle_fraction": float(walked.mean()),
-      "of_those_walking": {"steady_speed_m_s": stat(steady_speed), "step_length_m": stat(step_len),
-                           "step_period_s": stat(step_period), "cost_of_transport": stat(cot)},
-      "predicted_step_length_m": predicted_step,
-      "passive_round_foot_step_time_s": passive_t,
+    "params": p._asdict(),
+    "episodes": args.episodes,
+    "seconds": args.seconds,
+    "settle_s": args.settle,
+    "rollout_metrics": metrics,
+    "started_fraction": float(started.mean()),
+    "fell_fraction": float(fell.mean()),
+    "stepping_after_settle_fraction": float(walked.mean()),
+    "of_those_walking": {
+      "steady_speed_m_s": stat(steady_speed),
+      "step_length_m": stat(step_len),
+      "step_period_s": stat(step_period),
+      "cost_of_transport": stat(cot),
+    },
+    "predicted_step_length_m": predicted_step,
+    "passive_round_foot_step_time_s": passive_t,
   }
   w = out["of_those_walking"]
   rows = [
-      ("episodes", f"{args.episodes} x {args.seconds:g} s, env reset noise"),
-      ("mean forward speed (all)", f"{metrics['forward_speed_m_s']:.3f} m/s"),
-      ("falls", f"{fell.sum()} of {args.episodes}"),
-      ("got going (first swap)", f"{started.sum()} of {args.episodes}"),
-      (f"still stepping after {args.settle:g} s", f"{walked.sum()} of {args.episodes}"),
-      ("cost of transport (median, all)", f"{metrics['cost_of_transport']:.2f}"),
-      ("turns about the axle", f"{metrics['axle_turns']:.3f}"),
+    ("episodes", f"{args.episodes} x {args.seconds:g} s, env reset noise"),
+    ("mean forward speed (all)", f"{metrics['forward_speed_m_s']:.3f} m/s"),
+    ("falls", f"{fell.sum()} of {args.episodes}"),
+    ("got going (first swap)", f"{started.sum()} of {args.episodes}"),
+    (f"still stepping after {args.settle:g} s", f"{walked.sum()} of {args.episodes}"),
+    ("cost of transport (median, all)", f"{metrics['cost_of_transport']:.2f}"),
+    ("turns about the axle", f"{metrics['axle_turns']:.3f}"),
   ]
   if w["steady_speed_m_s"]:
     rows += [
-        (f"steady speed after {args.settle:g} s", f"{w['steady_speed_m_s']['mean']:.3f} +- {w['steady_speed_m_s']['std']:.3f} m/s"),
-        ("step length", f"{1000 * w['step_length_m']['mean']:.1f} mm (rocker prediction {1000 * predicted_step:.1f} mm)"),
-        ("step period", f"{w['step_period_s']['mean']:.3f} s (passive round foot {passive_t[0]:.2f}-{passive_t[1]:.2f} s)"),
-        ("cost of transport (mech.)", f"{w['cost_of_transport']['mean']:.2f} +- {w['cost_of_transport']['std']:.2f}"),
+      (
+        f"steady speed after {args.settle:g} s",
+        f"{w['steady_speed_m_s']['mean']:.3f} +- {w['steady_speed_m_s']['std']:.3f} m/s",
+      ),
+      ("step length", f"{1000 * w['step_length_m']['mean']:.1f} mm (rocker prediction {1000 * predicted_step:.1f} mm)"),
+      (
+        "step period",
+        f"{w['step_period_s']['mean']:.3f} s (passive round foot {passive_t[0]:.2f}-{passive_t[1]:.2f} s)",
+      ),
+      ("cost of transport (mech.)", f"{w['cost_of_transport']['mean']:.2f} +- {w['cost_of_transport']['std']:.2f}"),
     ]
   width = max(len(r[0]) for r in rows)
   print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
   atomic_write_text(args.out + ".json", json.dumps(out, indent=2))
   try:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
   except ImportError:

@@ -30,8 +30,15 @@ from tars3d_mjx.io import atomic_write_text
 CHUNK = 24  # settings per jitted call: one call over hundreds of rollouts stalled XLA's CPU runtime
 # Searched fields and their bounds (the others keep their defaults: `speed` is the set point, not
 # a setting to win by; `lag_s` is the servo's kv / kp).
-BOUNDS = {"swap_angle": (0.25, 0.38), "together": (0.03, 0.15), "lift": (0.004, 0.014), "lower_at": (-0.9, -0.2),
-          "push": (0.004, 0.016), "retract": (0.0, 0.6), "start_gain": (0.02, 0.3)}
+BOUNDS = {
+  "swap_angle": (0.25, 0.38),
+  "together": (0.03, 0.15),
+  "lift": (0.004, 0.014),
+  "lower_at": (-0.9, -0.2),
+  "push": (0.004, 0.016),
+  "retract": (0.0, 0.6),
+  "start_gain": (0.02, 0.3),
+}
 NAMES = tuple(BOUNDS)
 LOW, HIGH = (np.array([BOUNDS[n][i] for n in NAMES]) for i in (0, 1))
 
@@ -52,8 +59,9 @@ def main():
   ap.add_argument("--init", help="start from the final settings of an earlier search's JSON")
   args = ap.parse_args()
   if args.population % CHUNK or args.elite >= args.population:
-    raise SystemExit(f"--population must be a multiple of {CHUNK} and larger than --elite "
-                     f"(got {args.population}, {args.elite})")
+    raise SystemExit(
+      f"--population must be a multiple of {CHUNK} and larger than --elite (got {args.population}, {args.elite})"
+    )
   env = tars3d_mjx.make_env("walk")
   steps = int(round(args.seconds / env.dt))
 
@@ -70,6 +78,7 @@ def main():
       alive = alive * (1.0 - s.done)
       last_x = jnp.where(alive > 0, s.pipeline_state.site_xpos[env.axle_site_id, 0], last_x)
       return (s, new, alive, last_x, swaps), None
+
     init = (s0, controllers.compass_walk_memory(jnp), jnp.ones(()), x0, jnp.zeros(()))
     (_, _, alive, last_x, swaps), _ = jax.lax.scan(body, init, None, length=steps)
     return last_x - x0, 1.0 - alive, swaps
@@ -90,33 +99,66 @@ def main():
     xs[0] = mean  # the current mean is always re-scored on the new starts
     key, sub = jax.random.split(key)
     seeds = jax.random.split(sub, args.seeds)
-    dx, fell, _ = (np.concatenate(parts, 1) for parts in zip(*[
-        map(np.asarray, batch(seeds, jnp.asarray(xs[i:i + CHUNK], jnp.float32))) for i in range(0, len(xs), CHUNK)]))
+    dx, fell, _ = (
+      np.concatenate(parts, 1)
+      for parts in zip(
+        *[map(np.asarray, batch(seeds, jnp.asarray(xs[i : i + CHUNK], jnp.float32))) for i in range(0, len(xs), CHUNK)]
+      )
+    )
     score = dx.mean(0) - 0.5 * dx.std(0) - 0.3 * fell.mean(0)
     order = np.argsort(-score)
-    elite = xs[order[:args.elite]]
+    elite = xs[order[: args.elite]]
     mean, std = elite.mean(0), np.maximum(elite.std(0), 0.02 * (HIGH - LOW))
     b = order[0]
-    history.append({"generation": gen, "best_score": float(score[b]), "mean_score": float(score.mean()),
-                    "best_dx_m": dx[:, b].tolist(), "best_fell": fell[:, b].tolist(),
-                    "best": dict(zip(NAMES, map(float, xs[b]))), "elite_mean": dict(zip(NAMES, map(float, mean)))})
-    print(f"{gen:>3} {score[b]:>10.3f} {score.mean():>10.3f} {' '.join(f'{d:+.2f}' for d in dx[:, b]):>30}  "
-          + " ".join(f"{n}={v:.4g}" for n, v in zip(NAMES, mean)) + f"  ({time.time() - t0:.0f} s)", flush=True)
+    history.append(
+      {
+        "generation": gen,
+        "best_score": float(score[b]),
+        "mean_score": float(score.mean()),
+        "best_dx_m": dx[:, b].tolist(),
+        "best_fell": fell[:, b].tolist(),
+        "best": dict(zip(NAMES, map(float, xs[b]))),
+        "elite_mean": dict(zip(NAMES, map(float, mean))),
+      }
+    )
+    print(
+      f"{gen:>3} {score[b]:>10.3f} {score.mean():>10.3f} {' '.join(f'{d:+.2f}' for d in dx[:, b]):>30}  "
+      + " ".join(f"{n}={v:.4g}" for n, v in zip(NAMES, mean))
+      + f"  ({time.time() - t0:.0f} s)",
+      flush=True,
+    )
 
   final = to_params(mean)
   metrics = evaluate.rollout_metrics(
-      env, jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, final)), args.validate,
-      args.seconds, seed=12345, memory=controllers.compass_walk_memory(jnp))
+    env,
+    jax.vmap(lambda o, m: controllers.compass_walk_action(jnp, o, m, final)),
+    args.validate,
+    args.seconds,
+    seed=12345,
+    memory=controllers.compass_walk_memory(jnp),
+  )
   # Pair swaps per second: a compass gait swaps about twice a second; a rule that flips the pairs
   # back and forth shows up here as tens.
-  _, _, swaps = map(np.asarray, batch(jax.random.split(jax.random.PRNGKey(12345), args.validate),
-                                      jnp.asarray(mean[None], jnp.float32)))
+  _, _, swaps = map(
+    np.asarray, batch(jax.random.split(jax.random.PRNGKey(12345), args.validate), jnp.asarray(mean[None], jnp.float32))
+  )
   metrics["swaps_per_s"] = float(swaps.sum() / (metrics["episode_length_s"] * args.validate))
   print(f"\nvalidation: the final mean on {args.validate} new starts, {args.seconds} s each")
   print(evaluate.format_metrics(metrics) + f"\nswaps_per_s          {metrics['swaps_per_s']:.3g}")
-  atomic_write_text(args.json, json.dumps({
-      "args": vars(args), "bounds": BOUNDS, "final_params": final._asdict() | dict(zip(NAMES, map(float, mean))),
-      "validation": metrics, "history": history, "seconds_total": time.time() - t0}, indent=2))
+  atomic_write_text(
+    args.json,
+    json.dumps(
+      {
+        "args": vars(args),
+        "bounds": BOUNDS,
+        "final_params": final._asdict() | dict(zip(NAMES, map(float, mean))),
+        "validation": metrics,
+        "history": history,
+        "seconds_total": time.time() - t0,
+      },
+      indent=2,
+    ),
+  )
 
 
 if __name__ == "__main__":

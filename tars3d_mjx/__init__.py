@@ -21,9 +21,9 @@ def _import_mujoco_with_gl_backend():
     return  # a robot-side install without MuJoCo: nothing to render with anyway
   except Exception as e:
     raise ImportError(
-        f"MuJoCo could not load its OpenGL backend MUJOCO_GL={backend} ({type(e).__name__}: {e}). "
-        "Install that library (osmesa: libosmesa6; egl: libegl1 and an NVIDIA driver), choose another "
-        "(MUJOCO_GL=egl|osmesa|glfw), or unset MUJOCO_GL when not rendering (e.g. evaluate without --video)."
+      f"MuJoCo could not load its OpenGL backend MUJOCO_GL={backend} ({type(e).__name__}: {e}). "
+      "Install that library (osmesa: libosmesa6; egl: libegl1 and an NVIDIA driver), choose another "
+      "(MUJOCO_GL=egl|osmesa|glfw), or unset MUJOCO_GL when not rendering (e.g. evaluate without --video)."
     ) from e
 
 
@@ -33,5 +33,6 @@ _import_mujoco_with_gl_backend()
 def __getattr__(name):
   if name in __all__:
     from tars3d_mjx import envs
+
     return getattr(envs, name)
   raise AttributeError(f"module 'tars3d_mjx' has no attribute {name!r}")

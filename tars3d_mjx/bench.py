@@ -33,10 +33,12 @@ def _make(name: str):
   compat.import_mjx()
   if name == "ant":
     from brax import envs as brax_envs
+
     env = brax_envs.get_environment("ant", backend="mjx")
     return env, int(round(env.dt / env.sys.opt.timestep))  # Brax's PipelineEnv substeps per env step
   import tars3d_mjx
   from tars3d_mjx.config import parse_assignments
+
   task, _, overrides = name.partition(":")  # "roll:physics.integrator=euler,..." for variants
   env = tars3d_mjx.make_env(task, overrides=parse_assignments(overrides.split(",")) if overrides else None)
   return env, env.n_substeps
@@ -67,12 +69,12 @@ def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 
   jax.block_until_ready(state)
   elapsed = time.perf_counter() - t0
   control = num_envs * steps_per_call * calls / elapsed
-  return BenchRow(name, num_envs, substeps, compile_s, control, control * substeps,
-                  wall_s=time.perf_counter() - t_start)
+  return BenchRow(
+    name, num_envs, substeps, compile_s, control, control * substeps, wall_s=time.perf_counter() - t_start
+  )
 
 
-def run_bench(env_names, batch_sizes, steps_per_call=100, calls=3, with_ant=True, progress=print,
-              on_row=None):
+def run_bench(env_names, batch_sizes, steps_per_call=100, calls=3, with_ant=True, progress=print, on_row=None):
   """Rows in order: per batch size, ant first (the ratio's baseline), then each env.
 
   `on_row(rows)` is called after every row with all rows so far (the CLI rewrites its JSON there,
@@ -104,13 +106,20 @@ def format_table(rows) -> str:
   lines = [head, "-" * len(head)]
   for r in rows:
     ratio = "" if r.ratio_to_ant is None else f"{r.ratio_to_ant:.2f}"
-    lines.append(f"{r.env:<8} {r.num_envs:>6} {r.substeps:>4} {r.compile_s:>10.1f} "
-                 f"{r.control_steps_per_s:>14,.0f} {r.physics_steps_per_s:>14,.0f} {ratio:>6}")
+    lines.append(
+      f"{r.env:<8} {r.num_envs:>6} {r.substeps:>4} {r.compile_s:>10.1f} "
+      f"{r.control_steps_per_s:>14,.0f} {r.physics_steps_per_s:>14,.0f} {ratio:>6}"
+    )
   return "\n".join(lines)
 
 
 def write_json(rows, path: str) -> None:
   from tars3d_mjx.io import atomic_write_text
-  payload = {"device": str(jax.devices()[0]), "platform": jax.default_backend(),
-             "jax": jax.__version__, "rows": [asdict(r) for r in rows]}
+
+  payload = {
+    "device": str(jax.devices()[0]),
+    "platform": jax.default_backend(),
+    "jax": jax.__version__,
+    "rows": [asdict(r) for r in rows],
+  }
   atomic_write_text(path, json.dumps(payload, indent=2))

@@ -5,18 +5,27 @@ from __future__ import annotations
 import argparse
 import sys
 
+from tars3d_mjx import constants as c
 from tars3d_mjx.constants import TASKS
 
 
 def _cmd_bench(args) -> int:
   from tars3d_mjx import bench
+
   names = args.envs or list(TASKS)
   for n in names:
     if n.partition(":")[0] not in TASKS:
       raise SystemExit(f"unknown env {n!r}; valid env names: {', '.join(TASKS)}")
   on_row = (lambda rows: bench.write_json(rows, args.json)) if args.json else None
-  rows = bench.run_bench(names, args.num_envs, args.steps, args.calls, with_ant=not args.no_ant,
-                         progress=lambda m: print(m, file=sys.stderr, flush=True), on_row=on_row)
+  rows = bench.run_bench(
+    names,
+    args.num_envs,
+    args.steps,
+    args.calls,
+    with_ant=not args.no_ant,
+    progress=lambda m: print(m, file=sys.stderr, flush=True),
+    on_row=on_row,
+  )
   print(bench.format_table(rows))
   return 0
 
@@ -24,20 +33,25 @@ def _cmd_bench(args) -> int:
 def _cmd_train(args) -> int:
   from tars3d_mjx import ppo_config, training
   from tars3d_mjx.config import parse_assignments
+
   ppo, env = parse_assignments(args.ppo), parse_assignments(args.set)
   for key, value in (("num_envs", args.num_envs), ("num_timesteps", args.timesteps), ("seed", args.seed)):
     if value is not None:
       if value < (0 if key == "seed" else 1):
-        raise SystemExit(f"tars3d train: --{key.replace('num_', '').replace('_', '-')} {value} must be at least "
-                         f"{0 if key == 'seed' else 1}")
+        raise SystemExit(
+          f"tars3d train: --{key.replace('num_', '').replace('_', '-')} {value} must be at least "
+          f"{0 if key == 'seed' else 1}"
+        )
       ppo[key] = value
   if args.init_from and args.resume:
     raise SystemExit("--init-from starts a new run; --resume continues one that has its parameters: give one of them")
   if args.resume:
     ignored = [flag for flag, given in (("--task", args.task), ("--out", args.out), ("--size", args.size)) if given]
     if ignored:
-      raise SystemExit(f"--resume {args.resume}: {', '.join(ignored)} cannot apply (a resumed run keeps the task, "
-                       "directory and size it was started with); drop them")
+      raise SystemExit(
+        f"--resume {args.resume}: {', '.join(ignored)} cannot apply (a resumed run keeps the task, "
+        "directory and size it was started with); drop them"
+      )
     out, resume = args.resume, True
     try:
       ppo_config.check_resume_overrides(ppo)
@@ -48,8 +62,16 @@ def _cmd_train(args) -> int:
     task = args.task or "roll"
     out, resume = args.out or f"runs/{task}", False
   size = None if args.size in (None, "auto") else args.size
-  summary = training.train(args.task or "roll", out, env, ppo, size=size, resume=resume, init_from=args.init_from,
-                           compile_cache=not args.no_compile_cache)
+  summary = training.train(
+    args.task or "roll",
+    out,
+    env,
+    ppo,
+    size=size,
+    resume=resume,
+    init_from=args.init_from,
+    compile_cache=not args.no_compile_cache,
+  )
   print(summary_text(summary))
   return 0
 
@@ -57,25 +79,40 @@ def _cmd_train(args) -> int:
 def summary_text(summary: dict) -> str:
   """What a finished `tars3d train` says: where things are, how the policy did, what to run next."""
   out = summary["run_dir"]
-  lines = [f"run {out}: step {summary['step']:,} of {summary['total_steps']:,}"
-           + (f" in {summary['wall_s'] / 60:.1f} min" if summary.get("wall_s") else "")]
+  lines = [
+    f"run {out}: step {summary['step']:,} of {summary['total_steps']:,}"
+    + (f" in {summary['wall_s'] / 60:.1f} min" if summary.get("wall_s") else "")
+  ]
   last = summary.get("last_eval")
   if last:
-    lines.append(f"last evaluation: {last['eval/mean_forward_speed_m_s']:.3f} m/s forward, episodes "
-                 f"{last.get('eval/avg_episode_length', 0):.0f} steps long (Brax's deterministic evaluation)")
-  lines += [f"checkpoints {out}/checkpoints, metrics {out}/metrics.jsonl, TensorBoard: tensorboard --logdir {out}/tb",
-            f"next: tars3d eval {out}   (speed, falls, CoT; --video roll.gif films it)",
-            f"      tars3d export {out} -o policy.npz && tars3d run --policy policy.npz --backend sim"]
+    lines.append(
+      f"last evaluation: {last['eval/mean_forward_speed_m_s']:.3f} m/s forward, episodes "
+      f"{last.get('eval/avg_episode_length', 0):.0f} steps long (Brax's deterministic evaluation)"
+    )
+  lines += [
+    f"checkpoints {out}/checkpoints, metrics {out}/metrics.jsonl, TensorBoard: tensorboard --logdir {out}/tb",
+    f"next: tars3d eval {out}   (speed, falls, CoT; --video roll.gif films it)",
+    f"      tars3d export {out} -o policy.npz && tars3d run --policy policy.npz --backend sim",
+  ]
   return "\n".join(lines)
 
 
 def _cmd_eval(args) -> int:
   from tars3d_mjx import evaluate, video
   from tars3d_mjx.config import parse_assignments
+
   try:
-    metrics = evaluate.evaluate(args.run_dir, args.episodes, args.seconds, args.terrain_amplitude, args.json,
-                                video=args.video, seed=args.seed, step=args.step,
-                                physics=parse_assignments(args.physics))
+    metrics = evaluate.evaluate(
+      args.run_dir,
+      args.episodes,
+      args.seconds,
+      args.terrain_amplitude,
+      args.json,
+      video=args.video,
+      seed=args.seed,
+      step=args.step,
+      physics=parse_assignments(args.physics),
+    )
   except (ValueError, video.RenderUnavailable) as e:
     raise SystemExit(f"tars3d eval: {e}") from None
   print(evaluate.format_metrics(metrics))
@@ -87,57 +124,85 @@ def _cmd_analytic(args) -> int:
   import json
 
   from tars3d_mjx.analytic import rolling, walking
+
   if args.model == "roll":
-    p = rolling.WheelParams(mass_kg=args.mass, length_m=args.length, spokes=args.spokes,
-                            pre_impact_rate=args.pre_impact_rate, hip_torque_nm=args.hip_torque)
+    p = rolling.WheelParams(
+      mass_kg=args.mass,
+      length_m=args.length,
+      spokes=args.spokes,
+      pre_impact_rate=args.pre_impact_rate,
+      hip_torque_nm=args.hip_torque,
+    )
     out = rolling.report(p)
     lines = [f"{k:<26} {v:.4g}" if isinstance(v, float) else f"{k:<26} {v}" for k, v in out["derived"].items()]
-    lines += ["", f"{'printed in the paper':<22} {'printed':>8} {'equation':>10} follows  which assumption would give it"]
+    lines += [
+      "",
+      f"{'printed in the paper':<22} {'printed':>8} {'equation':>10} follows  which assumption would give it",
+    ]
     for row in out["comparison"]:
       fe = row["from_equation"]
       fe = f"{fe:.3g}" if isinstance(fe, float) else fe
-      lines.append(f"{row['quantity']:<22} {row['printed']!s:>8} {fe!s:>10} {'yes' if row['follows'] else 'no':<8} {row['assumption']}")
+      lines.append(
+        f"{row['quantity']:<22} {row['printed']!s:>8} {fe!s:>10} {'yes' if row['follows'] else 'no':<8} {row['assumption']}"
+      )
     from tars3d_mjx.analytic import hybrid_roll
-    hp = hybrid_roll.HybridParams(mass_kg=args.mass, length_m=args.length, spokes=args.spokes,
-                                  lead_gain=args.lead_gain)
+
+    hp = hybrid_roll.HybridParams(mass_kg=args.mass, length_m=args.length, spokes=args.spokes, lead_gain=args.lead_gain)
     j, x = hybrid_roll.impulse_for_pre_rate(hp, args.pre_impact_rate)
     hp = dataclasses.replace(hp, impulse=j)
     hy = hybrid_roll.report(hp, x0=x)
     hy.update(impulse_Nms=j, lead_gain=args.lead_gain, cost_of_transport=hybrid_roll.cost_of_transport(hp, hy["steps"]))
     out["hybrid_cycle"] = hy
-    lines += ["", f"hybrid cycle (two wheels, hip law phi = {args.lead_gain} theta, theta'- = {args.pre_impact_rate} rad/s):",
-              f"  impulse J {j:.4g} N m s, speed {hy['speed_m_s']:.3f} m/s, CoT {hy['cost_of_transport']:.3f}, "
-              f"contacts alternate: {hy['alternates']}, each wheel turns {hy['left_turned_deg_per_8']:.1f} deg in 8 contacts",
-              f"  inner hip within +-{hy['max_hip_deg']:.1f} deg (limit 150), |Floquet multipliers| max "
-              f"{max(hy['floquet_multipliers_abs']):.3f} (stable: {hy['stable']})"]
+    lines += [
+      "",
+      f"hybrid cycle (two wheels, hip law phi = {args.lead_gain} theta, theta'- = {args.pre_impact_rate} rad/s):",
+      f"  impulse J {j:.4g} N m s, speed {hy['speed_m_s']:.3f} m/s, CoT {hy['cost_of_transport']:.3f}, "
+      f"contacts alternate: {hy['alternates']}, each wheel turns {hy['left_turned_deg_per_8']:.1f} deg in 8 contacts",
+      f"  inner hip within +-{hy['max_hip_deg']:.1f} deg (limit 150), |Floquet multipliers| max "
+      f"{max(hy['floquet_multipliers_abs']):.3f} (stable: {hy['stable']})",
+    ]
   else:
     (th, thd), period = walking.fixed_point(args.slope)
     eig = walking.jacobian_eigenvalues(args.slope, (th, thd))
     search = walking.design_search()
     dim = walking.dimensional({"theta": th, "step_time": period}, args.length)
-    out = {"slope": args.slope, "theta": th, "theta_dot": thd, "step_time_scaled": period,
-           "eigenvalue_abs": [float(abs(e)) for e in eig], **dim,
-           "heel_strike_energy_change_J": walking.energy_change(args.mass, dim["speed_m_s"], th),
-           "design_search": search,
-           "curved_feet_35mm_0.18ms": {"point_feet": walking.curved_foot_design(foot_radius_m=0.0),
-                                      "arcs_on_axle": walking.curved_foot_design()}}
+    out = {
+      "slope": args.slope,
+      "theta": th,
+      "theta_dot": thd,
+      "step_time_scaled": period,
+      "eigenvalue_abs": [float(abs(e)) for e in eig],
+      **dim,
+      "heel_strike_energy_change_J": walking.energy_change(args.mass, dim["speed_m_s"], th),
+      "design_search": search,
+      "curved_feet_35mm_0.18ms": {
+        "point_feet": walking.curved_foot_design(foot_radius_m=0.0),
+        "arcs_on_axle": walking.curved_foot_design(),
+      },
+    }
     lines = [f"{k:<28} {v}" for k, v in out.items() if k not in ("design_search", "curved_feet_35mm_0.18ms")]
     for name, d in out["curved_feet_35mm_0.18ms"].items():
-      lines.append(f"35 mm at 0.18 m/s, {name}: impact loss {d['energy_change_J'] * 1e3:.3f} mJ/step "
-                   f"(level ground: {d['extension_m'] * 1e3:.3f} mm extension), passive swing "
-                   f"{d['passive_swing_s']:.3f} s vs {d['needed_step_s']:.3f} s needed")
+      lines.append(
+        f"35 mm at 0.18 m/s, {name}: impact loss {d['energy_change_J'] * 1e3:.3f} mJ/step "
+        f"(level ground: {d['extension_m'] * 1e3:.3f} mm extension), passive swing "
+        f"{d['passive_swing_s']:.3f} s vs {d['needed_step_s']:.3f} s needed"
+      )
     best = search["closest"]
-    lines.append(f"35 mm at 0.18 m/s exists: {search['exists']}; closest: leg {best['leg_m']} m, slope "
-                 f"{best['gamma']:.4f}, step {best['step_length_m'] * 1e3:.1f} mm at {best['speed_m_s']:.3f} m/s")
+    lines.append(
+      f"35 mm at 0.18 m/s exists: {search['exists']}; closest: leg {best['leg_m']} m, slope "
+      f"{best['gamma']:.4f}, step {best['step_length_m'] * 1e3:.1f} mm at {best['speed_m_s']:.3f} m/s"
+    )
   print("\n".join(lines))
   if args.json:
     from tars3d_mjx.io import atomic_write_text
+
     atomic_write_text(args.json, json.dumps(out, indent=2, default=float))
   return 0
 
 
 def _cmd_export(args) -> int:
   from tars3d_mjx import export
+
   path = export.export(args.run_dir, args.output, args.step)
   print(f"wrote {path}")
   return 0
@@ -147,18 +212,28 @@ def _cmd_run(args) -> int:
   import numpy as np
 
   from tars3d_mjx.runtime import Policy, loop
+
   policy = Policy.load(args.policy)
   spec = policy.spec
   if args.backend == "sim":
     from tars3d_mjx.runtime.sim import SimBackend
+
     backend = SimBackend(initial_joints=np.where(spec.locked_mask, spec.locked_value, 0.0))
   else:
     from tars3d_mjx.runtime.dynamixel import DynamixelBackend, RobotConfig
+
     config = RobotConfig.load(args.robot_config) if args.robot_config else RobotConfig()
     backend = DynamixelBackend(args.port, config)
-  summary = loop.run(policy.action, backend, spec, args.duration, realtime=args.realtime,
-                     safe_state=args.safe_state, log_path=args.log,
-                     status=lambda line: print("\r" + line, end="", file=sys.stderr, flush=True))
+  summary = loop.run(
+    policy.action,
+    backend,
+    spec,
+    args.duration,
+    realtime=args.realtime,
+    safe_state=args.safe_state,
+    log_path=args.log,
+    status=lambda line: print("\r" + line, end="", file=sys.stderr, flush=True),
+  )
   print(file=sys.stderr)
   for k, v in summary.items():
     print(f"{k:<20} {len(v) if k == 'faults' else v}")
@@ -167,6 +242,7 @@ def _cmd_run(args) -> int:
 
 def _cmd_assets(args) -> int:
   from tars3d_mjx import model
+
   for path in model.write_assets():
     print(path)
   return 0
@@ -177,7 +253,11 @@ def build_parser() -> argparse.ArgumentParser:
   sub = parser.add_subparsers(dest="command", required=True)
 
   p = sub.add_parser("bench", help="physics steps/s of each env vs Brax MJX ant")
-  p.add_argument("--envs", nargs="*", help="env names (default: all); NAME:KEY=VALUE,... benches a variant, e.g. roll:physics.integrator=euler")
+  p.add_argument(
+    "--envs",
+    nargs="*",
+    help="env names (default: all); NAME:KEY=VALUE,... benches a variant, e.g. roll:physics.integrator=euler",
+  )
   p.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192])
   p.add_argument("--steps", type=int, default=100, help="control steps per jitted call")
   p.add_argument("--calls", type=int, default=3, help="timed calls")
@@ -192,17 +272,32 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--num-envs", type=int)
   p.add_argument("--timesteps", type=int)
   p.add_argument("--seed", type=int)
-  p.add_argument("--size", choices=("auto", "full", "small", "tiny"),
-                 help="auto (default): full on a GPU (2048 envs, the paper's network), small on a CPU (256 envs, "
-                      "rolls in about 15 min on 2 cores); tiny: a smoke test that does not learn")
+  p.add_argument(
+    "--size",
+    choices=("auto", "full", "small", "tiny"),
+    help="auto (default): full on a GPU (2048 envs, the paper's network), small on a CPU (256 envs, "
+    "rolls in about 15 min on 2 cores); tiny: a smoke test that does not learn",
+  )
   p.add_argument("--out", help="run directory (default runs/TASK)")
-  p.add_argument("--no-compile-cache", action="store_true", help="compile everything afresh: no JAX persistent "
-                 "compilation cache (default: ~/.cache/tars3d/jax, or $TARS3D_COMPILE_CACHE; 'off' disables it too)")
-  p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last complete checkpoint "
-                 "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99; "
-                 "with --set, the reward's, e.g. reward.target_speed_m_s=0.25)")
-  p.add_argument("--init-from", metavar="RUN_DIR", help="start a new run from this run's latest policy, value and "
-                 "normaliser (its network; a fresh optimizer), e.g. the roll policy on --task terrain")
+  p.add_argument(
+    "--no-compile-cache",
+    action="store_true",
+    help="compile everything afresh: no JAX persistent "
+    "compilation cache (default: ~/.cache/tars3d/jax, or $TARS3D_COMPILE_CACHE; 'off' disables it too)",
+  )
+  p.add_argument(
+    "--resume",
+    metavar="RUN_DIR",
+    help="continue this run from its last complete checkpoint "
+    "(with --ppo, change settings that keep the state's shapes, e.g. discounting=0.99; "
+    "with --set, the reward's, e.g. reward.target_speed_m_s=0.25)",
+  )
+  p.add_argument(
+    "--init-from",
+    metavar="RUN_DIR",
+    help="start a new run from this run's latest policy, value and "
+    "normaliser (its network; a fresh optimizer), e.g. the roll policy on --task terrain",
+  )
   p.set_defaults(fn=_cmd_train)
 
   p = sub.add_parser("eval", help="deterministic rollouts of a run's latest checkpoint")
@@ -213,19 +308,29 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--json", help="write the metrics here")
   p.add_argument("--seed", type=int, default=0, help="seed of the episodes' reset noise")
   p.add_argument("--step", type=int, help="evaluate this checkpoint (default: the latest complete one)")
-  p.add_argument("--physics", nargs="*", metavar="physics.KEY=VALUE",
-                 help="evaluate under other simulation settings, e.g. physics.solver_iterations=1")
-  p.add_argument("--video", metavar="OUT.mp4|OUT.gif", help="also render one deterministic episode (MuJoCo renderer; EGL on a GPU machine)")
+  p.add_argument(
+    "--physics",
+    nargs="*",
+    metavar="physics.KEY=VALUE",
+    help="evaluate under other simulation settings, e.g. physics.solver_iterations=1",
+  )
+  p.add_argument(
+    "--video",
+    metavar="OUT.mp4|OUT.gif",
+    help="also render one deterministic episode (MuJoCo renderer; EGL on a GPU machine)",
+  )
   p.set_defaults(fn=_cmd_eval)
 
   p = sub.add_parser("analytic", help="the paper's closed-form rolling / walking models")
   p.add_argument("model", choices=("roll", "walk"), nargs="?", default="roll")
-  p.add_argument("--mass", type=float, default=0.99)
-  p.add_argument("--length", type=float, default=0.124)
+  p.add_argument("--mass", type=float, default=c.TOTAL_MASS_KG)
+  p.add_argument("--length", type=float, default=c.PAPER_LEG_LENGTH_M)
   p.add_argument("--spokes", type=int, default=8)
   p.add_argument("--pre-impact-rate", type=float, default=3.1)
   p.add_argument("--hip-torque", type=float, default=0.0)
-  p.add_argument("--lead-gain", type=float, default=0.5, help="hybrid cycle: the airborne wheel leads by this times the stance angle")
+  p.add_argument(
+    "--lead-gain", type=float, default=0.5, help="hybrid cycle: the airborne wheel leads by this times the stance angle"
+  )
   p.add_argument("--slope", type=float, default=0.009)
   p.add_argument("--json")
   p.set_defaults(fn=_cmd_analytic)

@@ -33,6 +33,7 @@ def import_mjx():
     with contextlib.redirect_stdout(io.StringIO()):
       import mujoco.mjx  # noqa: F401
   from mujoco import mjx
+
   return mjx
 
 
@@ -54,6 +55,7 @@ def default_cache_dir() -> str | None:
   folder (~/.cache/tars3d/jax, under $XDG_CACHE_HOME where set); None when it is "off"."""
   import os
   import pathlib
+
   value = os.environ.get(CACHE_ENV)
   if value is not None:
     return None if value.strip().lower() in ("", "off", "0", "false", "none") else value
@@ -109,12 +111,14 @@ def check_brax_version(version: str | None = None) -> None:
   """Fail with a clear message where the installed Brax is not the one the hook was written for."""
   if version is None:
     import importlib.metadata
+
     version = importlib.metadata.version("brax")
   if version != BRAX_VERSION_HOOKED:
     raise RuntimeError(
-        f"tars3d's resumable training hooks into Brax {BRAX_VERSION_HOOKED}'s PPO loop "
-        f"(brax.training.agents.ppo.train._strip_weak_type); the installed Brax is {version}. "
-        f"Install brax=={BRAX_VERSION_HOOKED} (pyproject.toml pins it) or port tars3d_mjx/compat.py.")
+      f"tars3d's resumable training hooks into Brax {BRAX_VERSION_HOOKED}'s PPO loop "
+      f"(brax.training.agents.ppo.train._strip_weak_type); the installed Brax is {version}. "
+      f"Install brax=={BRAX_VERSION_HOOKED} (pyproject.toml pins it) or port tars3d_mjx/compat.py."
+    )
 
 
 @contextlib.contextmanager
@@ -123,6 +127,7 @@ def training_state_hook(tap):
   through `tap(original, tree)` before and after each epoch; `tap` returns the tree to use."""
   check_brax_version()
   from brax.training.agents.ppo import train as ppo_train
+
   original = ppo_train._strip_weak_type
   ppo_train._strip_weak_type = lambda tree: tap(original, tree)
   try:

@@ -51,8 +51,9 @@ def parse_assignments(items: list[str] | None) -> dict[str, Any]:
   return out
 
 
-def apply_overrides(config: ml_collections.ConfigDict, overrides: Mapping[str, Any] | None,
-                    what: str = "config") -> ml_collections.ConfigDict:
+def apply_overrides(
+  config: ml_collections.ConfigDict, overrides: Mapping[str, Any] | None, what: str = "config"
+) -> ml_collections.ConfigDict:
   """A copy of `config` with dotted-key `overrides` applied.
 
   A key that does not exist, or a value whose type does not match the default's (ints are

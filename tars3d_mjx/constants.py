@@ -43,6 +43,7 @@ AXLE_SITE = "axle_centre"  # on L2, half-way between L2 and L3: the axle midpoin
 # --------------------------------------------------------------------------- geometry
 HEIGHT_M = 0.248  # [paper] total standing height
 ARC_RADIUS_M = 0.1242  # [cad] outer radius of a foot plate about the axle (paper: 0.124 m)
+PAPER_LEG_LENGTH_M = 0.124  # [paper] the gait models' spoke / leg length l: the foot-arc radius as printed
 ARC_INNER_RADIUS_M = 0.1165  # [cad] inner radius: a 7.7 mm thick plate
 ARC_SPAN_RAD = math.radians(45.0)  # [paper] each foot plate spans a 45 deg arc
 ARC_SEGMENTS = 6  # [assume] polygon segments per arc: 0.38 mm sagitta error, cheap for MJX

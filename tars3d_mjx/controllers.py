@@ -40,8 +40,7 @@ def slide_to_action(d_m):
   return (2.0 * d_m - (lo + hi)) / (hi - lo)
 
 
-def wheel_roll_action(xp, obs, shift_m=0.015, phase_rad=0.0, stance_sin=0.6,
-                      carry_sin=0.97):
+def wheel_roll_action(xp, obs, shift_m=0.015, phase_rad=0.0, stance_sin=0.6, carry_sin=0.97):
   """[..., 7] actions in [-1, 1] for the round-wheel rolling pattern (see the module doc).
 
   A leg within asin(stance_sin) of vertical is a stance leg; one within acos(carry_sin) of
@@ -68,30 +67,32 @@ class CompassWalkParams(NamedTuple):
 
   "Extension" is how far a pair's frames push its bottom soles out from the axle: a slide of -e
   (a positive slide shortens the bottom spoke, constants.py)."""
+
   swap_angle: float = 0.34  # the pairs swap once the stance foot is this far behind vertical ...
-  ahead: float = 0.5        # ... and the swing foot at least ahead * swap_angle in front
-  together: float = 0.105   # for this much stance turn after a swap and before the next, the
-                            # pairs turn as one (no scissor: the swing lifts and lands)
-  lift: float = 0.0084      # the swing pair's soles retract this far (clears the servo sag)
-  lower_at: float = -0.67   # the swing lands once the scissor is past this fraction (-1 = end)
-  extend: float = 0.0       # the stance soles' extension with the foot ahead ...
-  push: float = 0.0119      # ... plus up to this much more as the foot goes behind (the CoG pump)
-  speed: float = 0.18       # the pump's set speed (m/s): full push below speed - band, none at it,
-  band: float = 0.1         # and the same extension with the foot ahead (a brake) above it
-  retract: float = 0.23     # below speed, the stance soles retract by up to retract * push while
-                            # the foot is ahead (that moves the arc's centre behind the axle too)
-  lag_s: float = 0.045      # hips aim at the stance angle this far ahead (servo lag kv / kp)
-  start_tol: float = 0.05   # at the start, the rear pair extends once the split is this close
-  start_gain: float = 0.058 # m/rad: extension that keeps the start split even about vertical
-  split_s: float = 0.8      # the start split opens over this long, for the loading to keep it even
+  ahead: float = 0.5  # ... and the swing foot at least ahead * swap_angle in front
+  together: float = 0.105  # for this much stance turn after a swap and before the next, the
+  # pairs turn as one (no scissor: the swing lifts and lands)
+  lift: float = 0.0084  # the swing pair's soles retract this far (clears the servo sag)
+  lower_at: float = -0.67  # the swing lands once the scissor is past this fraction (-1 = end)
+  extend: float = 0.0  # the stance soles' extension with the foot ahead ...
+  push: float = 0.0119  # ... plus up to this much more as the foot goes behind (the CoG pump)
+  speed: float = 0.18  # the pump's set speed (m/s): full push below speed - band, none at it,
+  band: float = 0.1  # and the same extension with the foot ahead (a brake) above it
+  retract: float = 0.23  # below speed, the stance soles retract by up to retract * push while
+  # the foot is ahead (that moves the arc's centre behind the axle too)
+  lag_s: float = 0.045  # hips aim at the stance angle this far ahead (servo lag kv / kp)
+  start_tol: float = 0.05  # at the start, the rear pair extends once the split is this close
+  start_gain: float = 0.058  # m/rad: extension that keeps the start split even about vertical
+  split_s: float = 0.8  # the start split opens over this long, for the loading to keep it even
 
 
 class CompassWalkMemory(NamedTuple):
   """What the compass walk remembers between control steps."""
+
   stance_outer: object  # bool: the outer pair (L1, L4) stands
-  walking: object       # bool: past the first swap (before it: the start)
-  last_stance: object   # the stance foot's angle at the last step (rad), for its rate
-  clock: object         # s since the episode began (stops at the first swap)
+  walking: object  # bool: past the first swap (before it: the start)
+  last_stance: object  # the stance foot's angle at the last step (rad), for its rate
+  clock: object  # s since the episode began (stops at the first swap)
 
 
 def compass_walk_memory(xp=None) -> CompassWalkMemory:
@@ -144,13 +145,15 @@ def compass_walk_action(xp, obs, mem: CompassWalkMemory, p: CompassWalkParams = 
   p_st = xp.where(stance_outer, p_out, p_in)
   rate = xp.where(swap | ~mem.walking, 0.0, (p_st - mem.last_stance) / dt)
   s = (p_st + rate * p.lag_s) / span
-  cubic = -(2.0 * p.swap_angle + p.together) * s + p.swap_angle * s ** 3
+  cubic = -(2.0 * p.swap_angle + p.together) * s + p.swap_angle * s**3
   ends = span * s - 2.0 * p.swap_angle * xp.sign(s)  # turning together beyond the scissor
   f = xp.where(xp.abs(s) < 1.0, cubic, ends)
   # Before the walk: the start split opens over split_s, the outer pair ahead.
   clock = xp.where(walking, mem.clock, mem.clock + dt)
   opening = xp.clip(clock / p.split_s, 0.0, 1.0)
-  rel = xp.where(walking, xp.where(stance_outer, f - p_st, p_st - f), -2.0 * split * opening)  # inner - outer foot angle
+  rel = xp.where(
+    walking, xp.where(stance_outer, f - p_st, p_st - f), -2.0 * split * opening
+  )  # inner - outer foot angle
   q1 = -rel  # leg angle theta = -phi: q1 = theta_inner - theta_outer
   hips = xp.stack([q1, 0.0 * q1, -q1], axis=-1) / c.HIP_RANGE_RAD
   sw_ext = xp.where(s > p.lower_at, -p.lift, p.extend)

@@ -22,6 +22,7 @@ def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = N
   from brax.training.acme import running_statistics
   from brax.training.agents.ppo import networks as ppo_networks
   import ml_collections
+
   run = rundir.read_run_config(run_dir)
   env = rundir.env_from_run(run, env_overrides)
   ppo_cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
@@ -52,13 +53,20 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
   site = env.axle_site_id
 
   def record(s):
-    return (s.pipeline_state.site_xpos[:, site], s.done, env.mechanical_power(s.pipeline_state),
-            base_pitch(jnp, s.obs))  # the IMU leg's turn about the axle
+    return (
+      s.pipeline_state.site_xpos[:, site],
+      s.done,
+      env.mechanical_power(s.pipeline_state),
+      base_pitch(jnp, s.obs),
+    )  # the IMU leg's turn about the axle
 
   def run(rng):
     state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
-    mem0 = None if memory is None else jax.tree_util.tree_map(
-        lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
+    mem0 = (
+      None
+      if memory is None
+      else jax.tree_util.tree_map(lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
+    )
     _, out = rollout(env, policy, state, steps, record, mem0)
     return (state.pipeline_state.site_xpos[:, site], base_pitch(jnp, state.obs)) + out
 
@@ -81,30 +89,44 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
   distance = np.maximum(np.linalg.norm(travel, axis=1), 1e-6)
   cot = work / (mass * c.GRAVITY_M_S2 * distance)
   return {
-      "episodes": episodes, "seconds": seconds,
-      "forward_speed_m_s": float(speed.mean()), "forward_speed_std": float(speed.std()),
-      "fall_rate": float((length < steps).mean()), "success_rate": float((length >= steps).mean()),
-      "heading_drift_deg": float(np.abs(drift).mean()),
-      "cost_of_transport": float(np.median(cot)),
-      "episode_length_s": float((length * env.dt).mean()),
-      # Net turns of the body about the axle per episode: ~0 for a walker, many for a roller
-      # (a walker that rolls end over end scores a high speed with many turns).
-      "axle_turns": float(np.abs(axle_turns(pitch, alive_before)).mean()),
+    "episodes": episodes,
+    "seconds": seconds,
+    "forward_speed_m_s": float(speed.mean()),
+    "forward_speed_std": float(speed.std()),
+    "fall_rate": float((length < steps).mean()),
+    "success_rate": float((length >= steps).mean()),
+    "heading_drift_deg": float(np.abs(drift).mean()),
+    "cost_of_transport": float(np.median(cot)),
+    "episode_length_s": float((length * env.dt).mean()),
+    # Net turns of the body about the axle per episode: ~0 for a walker, many for a roller
+    # (a walker that rolls end over end scores a high speed with many turns).
+    "axle_turns": float(np.abs(axle_turns(pitch, alive_before)).mean()),
   }
 
 
-def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitude_m: float | None = None,
-             out_json: str | None = None, video: str | None = None, seed: int = 0,
-             step: int | None = None, physics: dict | None = None) -> dict:
+def evaluate(
+  run_dir,
+  episodes: int = 16,
+  seconds: float = 10.0,
+  terrain_amplitude_m: float | None = None,
+  out_json: str | None = None,
+  video: str | None = None,
+  seed: int = 0,
+  step: int | None = None,
+  physics: dict | None = None,
+) -> dict:
   """Metrics of one checkpoint (the latest by default); `seed` draws the episodes' reset noise, so
   a checkpoint chosen on one seed can be reported on another. `physics` ({"physics.KEY": value})
   evaluates under other simulation settings than the run trained with: a robustness check."""
   bad = sorted(k for k in (physics or {}) if not k.startswith("physics."))
   if bad:
-    raise ValueError(f"--physics takes physics.* settings only, got {', '.join(bad)}; "
-                     f"valid: {', '.join('physics.' + k for k in default_physics_keys())}")
+    raise ValueError(
+      f"--physics takes physics.* settings only, got {', '.join(bad)}; "
+      f"valid: {', '.join('physics.' + k for k in default_physics_keys())}"
+    )
   if video:
     from tars3d_mjx import video as video_lib
+
     video_lib.check_video_path(video)  # a bad name fails before any compilation
   overrides = dict(physics or {})
   if terrain_amplitude_m is not None:
@@ -119,6 +141,7 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
   if physics:
     metrics["physics"] = dict(physics)
   from tars3d_mjx.io import atomic_write_text
+
   if out_json:  # the metrics are written first: a failed video loses nothing
     atomic_write_text(out_json, json.dumps(metrics, indent=2))
   if video:
@@ -130,10 +153,18 @@ def evaluate(run_dir, episodes: int = 16, seconds: float = 10.0, terrain_amplitu
 
 def default_physics_keys() -> list[str]:
   from tars3d_mjx.envs.base import default_config
+
   return sorted(default_config().physics.keys())
 
 
 def format_metrics(m: dict) -> str:
-  keys = ("step", "forward_speed_m_s", "fall_rate", "heading_drift_deg", "cost_of_transport", "episode_length_s",
-          "axle_turns")
+  keys = (
+    "step",
+    "forward_speed_m_s",
+    "fall_rate",
+    "heading_drift_deg",
+    "cost_of_transport",
+    "episode_length_s",
+    "axle_turns",
+  )
   return "\n".join(f"{k:<20} {m[k]:.4g}" if isinstance(m[k], float) else f"{k:<20} {m[k]}" for k in keys if k in m)

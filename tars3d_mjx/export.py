@@ -19,13 +19,17 @@ def export_arrays(env, params, checksum: str) -> dict:
   layers = policy["params"]
   names = sorted(layers, key=lambda k: int(k.split("_")[-1]))
   out = {
-      "schema_version": np.array(SCHEMA_VERSION), "obs_size": np.array(env.observation_size),
-      "action_size": np.array(env.action_size),
-      "layer_count": np.array(len(names)), "activation": np.array("elu"),
-      "obs_mean": np.asarray(normalizer.mean, np.float32), "obs_std": np.asarray(normalizer.std, np.float32),
-      "obs_layout_names": np.array([n for n, _ in OBS_LAYOUT]), "obs_layout_sizes": np.array([s for _, s in OBS_LAYOUT]),
-      "source_checksum": np.array(checksum),
-      **env.task_spec.to_arrays(),
+    "schema_version": np.array(SCHEMA_VERSION),
+    "obs_size": np.array(env.observation_size),
+    "action_size": np.array(env.action_size),
+    "layer_count": np.array(len(names)),
+    "activation": np.array("elu"),
+    "obs_mean": np.asarray(normalizer.mean, np.float32),
+    "obs_std": np.asarray(normalizer.std, np.float32),
+    "obs_layout_names": np.array([n for n, _ in OBS_LAYOUT]),
+    "obs_layout_sizes": np.array([s for _, s in OBS_LAYOUT]),
+    "source_checksum": np.array(checksum),
+    **env.task_spec.to_arrays(),
   }
   for i, name in enumerate(names):
     out[f"layer_{i}_kernel"] = np.asarray(layers[name]["kernel"], np.float32)

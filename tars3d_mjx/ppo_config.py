@@ -26,17 +26,33 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
   # The full config makes 32 gradient steps (8 minibatches x 4 passes) per 41k samples (one
   # 20-step unroll of 2048 envs): the setting behind the GPU roll figures of benchmarks/RESULTS.md.
   # Brax's evaluation is 1000 sequential steps, hence few evaluations.
-  cfg = ml_collections.ConfigDict({
-      "num_timesteps": 50_000_000, "num_envs": 2048, "num_evals": 6, "num_eval_envs": 64,
-      "episode_length": 1000, "unroll_length": 20, "batch_size": 256, "num_minibatches": 8,
-      "num_updates_per_batch": 4, "learning_rate": 3e-4, "entropy_cost": 5e-3,
-      "discounting": 0.97, "reward_scaling": 1.0, "gae_lambda": 0.95, "clipping_epsilon": 0.2,
-      "max_grad_norm": 1.0, "normalize_observations": True,
-      "learning_rate_schedule": "ADAPTIVE_KL", "desired_kl": 0.01,
-      "policy_layers": NETWORK_LAYERS, "value_layers": NETWORK_LAYERS,
+  cfg = ml_collections.ConfigDict(
+    {
+      "num_timesteps": 50_000_000,
+      "num_envs": 2048,
+      "num_evals": 6,
+      "num_eval_envs": 64,
+      "episode_length": 1000,
+      "unroll_length": 20,
+      "batch_size": 256,
+      "num_minibatches": 8,
+      "num_updates_per_batch": 4,
+      "learning_rate": 3e-4,
+      "entropy_cost": 5e-3,
+      "discounting": 0.97,
+      "reward_scaling": 1.0,
+      "gae_lambda": 0.95,
+      "clipping_epsilon": 0.2,
+      "max_grad_norm": 1.0,
+      "normalize_observations": True,
+      "learning_rate_schedule": "ADAPTIVE_KL",
+      "desired_kl": 0.01,
+      "policy_layers": NETWORK_LAYERS,
+      "value_layers": NETWORK_LAYERS,
       "max_devices_per_host": 0,  # 0: every local device
       "seed": 0,
-  })
+    }
+  )
   if task == "walk":
     # A longer horizon: with 0.97 walk policies learn to move but fall (the GPU walk policy of
     # benchmarks/RESULTS.md trained with 0.99 from the start).
@@ -47,13 +63,34 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
     # per sample (4 passes). The half-width network: on 2 CPU cores the [400, 200, 100] update
     # costs about as much as the physics. Few evaluations: each is 1000 sequential steps.
     # Figures: benchmarks/RESULTS.md, "Roll on 2 CPU cores".
-    cfg.update({"num_envs": 256, "batch_size": 64, "num_minibatches": 4, "num_timesteps": 4_000_000,
-                "num_evals": 5, "num_eval_envs": 16,
-                "policy_layers": SMALL_NETWORK_LAYERS, "value_layers": SMALL_NETWORK_LAYERS})
+    cfg.update(
+      {
+        "num_envs": 256,
+        "batch_size": 64,
+        "num_minibatches": 4,
+        "num_timesteps": 4_000_000,
+        "num_evals": 5,
+        "num_eval_envs": 16,
+        "policy_layers": SMALL_NETWORK_LAYERS,
+        "value_layers": SMALL_NETWORK_LAYERS,
+      }
+    )
   if size == "tiny":
-    cfg.update({"num_timesteps": 2 * 8 * 10 * 2, "num_envs": 8, "num_evals": 3, "num_eval_envs": 4,
-                "episode_length": 50, "unroll_length": 10, "batch_size": 8, "num_minibatches": 2,
-                "num_updates_per_batch": 1, "policy_layers": (32, 32), "value_layers": (32, 32)})
+    cfg.update(
+      {
+        "num_timesteps": 2 * 8 * 10 * 2,
+        "num_envs": 8,
+        "num_evals": 3,
+        "num_eval_envs": 4,
+        "episode_length": 50,
+        "unroll_length": 10,
+        "batch_size": 8,
+        "num_minibatches": 2,
+        "num_updates_per_batch": 1,
+        "policy_layers": (32, 32),
+        "value_layers": (32, 32),
+      }
+    )
   return cfg
 
 
@@ -65,22 +102,38 @@ def default_size(backend: str) -> str:
 # PPO settings a resumed run may change: none changes a shape in the saved state or the epoch
 # length (num_timesteps, num_envs, batch sizes, networks would). E.g. a run trained with a short
 # horizon that moves but falls, continued with discounting 0.99 so that it learns not to.
-RESUME_PPO_KEYS = ("discounting", "entropy_cost", "gae_lambda", "clipping_epsilon", "desired_kl",
-                   "max_grad_norm", "reward_scaling")
+RESUME_PPO_KEYS = (
+  "discounting",
+  "entropy_cost",
+  "gae_lambda",
+  "clipping_epsilon",
+  "desired_kl",
+  "max_grad_norm",
+  "reward_scaling",
+)
 
 
 def check_resume_overrides(overrides) -> None:
   bad = sorted(set(overrides or {}) - set(RESUME_PPO_KEYS))
   if bad:
-    raise ValueError(f"PPO settings {', '.join(bad)} cannot change on resume (they change the saved state's "
-                     f"shapes or the epoch length); those that can: {', '.join(RESUME_PPO_KEYS)}")
+    raise ValueError(
+      f"PPO settings {', '.join(bad)} cannot change on resume (they change the saved state's "
+      f"shapes or the epoch length); those that can: {', '.join(RESUME_PPO_KEYS)}"
+    )
 
 
 def check_batch(cfg, num_devices: int = 1) -> None:
   """Fail before compilation where Brax's PPO would assert: each update is a whole number of
   unrolls of all envs, and the envs split evenly over the devices."""
-  for key in ("num_envs", "batch_size", "num_minibatches", "unroll_length", "num_timesteps", "episode_length",
-              "num_eval_envs"):
+  for key in (
+    "num_envs",
+    "batch_size",
+    "num_minibatches",
+    "unroll_length",
+    "num_timesteps",
+    "episode_length",
+    "num_eval_envs",
+  ):
     if cfg[key] < 1:
       raise ValueError(f"PPO config: {key} = {cfg[key]} must be at least 1")
   if cfg.num_evals < 2:
@@ -88,9 +141,10 @@ def check_batch(cfg, num_devices: int = 1) -> None:
   samples = cfg.batch_size * cfg.num_minibatches
   if samples % cfg.num_envs:
     raise ValueError(
-        f"PPO config: batch_size x num_minibatches = {cfg.batch_size} x {cfg.num_minibatches} = {samples} "
-        f"is not a multiple of num_envs = {cfg.num_envs}; e.g. batch_size={max(cfg.num_envs // cfg.num_minibatches, 1)} "
-        f"gives one {cfg.unroll_length}-step unroll of every env per update")
+      f"PPO config: batch_size x num_minibatches = {cfg.batch_size} x {cfg.num_minibatches} = {samples} "
+      f"is not a multiple of num_envs = {cfg.num_envs}; e.g. batch_size={max(cfg.num_envs // cfg.num_minibatches, 1)} "
+      f"gives one {cfg.unroll_length}-step unroll of every env per update"
+    )
   if cfg.num_envs % num_devices:
     raise ValueError(f"PPO config: num_envs = {cfg.num_envs} does not split over {num_devices} devices")
 
@@ -112,20 +166,36 @@ def steps_per_epoch(cfg) -> int:
 def make_network_factory(cfg):
   from brax.training.agents.ppo import networks as ppo_networks
   import flax.linen as nn
-  return functools.partial(ppo_networks.make_ppo_networks,
-                           policy_hidden_layer_sizes=tuple(cfg.policy_layers),
-                           value_hidden_layer_sizes=tuple(cfg.value_layers), activation=nn.elu)
+
+  return functools.partial(
+    ppo_networks.make_ppo_networks,
+    policy_hidden_layer_sizes=tuple(cfg.policy_layers),
+    value_hidden_layer_sizes=tuple(cfg.value_layers),
+    activation=nn.elu,
+  )
 
 
 def ppo_train_kwargs(cfg) -> dict:
   """Brax `ppo.train` keyword arguments from a PPO config: everything but the env, the step
   budget, the callbacks and the seed, which the caller sets."""
   return dict(
-      episode_length=cfg.episode_length, num_envs=cfg.num_envs, num_eval_envs=cfg.num_eval_envs,
-      unroll_length=cfg.unroll_length, batch_size=cfg.batch_size, num_minibatches=cfg.num_minibatches,
-      num_updates_per_batch=cfg.num_updates_per_batch, learning_rate=cfg.learning_rate,
-      entropy_cost=cfg.entropy_cost, discounting=cfg.discounting, reward_scaling=cfg.reward_scaling,
-      gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clipping_epsilon, max_grad_norm=cfg.max_grad_norm,
-      normalize_observations=cfg.normalize_observations, learning_rate_schedule=cfg.learning_rate_schedule,
-      desired_kl=cfg.desired_kl, max_devices_per_host=cfg.max_devices_per_host or None,
-      network_factory=make_network_factory(cfg))
+    episode_length=cfg.episode_length,
+    num_envs=cfg.num_envs,
+    num_eval_envs=cfg.num_eval_envs,
+    unroll_length=cfg.unroll_length,
+    batch_size=cfg.batch_size,
+    num_minibatches=cfg.num_minibatches,
+    num_updates_per_batch=cfg.num_updates_per_batch,
+    learning_rate=cfg.learning_rate,
+    entropy_cost=cfg.entropy_cost,
+    discounting=cfg.discounting,
+    reward_scaling=cfg.reward_scaling,
+    gae_lambda=cfg.gae_lambda,
+    clipping_epsilon=cfg.clipping_epsilon,
+    max_grad_norm=cfg.max_grad_norm,
+    normalize_observations=cfg.normalize_observations,
+    learning_rate_schedule=cfg.learning_rate_schedule,
+    desired_kl=cfg.desired_kl,
+    max_devices_per_host=cfg.max_devices_per_host or None,
+    network_factory=make_network_factory(cfg),
+  )

@@ -12,8 +12,8 @@ from typing import Mapping
 
 import jax.numpy as jnp
 
-UP_THRESHOLD = 0.93       # IsaacLab: up bonus when up_proj > 0.93
-HEADING_THRESHOLD = 0.8   # IsaacLab: full heading bonus when heading_proj > 0.8
+UP_THRESHOLD = 0.93  # IsaacLab: up bonus when up_proj > 0.93
+HEADING_THRESHOLD = 0.8  # IsaacLab: full heading bonus when heading_proj > 0.8
 DOF_LIMIT_THRESHOLD = 0.98  # IsaacLab: a scaled joint position above this is "at its limit"
 
 
@@ -67,25 +67,36 @@ def _reward_spin(axle_rate_rad_s, max_rate_rad_s):
   return jnp.clip(axle_rate_rad_s, -max_rate_rad_s, max_rate_rad_s)
 
 
-def terms(*, potential_now, potential_prev, up_proj, heading_proj, action, dof_vel,
-          dof_pos_scaled, axle_rate_rad_s, dof_vel_scale, joint_soft_limit,
-          spin_max_rad_s, target_speed_m_s=0.0) -> dict:
+def terms(
+  *,
+  potential_now,
+  potential_prev,
+  up_proj,
+  heading_proj,
+  action,
+  dof_vel,
+  dof_pos_scaled,
+  axle_rate_rad_s,
+  dof_vel_scale,
+  joint_soft_limit,
+  spin_max_rad_s,
+  target_speed_m_s=0.0,
+) -> dict:
   """All unscaled terms, each [...]."""
   return {
-      "progress": _reward_progress(potential_now, potential_prev, target_speed_m_s),
-      "alive": _reward_alive(up_proj),
-      "up": _reward_up(up_proj),
-      "heading": _reward_heading(heading_proj),
-      "actions": _cost_actions(action),
-      "energy": _cost_energy(action, dof_vel, dof_vel_scale),
-      "dof_at_limit": _cost_dof_at_limit(dof_pos_scaled),
-      "joint_limit": _cost_joint_limit(dof_pos_scaled, joint_soft_limit),
-      "spin": _reward_spin(axle_rate_rad_s, spin_max_rad_s),
+    "progress": _reward_progress(potential_now, potential_prev, target_speed_m_s),
+    "alive": _reward_alive(up_proj),
+    "up": _reward_up(up_proj),
+    "heading": _reward_heading(heading_proj),
+    "actions": _cost_actions(action),
+    "energy": _cost_energy(action, dof_vel, dof_vel_scale),
+    "dof_at_limit": _cost_dof_at_limit(dof_pos_scaled),
+    "joint_limit": _cost_joint_limit(dof_pos_scaled, joint_soft_limit),
+    "spin": _reward_spin(axle_rate_rad_s, spin_max_rad_s),
   }
 
 
-TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit",
-              "joint_limit", "spin")
+TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit", "joint_limit", "spin")
 
 
 def combine(unscaled: Mapping, scales: Mapping, terminated, death_cost: float):

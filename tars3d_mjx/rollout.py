@@ -7,8 +7,9 @@ from typing import Any, Callable
 import jax
 
 
-def rollout(env, policy: Callable, state, num_steps: int, record: Callable | None = None, memory: Any = None,
-            batched: bool = True):
+def rollout(
+  env, policy: Callable, state, num_steps: int, record: Callable | None = None, memory: Any = None, batched: bool = True
+):
   """`num_steps` control steps of `env` from `state` under `policy`, as one `lax.scan`.
 
   `policy(obs) -> action`, or with `memory` (e.g. a controller's phase, or a PRNG key)

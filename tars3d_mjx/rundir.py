@@ -36,8 +36,7 @@ def checkpoint_steps(run_dir) -> list[int]:
   root = pathlib.Path(run_dir) / CHECKPOINT_DIR
   if not root.is_dir():
     return []
-  return sorted(int(p.name) for p in root.iterdir()
-                if p.name.isdigit() and (p / COMPLETE_MARKER).is_file())
+  return sorted(int(p.name) for p in root.iterdir() if p.name.isdigit() and (p / COMPLETE_MARKER).is_file())
 
 
 def checkpointer():
@@ -45,6 +44,7 @@ def checkpointer():
   of a multi-host job meet at barriers inside save/restore; in Brax's loop only process 0
   saves, so those barriers would wait forever on the others (they are training)."""
   import orbax.checkpoint as ocp
+
   me = ocp.options.MultiprocessingOptions(primary_host=jax.process_index(), active_processes={jax.process_index()})
   return ocp.Checkpointer(ocp.PyTreeCheckpointHandler(multiprocessing_options=me), multiprocessing_options=me)
 
@@ -53,6 +53,7 @@ def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
   """Write the unreplicated training state atomically: Orbax writes to a temporary folder
   and renames it; COMPLETE is written (atomically) only after that."""
   import flax.serialization
+
   root = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR
   root.mkdir(parents=True, exist_ok=True)
   path = root / f"{step:012d}"
@@ -87,8 +88,7 @@ def learning_rate_of(training_state) -> float | None:
       found.append(float(np.asarray(hp["learning_rate"]).reshape(-1)[0]))
     return x
 
-  jax.tree_util.tree_map(visit, training_state.optimizer_state,
-                         is_leaf=lambda x: hasattr(x, "hyperparams"))
+  jax.tree_util.tree_map(visit, training_state.optimizer_state, is_leaf=lambda x: hasattr(x, "hyperparams"))
   return found[0] if found else None
 
 
@@ -96,12 +96,15 @@ def inference_params(tree: dict):
   """(normaliser, policy, value) params, as Brax's `make_inference_fn` takes them, from a
   checkpoint's state dict."""
   from tars3d_mjx import compat
+
   compat.import_mjx()
   from brax.training.acme import running_statistics
   import flax.serialization
+
   n = tree["normalizer_params"]
   template = running_statistics.RunningStatisticsState(
-      count=np.zeros(()), mean=np.zeros(1), summed_variance=np.zeros(1), std=np.zeros(1))
+    count=np.zeros(()), mean=np.zeros(1), summed_variance=np.zeros(1), std=np.zeros(1)
+  )
   normalizer = flax.serialization.from_state_dict(template, n)
   normalizer = jax.tree_util.tree_map(np.asarray, normalizer)
   return normalizer, tree["params"]["policy"], tree["params"]["value"]
@@ -126,8 +129,9 @@ def env_steps(training_state) -> int:
 
 
 # ---------------------------------------------------------------------------- config.json
-def write_run_config(run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None, init_from=None,
-                     size: str | None = None) -> None:
+def write_run_config(
+  run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None, init_from=None, size: str | None = None
+) -> None:
   """config.json; `resume_overrides` lists the PPO and reward settings changed on each resume, with its step."""
   payload = {"task": task, "env_config": env_cfg.to_dict(), "ppo_config": ppo_cfg.to_dict()}
   if size:
@@ -158,20 +162,21 @@ def tuples(value):
 # Env config keys added after runs were saved, with the value that reproduces how those runs were
 # trained (the behaviour before the key existed). A saved config without them gets these.
 ADDED_ENV_KEYS = {
-    "termination.min_up_proj": 0.0,  # walk's "went over its feet" fall; runs before it had none
-    "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
-    "physics.solver_iterations": 2,  # the solver settings before they were config keys
-    "physics.max_contact_points": 8,
-    # Runs trained on a heightfield before the spheres came touched it with the plates; a run
-    # trained on the plane never met one, so on rough ground (eval --terrain-amplitude) it gets
-    # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
-    "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
+  "termination.min_up_proj": 0.0,  # walk's "went over its feet" fall; runs before it had none
+  "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
+  "physics.solver_iterations": 2,  # the solver settings before they were config keys
+  "physics.max_contact_points": 8,
+  # Runs trained on a heightfield before the spheres came touched it with the plates; a run
+  # trained on the plane never met one, so on rough ground (eval --terrain-amplitude) it gets
+  # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
+  "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
 }
 
 
 def env_from_run(run: dict, overrides: dict | None = None):
   """The env a run was trained in, from its saved config alone (with `overrides` on top)."""
   import tars3d_mjx
+
   env_cfg = ml_collections.ConfigDict(tuples(run["env_config"]))
   for dotted, value in ADDED_ENV_KEYS.items():
     *parents, leaf = dotted.split(".")

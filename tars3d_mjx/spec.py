@@ -15,14 +15,15 @@ UP_KINDS = ("legs", "axle")  # walk: a leg pointing up; roll: the axle horizonta
 @dataclass(frozen=True)
 class TaskSpec:
   """The task facts and the action mapping of one env (arrays over the actuated joints, [7])."""
-  joint_names: tuple          # actuated joints, in action order
-  ctrl_low: np.ndarray        # joint target range (the actuators' ctrlrange, equal to the joint ranges)
+
+  joint_names: tuple  # actuated joints, in action order
+  ctrl_low: np.ndarray  # joint target range (the actuators' ctrlrange, equal to the joint ranges)
   ctrl_high: np.ndarray
-  max_step: np.ndarray        # rate limit per control step (rad or m)
-  locked_mask: np.ndarray     # hips held at fixed targets (the roll prior)
+  max_step: np.ndarray  # rate limit per control step (rad or m)
+  locked_mask: np.ndarray  # hips held at fixed targets (the roll prior)
   locked_value: np.ndarray
-  up_kind: str                # one of UP_KINDS
-  target_dir: np.ndarray      # [2] unit direction of the far target
+  up_kind: str  # one of UP_KINDS
+  target_dir: np.ndarray  # [2] unit direction of the far target
   target_distance_m: float
   angular_velocity_scale: float
   dof_vel_scale: float
@@ -39,9 +40,15 @@ class TaskSpec:
   @classmethod
   def from_arrays(cls, data) -> "TaskSpec":
     """From a mapping of arrays (e.g. an opened .npz); raises KeyError naming a missing field."""
-    kinds = {"joint_names": lambda a: tuple(a.tolist()), "locked_mask": lambda a: np.asarray(a, bool),
-             "up_kind": str, "target_distance_m": float, "angular_velocity_scale": float,
-             "dof_vel_scale": float, "control_dt_s": float}
+    kinds = {
+      "joint_names": lambda a: tuple(a.tolist()),
+      "locked_mask": lambda a: np.asarray(a, bool),
+      "up_kind": str,
+      "target_distance_m": float,
+      "angular_velocity_scale": float,
+      "dof_vel_scale": float,
+      "control_dt_s": float,
+    }
     return cls(**{f.name: kinds.get(f.name, np.asarray)(data[f.name]) for f in dataclasses.fields(cls)})
 
 

@@ -29,8 +29,10 @@ RESUME_ENV_PREFIX = "reward."
 def check_resume_env_overrides(overrides) -> None:
   bad = sorted(k for k in (overrides or {}) if not k.startswith(RESUME_ENV_PREFIX))
   if bad:
-    raise ValueError(f"env settings {', '.join(bad)} cannot change on resume (the policy learned that env); "
-                     f"only the reward's can: {RESUME_ENV_PREFIX}*, e.g. reward.target_speed_m_s=0.25")
+    raise ValueError(
+      f"env settings {', '.join(bad)} cannot change on resume (the policy learned that env); "
+      f"only the reward's can: {RESUME_ENV_PREFIX}*, e.g. reward.target_speed_m_s=0.25"
+    )
 
 
 class _StateTap:
@@ -48,6 +50,7 @@ class _StateTap:
   def __call__(self, original, tree):
     from brax.training.agents.ppo import train as ppo_train
     import flax.serialization
+
     out = original(tree)
     if not (isinstance(out, tuple) and out and isinstance(out[0], ppo_train.TrainingState)):
       return out
@@ -58,15 +61,18 @@ class _StateTap:
       else:
         # A new run started from another run's policy: its normaliser, policy and value replace
         # the fresh ones; the optimizer state (fresh learning rate) and step count stay the new run's.
-        saved = dict(flax.serialization.to_state_dict(template), params=self._init_tree["params"],
-                     normalizer_params=self._init_tree["normalizer_params"])
+        saved = dict(
+          flax.serialization.to_state_dict(template),
+          params=self._init_tree["params"],
+          normalizer_params=self._init_tree["normalizer_params"],
+        )
       restored = flax.serialization.from_state_dict(template, saved)
       restored = jax.tree_util.tree_map(lambda t, r: np.asarray(r, dtype=t.dtype), template, restored)
       if self._resume_tree is not None:
         self.resumed = (rundir.env_steps(restored), rundir.learning_rate_of(restored))
       else:
         self.initialised = True
-      devices = jax.local_devices()[:self._num_devices]
+      devices = jax.local_devices()[: self._num_devices]
       out = (compat.device_put_replicated(restored, devices),) + tuple(out[1:])
       self._resume_tree = self._init_tree = None
     if len(out) == 3:
@@ -92,21 +98,26 @@ def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict
   for key in INIT_PPO_KEYS:
     mine, theirs = (ppo_overrides or {}).get(key), src_ppo[key]
     if mine is not None and rundir.tuples(mine) != rundir.tuples(theirs):
-      raise ValueError(f"--init-from {source_dir}: {key}={mine} differs from the source run's {rundir.tuples(theirs)}; "
-                       f"the new run takes the source's network, so leave {key} unset")
+      raise ValueError(
+        f"--init-from {source_dir}: {key}={mine} differs from the source run's {rundir.tuples(theirs)}; "
+        f"the new run takes the source's network, so leave {key} unset"
+      )
     ppo_cfg[key] = rundir.tuples(theirs)
   step, tree = rundir.load_checkpoint_tree(source_dir)
   obs_size = int(np.asarray(tree["normalizer_params"]["mean"]).shape[-1])
   if obs_size != env.observation_size:
-    raise ValueError(f"--init-from {source_dir}: its policy observes {obs_size} values, the {env.__class__.__name__.lower()} "
-                     f"env {env.observation_size}")
+    raise ValueError(
+      f"--init-from {source_dir}: its policy observes {obs_size} values, the {env.__class__.__name__.lower()} "
+      f"env {env.observation_size}"
+    )
   policy = tree["params"]["policy"]["params"]
   last = sorted(policy, key=lambda name: int(name.rsplit("_", 1)[-1]))[-1]
   act_size = int(np.asarray(policy[last]["bias"]).shape[-1]) // 2  # mean and scale per action
   if act_size != env.action_size:
-    raise ValueError(f"--init-from {source_dir}: its policy outputs {act_size} actions, the env takes {env.action_size}")
+    raise ValueError(
+      f"--init-from {source_dir}: its policy outputs {act_size} actions, the env takes {env.action_size}"
+    )
   return tree, {"run": str(source_dir), "task": source["task"], "step": step}
-
 
 
 def maybe_init_distributed() -> bool:
@@ -114,6 +125,7 @@ def maybe_init_distributed() -> bool:
   TARS3D_PROCESS_ID are set: every host runs the same `tars3d train` command. Must run before
   jax touches a device. Process 0 writes the run directory; the others only compute."""
   import os
+
   address = os.environ.get("TARS3D_COORDINATOR")
   if not address:
     return False
@@ -122,22 +134,30 @@ def maybe_init_distributed() -> bool:
   try:
     n, i = int(os.environ["TARS3D_NUM_PROCESSES"]), int(os.environ["TARS3D_PROCESS_ID"])
   except (KeyError, ValueError) as e:
-    raise ValueError("TARS3D_COORDINATOR is set: also set TARS3D_NUM_PROCESSES and TARS3D_PROCESS_ID "
-                     f"to integers ({e})") from e
+    raise ValueError(
+      f"TARS3D_COORDINATOR is set: also set TARS3D_NUM_PROCESSES and TARS3D_PROCESS_ID to integers ({e})"
+    ) from e
   # CPU processes need a collectives backend for cross-process psum (GPUs use NCCL).
   jax.config.update("jax_cpu_collectives_implementation", "gloo")
   jax.distributed.initialize(coordinator_address=address, num_processes=n, process_id=i)
   return True
 
 
-
 def _say(message: str) -> None:
   print(f"[tars3d train] {message}", file=sys.stderr, flush=True)
 
 
-def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: dict | None = None,
-          size: str | None = None, resume: bool = False, progress: bool = True, init_from=None,
-          compile_cache: bool | str = True) -> dict:
+def train(
+  task: str,
+  run_dir,
+  env_overrides: dict | None = None,
+  ppo_overrides: dict | None = None,
+  size: str | None = None,
+  resume: bool = False,
+  progress: bool = True,
+  init_from=None,
+  compile_cache: bool | str = True,
+) -> dict:
   """Train (or resume) a run; returns a summary with the final step and metrics.
 
   `size`: one of `ppo_config.SIZES`, or None for the backend's default (full on a GPU, small on
@@ -147,10 +167,12 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   True for JAX's persistent compilation cache in `compat.default_cache_dir()`, a folder, or
   False."""
   import tars3d_mjx
+
   compat.import_mjx()
   compat.check_brax_version()
   compat.enable_compilation_cache(compat.default_cache_dir() if compile_cache is True else compile_cache or None)
   from brax.training.agents.ppo import train as ppo_train
+
   compat.install()
   t_launch = time.time()
   if maybe_init_distributed() and jax.default_backend() == "cpu":
@@ -158,6 +180,7 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     # to meet there; in Brax's loop process 0 first compiles and runs the evaluator alone, so
     # the other processes would wait longer. Open it now, while all processes are in step.
     from jax.experimental import multihost_utils
+
     multihost_utils.sync_global_devices("tars3d train: open the collectives")
   is_main = jax.process_index() == 0  # in a multi-host run only process 0 writes files
   say = _say if (progress and is_main) else (lambda message: None)
@@ -182,8 +205,15 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
         change["ppo"] = dict(ppo_overrides)
       if env_overrides:
         change["env"] = dict(env_overrides)
-      rundir.write_run_config(run_dir, task, env_cfg, ppo_cfg, resume_overrides=run.get("resume_overrides", []) + [change],
-                              init_from=run.get("init_from"), size=run.get("size"))
+      rundir.write_run_config(
+        run_dir,
+        task,
+        env_cfg,
+        ppo_cfg,
+        resume_overrides=run.get("resume_overrides", []) + [change],
+        init_from=run.get("init_from"),
+        size=run.get("size"),
+      )
   else:
     size = size or ppo_lib.default_size(jax.default_backend())
     env_cfg = apply_overrides(tars3d_mjx.default_config(task), env_overrides, what=f"{task} env config")
@@ -193,8 +223,9 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     env_cfg.episode_length = ppo_cfg.episode_length
     env = tars3d_mjx.make_env(task, config=env_cfg)
     if rundir.checkpoint_steps(run_dir):
-      raise FileExistsError(f"{run_dir} already holds checkpoints; resume it with --resume {run_dir} "
-                            "or choose another --out")
+      raise FileExistsError(
+        f"{run_dir} already holds checkpoints; resume it with --resume {run_dir} or choose another --out"
+      )
     init_record = None
     if init_from is not None:
       init_tree, init_record = init_from_source(init_from, env, ppo_cfg, ppo_overrides)
@@ -215,21 +246,31 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
     init_tree, _ = init_from_source(init_from, env, ppo_cfg)
   remaining_epochs = total_epochs - done_steps // per_epoch
   if remaining_epochs <= 0:
-    return {"step": done_steps, "total_steps": total_steps, "resumed_from": None, "metrics": {}, "run_dir": str(run_dir)}
+    return {
+      "step": done_steps,
+      "total_steps": total_steps,
+      "resumed_from": None,
+      "metrics": {},
+      "run_dir": str(run_dir),
+    }
 
   num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
   ppo_lib.check_batch(ppo_cfg, num_devices * jax.process_count())
   device = f"{jax.device_count()} x {jax.devices()[0].device_kind}" if jax.default_backend() != "cpu" else "the CPU"
   layers = "x".join(str(n) for n in ppo_cfg.policy_layers)
-  say(f"{task}, {size} config: {ppo_cfg.num_envs} envs, {total_steps:,} env steps in {total_epochs} epochs, "
-      f"MLP {layers}, on {device}; run directory {run_dir}")
+  say(
+    f"{task}, {size} config: {ppo_cfg.num_envs} envs, {total_steps:,} env steps in {total_epochs} epochs, "
+    f"MLP {layers}, on {device}; run directory {run_dir}"
+  )
   if resume_tree is not None:
     say(f"resuming from the checkpoint at step {done_steps:,}")
   if size == "tiny":
     say("the tiny config is a smoke test: it compiles and runs, it does not learn to move")
   say("compiling the training and evaluation steps (a minute or two on a CPU) ...")
   logger = _RunLogger(run_dir, total_steps, done_steps, progress, t_launch) if is_main else _NullLogger()
-  tap = _StateTap(resume_tree, num_devices, init_tree, on_epoch_end=logger.evaluating)  # init_tree only where there is no checkpoint
+  tap = _StateTap(
+    resume_tree, num_devices, init_tree, on_epoch_end=logger.evaluating
+  )  # init_tree only where there is no checkpoint
   resumed_step = done_steps
 
   def policy_params_fn(step, make_policy, params):
@@ -250,22 +291,28 @@ def train(task: str, run_dir, env_overrides: dict | None = None, ppo_overrides: 
   try:
     with compat.training_state_hook(tap):
       _, params, metrics = ppo_train.train(
-          environment=env,
-          num_timesteps=remaining_epochs * per_epoch,
-          num_evals=remaining_epochs + 1,
-          **ppo_lib.ppo_train_kwargs(ppo_cfg),
-          seed=ppo_cfg.seed + done_steps // per_epoch,  # fresh randomness after a resume
-          progress_fn=progress_fn,
-          policy_params_fn=policy_params_fn,
-          log_training_metrics=True,
+        environment=env,
+        num_timesteps=remaining_epochs * per_epoch,
+        num_evals=remaining_epochs + 1,
+        **ppo_lib.ppo_train_kwargs(ppo_cfg),
+        seed=ppo_cfg.seed + done_steps // per_epoch,  # fresh randomness after a resume
+        progress_fn=progress_fn,
+        policy_params_fn=policy_params_fn,
+        log_training_metrics=True,
       )
   finally:
     logger.close()
   steps = rundir.checkpoint_steps(run_dir)
-  return {"step": steps[-1] if steps else 0, "total_steps": total_steps, "resumed_from": tap.resumed,
-          "initialised_from": tap.initialised and init_from, "run_dir": str(run_dir),
-          "wall_s": time.time() - t_launch, "last_eval": logger.last_eval,
-          "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()}}
+  return {
+    "step": steps[-1] if steps else 0,
+    "total_steps": total_steps,
+    "resumed_from": tap.resumed,
+    "initialised_from": tap.initialised and init_from,
+    "run_dir": str(run_dir),
+    "wall_s": time.time() - t_launch,
+    "last_eval": logger.last_eval,
+    "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()},
+  }
 
 
 def mean_eval_speed(metrics: dict) -> float | None:
@@ -279,6 +326,7 @@ def mean_eval_speed(metrics: dict) -> float | None:
 
 class _NullLogger:
   """The logger of a multi-host run's non-zero processes: process 0 logs for all."""
+
   last_eval = None
 
   def log(self, *args, **kwargs) -> None:
@@ -299,23 +347,34 @@ class _RunLogger:
 
   def __init__(self, run_dir: pathlib.Path, total: int, initial: int, progress: bool, t_launch: float):
     from tqdm.auto import tqdm
+
     self._jsonl = open(run_dir / rundir.METRICS_FILE, "a")
     self._progress = progress
-    self._bar = tqdm(total=total, initial=initial, unit="step", unit_scale=True,
-                     disable=not progress, dynamic_ncols=True, file=sys.stderr)
+    self._bar = tqdm(
+      total=total,
+      initial=initial,
+      unit="step",
+      unit_scale=True,
+      disable=not progress,
+      dynamic_ncols=True,
+      file=sys.stderr,
+    )
     self._last = initial
     self._t0 = t_launch
     self._started = False
     self.last_eval = None
     try:
       from tensorboardX import SummaryWriter
+
       self._tb = SummaryWriter(str(run_dir / "tb"))
     except ImportError:  # TensorBoard is optional: metrics.jsonl has everything
       self._tb = None
 
   def started(self) -> None:
     if not self._started and self._progress:
-      self._bar.write(f"[tars3d train] compiled and evaluated the starting policy in {time.time() - self._t0:.0f} s; training")
+      self._bar.write(
+        f"[tars3d train] compiled and evaluated the starting policy in {time.time() - self._t0:.0f} s; training"
+      )
     self._started = True
 
   def evaluating(self) -> None:
@@ -340,8 +399,10 @@ class _RunLogger:
           self.started()
         else:
           length = scalars.get("eval/avg_episode_length", 0.0)
-          self._bar.write(f"[tars3d train] step {step:,} ({record['wall_s']:.0f} s): evaluation {speed:.3f} m/s, "
-                          f"episodes {length:.0f} steps long, reward {scalars.get('eval/episode_reward', 0.0):.4g}")
+          self._bar.write(
+            f"[tars3d train] step {step:,} ({record['wall_s']:.0f} s): evaluation {speed:.3f} m/s, "
+            f"episodes {length:.0f} steps long, reward {scalars.get('eval/episode_reward', 0.0):.4g}"
+          )
       self._started = True
     self._bar.update(max(step - self._last, 0))
     self._last = max(step, self._last)
@@ -353,4 +414,3 @@ class _RunLogger:
     self._jsonl.close()
     if self._tb is not None:
       self._tb.close()
-

@@ -32,15 +32,17 @@ def check_video_path(path) -> pathlib.Path:
 def make_renderer(mj_model, width: int, height: int):
   """A `mujoco.Renderer`, or RenderUnavailable with what to do about it."""
   import mujoco
+
   try:
     return mujoco.Renderer(mj_model, height=height, width=width)
   except Exception as e:  # the GL loaders fail in several ways: EGLError, FatalError, AttributeError
     backend = os.environ.get("MUJOCO_GL", "(default)")
     raise RenderUnavailable(
-        f"cannot render a video: no OpenGL context with MUJOCO_GL={backend} "
-        f"({type(e).__name__}: {str(e)[:200] or 'no message'}). Use MUJOCO_GL=egl on a machine with an "
-        "NVIDIA driver, or MUJOCO_GL=osmesa with libOSMesa installed; or evaluate without --video "
-        "(the metrics do not need it).") from e
+      f"cannot render a video: no OpenGL context with MUJOCO_GL={backend} "
+      f"({type(e).__name__}: {str(e)[:200] or 'no message'}). Use MUJOCO_GL=egl on a machine with an "
+      "NVIDIA driver, or MUJOCO_GL=osmesa with libOSMesa installed; or evaluate without --video "
+      "(the metrics do not need it)."
+    ) from e
 
 
 def record_qpos(env, policy, seconds: float, seed: int = 0) -> np.ndarray:
@@ -48,12 +50,14 @@ def record_qpos(env, policy, seconds: float, seed: int = 0) -> np.ndarray:
   import jax
 
   from tars3d_mjx.rollout import rollout
+
   steps = int(round(seconds / env.dt))
 
   def run(rng):
     s = env.reset(rng)
-    _, (qpos, done) = rollout(env, lambda obs: policy(obs[None])[0], s, steps,
-                              lambda st: (st.pipeline_state.qpos, st.done), batched=False)
+    _, (qpos, done) = rollout(
+      env, lambda obs: policy(obs[None])[0], s, steps, lambda st: (st.pipeline_state.qpos, st.done), batched=False
+    )
     return s.pipeline_state.qpos, qpos, jax.numpy.cumprod(1.0 - done)
 
   q0, qpos, alive = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
@@ -61,10 +65,12 @@ def record_qpos(env, policy, seconds: float, seed: int = 0) -> np.ndarray:
   return np.concatenate([q0[None], qpos[: min(n + 1, steps)]])
 
 
-def render_frames(mj_model, qpos: np.ndarray, width: int = 640, height: int = 480,
-                  every: int = 2, distance_m: float = 0.9) -> list[np.ndarray]:
+def render_frames(
+  mj_model, qpos: np.ndarray, width: int = 640, height: int = 480, every: int = 2, distance_m: float = 0.9
+) -> list[np.ndarray]:
   """RGB frames of `qpos[::every]`, the camera following the robot from its side."""
   import mujoco
+
   renderer = make_renderer(mj_model, width, height)
   data = mujoco.MjData(mj_model)
   camera = mujoco.MjvCamera()
@@ -90,15 +96,19 @@ def write_video(frames: list[np.ndarray], path, fps: float) -> pathlib.Path:
   tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
   if path.suffix.lower() == ".gif":
     from PIL import Image
+
     images = [Image.fromarray(f) for f in frames]
     images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0)
   else:
     try:
       import imageio.v2 as imageio
+
       writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=8, macro_block_size=1)
     except Exception as e:  # imageio or its ffmpeg backend missing
-      raise RenderUnavailable(f"cannot write {path.name}: mp4 needs imageio with imageio-ffmpeg "
-                              f"({type(e).__name__}: {e}); write a .gif instead") from e
+      raise RenderUnavailable(
+        f"cannot write {path.name}: mp4 needs imageio with imageio-ffmpeg "
+        f"({type(e).__name__}: {e}); write a .gif instead"
+      ) from e
     with writer:
       for f in frames:
         writer.append_data(f)
@@ -106,8 +116,9 @@ def write_video(frames: list[np.ndarray], path, fps: float) -> pathlib.Path:
   return path
 
 
-def record_video(env, policy, path, seconds: float = 10.0, seed: int = 0, width: int = 480,
-                 height: int = 360, every: int = 4) -> dict:
+def record_video(
+  env, policy, path, seconds: float = 10.0, seed: int = 0, width: int = 480, height: int = 360, every: int = 4
+) -> dict:
   """Roll out one episode and write it to `path`; returns what was written."""
   path = check_video_path(path)
   make_renderer(env.mj_model, 16, 16).close()  # fail before the rollout if there is no GL

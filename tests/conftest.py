@@ -36,6 +36,7 @@ def tiny_roll_run(tmp_path_factory):
   """A `roll` run of the tiny config (it compiles and runs; it does not learn), trained once per
   test session: the source for export, evaluation and --init-from tests."""
   from tars3d_mjx import training
+
   run_dir = tmp_path_factory.mktemp("runs") / "tiny_roll"
   training.train("roll", run_dir, size="tiny", progress=False)
   return run_dir

@@ -71,8 +71,12 @@ def test_hybrid_stance_conserves_energy_without_hip_torque():
   ml2 = p.mass_kg * p.length_m**2
 
   def energy(th, phi, w, v):
-    return (0.5 * (ml2 + p.wheel_inertia) * w**2 + 0.5 * p.wheel_inertia * (w + v)**2
-            + p.mass_kg * 9.81 * p.length_m * math.cos(th))
+    return (
+      0.5 * (ml2 + p.wheel_inertia) * w**2
+      + 0.5 * p.wheel_inertia * (w + v) ** 2
+      + p.mass_kg * 9.81 * p.length_m * math.cos(th)
+    )
+
   start = np.array([-0.3, 0.2, 3.0, 0.5])  # airborne wheel ahead and turning forward
   pre, lands, t, work, _ = hybrid_roll.stance(start, p)
   assert lands == "other" and work == 0.0 and t > 0
@@ -129,6 +133,7 @@ def test_cli_analytic(tmp_path, capsys):
   out = capsys.readouterr().out
   assert "extension_mm" in out and "no" in out and "hybrid cycle" in out
   import json
+
   hybrid = json.loads((tmp_path / "r.json").read_text())["hybrid_cycle"]
   assert hybrid["alternates"] and hybrid["steps"][0]["pre_rate_rad_s"] == pytest.approx(3.1, abs=1e-3)
   with pytest.raises(SystemExit, match="^tars3d analytic: mass_kg must be > 0, got -1.0$"):
@@ -159,6 +164,7 @@ def test_curved_feet_by_hand():
 # ---------------------------------------------------------------- the round-foot walker
 def test_round_foot_walker_reduces_to_garcia_at_point_feet():
   from tars3d_mjx.analytic import round_foot as rf
+
   (th, thd), t = rf.fixed_point(0.0, 0.009, rf.garcia_seed())
   # Garcia et al. 1998 at gamma = 0.009: theta* = 0.200311, theta'* = -0.199832 (their signs;
   # this module measures theta the other way round), step time 3.88, |lambda| = 0.589.
@@ -169,11 +175,12 @@ def test_round_foot_walker_reduces_to_garcia_at_point_feet():
 
 def test_round_foot_impact_map_by_hand():
   from tars3d_mjx.analytic import round_foot as rf
+
   th, thd = 0.2, 1.0
   # R = 0: theta'+ = cos(2 * 0.2) = 0.921061; the old stance foot leaves at -theta'+ cos 2 theta.
   th_p, thd_p, ps_p, psd_p = rf.impact(th, thd, 0.0)
   assert (th_p, ps_p) == (-0.2, -0.2)
-  assert thd_p == pytest.approx(math.cos(0.4)) and psd_p == pytest.approx(-math.cos(0.4) ** 2)
+  assert thd_p == pytest.approx(math.cos(0.4)) and psd_p == pytest.approx(-(math.cos(0.4) ** 2))
   # R/L = 0.5, theta = 0.2: [0.25 + 0.5 cos 0.2 + 0.25 cos 0.4] / [0.5 + 0.5 cos 0.2]
   # = (0.25 + 0.490033 + 0.230265) / 0.990033 = 0.980067 (less loss than point feet).
   assert rf.impact(th, thd, 0.5)[1] == pytest.approx(0.980067, abs=1e-6)
@@ -187,12 +194,14 @@ def test_round_foot_stance_conserves_energy_on_level_ground():
   from scipy import integrate
 
   from tars3d_mjx.analytic import round_foot as rf
+
   rho = 0.6
 
   def energy(y):  # per unit mass, g = L = 1: 1/2 d2 theta'^2 + hip height
     th, thd = y[0], y[1]
     d2 = rho**2 + (1 - rho) ** 2 + 2 * rho * (1 - rho) * math.cos(th)
     return 0.5 * d2 * thd**2 + rho + (1 - rho) * math.cos(th)
+
   sol = integrate.solve_ivp(rf._rhs, (0, 2.0), [-0.3, 0.8, 0.3, 0.0], args=(rho, 0.0), rtol=1e-11, atol=1e-12)
   e = [energy(y) for y in sol.y.T]
   assert max(e) - min(e) < 1e-6

@@ -9,8 +9,12 @@ from tars3d_mjx import cli
 
 def test_bench_writes_json(tmp_path, capsys):
   out = tmp_path / "bench.json"
-  assert cli.main(["bench", "--envs", "walk", "--num-envs", "2", "--steps", "2", "--calls", "1",
-                   "--no-ant", "--json", str(out)]) == 0
+  assert (
+    cli.main(
+      ["bench", "--envs", "walk", "--num-envs", "2", "--steps", "2", "--calls", "1", "--no-ant", "--json", str(out)]
+    )
+    == 0
+  )
   rows = json.loads(out.read_text())["rows"]
   assert [r["env"] for r in rows] == ["walk"]
   assert rows[0]["physics_steps_per_s"] == pytest.approx(rows[0]["control_steps_per_s"] * 5)
@@ -44,8 +48,11 @@ def test_bench_json_keeps_rows_measured_before_a_cut(tmp_path, monkeypatch):
 def test_help_and_the_parser_do_not_import_jax():
   import subprocess
   import sys
-  code = ("import sys; from tars3d_mjx import cli; cli.build_parser().format_help(); "
-          "print(sorted(m for m in ('jax', 'mujoco', 'brax') if m in sys.modules))")
+
+  code = (
+    "import sys; from tars3d_mjx import cli; cli.build_parser().format_help(); "
+    "print(sorted(m for m in ('jax', 'mujoco', 'brax') if m in sys.modules))"
+  )
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
   assert out.stdout.strip() == "[]"
 
@@ -53,6 +60,7 @@ def test_help_and_the_parser_do_not_import_jax():
 def test_building_an_env_prints_nothing_about_optional_backends():
   import subprocess
   import sys
+
   code = "import tars3d_mjx; tars3d_mjx.make_env('roll')"
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
   assert "warp" not in out.stdout.lower() and "warp" not in out.stderr.lower(), out.stdout + out.stderr
@@ -71,7 +79,14 @@ def test_user_mistakes_end_in_one_line(tmp_path):
 
 
 def test_summary_names_the_next_commands():
-  text = cli.summary_text({"run_dir": "runs/roll", "step": 10, "total_steps": 10, "wall_s": 60.0,
-                           "last_eval": {"eval/mean_forward_speed_m_s": 0.41, "eval/avg_episode_length": 1000.0}})
+  text = cli.summary_text(
+    {
+      "run_dir": "runs/roll",
+      "step": 10,
+      "total_steps": 10,
+      "wall_s": 60.0,
+      "last_eval": {"eval/mean_forward_speed_m_s": 0.41, "eval/avg_episode_length": 1000.0},
+    }
+  )
   assert "0.410 m/s" in text and "tars3d eval runs/roll" in text and "tars3d export runs/roll" in text
   assert "tensorboard --logdir runs/roll/tb" in text

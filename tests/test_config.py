@@ -27,6 +27,7 @@ def test_non_finite_numbers_are_refused(text):
 
 def test_tuples_override_tuples():
   from tars3d_mjx import ppo_config
+
   cfg = apply_overrides(ppo_config.ppo_config("roll", "tiny"), {"policy_layers": parse_value("64,64")})
   assert cfg.policy_layers == (64, 64)
   with pytest.raises(ValueError, match=r"'policy_layers' expects tuple, got 64"):

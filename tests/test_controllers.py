@@ -47,6 +47,7 @@ def test_a_positive_slide_shortens_the_bottom_spoke():
   import mujoco
 
   from tars3d_mjx import model as robot_model
+
   m = robot_model.load_model("flat")
   foot = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "foot_1_bottom")
   slide = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "slide_1")]
@@ -69,7 +70,9 @@ def test_compass_walk_mid_stance_lifts_the_swing_and_pumps_the_stance():
   assert bool(mem.stance_outer) and bool(mem.walking)
   np.testing.assert_allclose(a[:3] * c.HIP_RANGE_RAD, [p_st - f, 0.0, f - p_st], atol=1e-12)  # at rest: already there
   # At rest the pump is fully on: stance soles extended by extend + push * 0.5; swing soles up.
-  np.testing.assert_allclose(_ext_m(a), [p.extend + 0.5 * p.push, -p.lift, -p.lift, p.extend + 0.5 * p.push], atol=1e-12)
+  np.testing.assert_allclose(
+    _ext_m(a), [p.extend + 0.5 * p.push, -p.lift, -p.lift, p.extend + 0.5 * p.push], atol=1e-12
+  )
   # At the set speed the pump is off; above it the soles extend only while the foot is ahead.
   # (The speed is the rocker's, from the stance foot's rate; the hips lead it by lag_s.)
   a, _ = controllers.compass_walk_action(np, _walk_obs(p_st, f), _walking(True, p_st, v=p.speed), p)
@@ -83,11 +86,13 @@ def test_compass_walk_hip_targets_are_continuous_through_a_swap():
   p = controllers.CompassWalkParams()
   eps = 1e-4
   # Just before the swap: outer stance foot at -swap + eps, inner swing foot at +swap - eps.
-  before, mem = controllers.compass_walk_action(np, _walk_obs(-p.swap_angle + eps, p.swap_angle - eps),
-                                                _walking(True, -p.swap_angle + eps), p)
+  before, mem = controllers.compass_walk_action(
+    np, _walk_obs(-p.swap_angle + eps, p.swap_angle - eps), _walking(True, -p.swap_angle + eps), p
+  )
   assert bool(mem.stance_outer)
-  after, mem = controllers.compass_walk_action(np, _walk_obs(-p.swap_angle - eps, p.swap_angle + eps),
-                                               _walking(True, -p.swap_angle - eps), p)
+  after, mem = controllers.compass_walk_action(
+    np, _walk_obs(-p.swap_angle - eps, p.swap_angle + eps), _walking(True, -p.swap_angle - eps), p
+  )
   assert not bool(mem.stance_outer)  # swapped: the inner pair stands
   np.testing.assert_allclose(after[:3], before[:3], atol=1e-3)  # the hips do not jump
   # ... and past the scissor the split is held at 2 swap_angle: the pairs turn as one.

@@ -39,11 +39,19 @@ def test_two_processes_join_and_reduce():
   port = _free_port()
   procs = []
   for i in range(2):
-    env = dict(os.environ, TARS3D_COORDINATOR=f"localhost:{port}", TARS3D_NUM_PROCESSES="2",
-               TARS3D_PROCESS_ID=str(i), JAX_PLATFORMS="cpu")
+    env = dict(
+      os.environ,
+      TARS3D_COORDINATOR=f"localhost:{port}",
+      TARS3D_NUM_PROCESSES="2",
+      TARS3D_PROCESS_ID=str(i),
+      JAX_PLATFORMS="cpu",
+    )
     env.pop("XLA_FLAGS", None)
-    procs.append(subprocess.Popen([sys.executable, "-c", SCRIPT], env=env, stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, text=True))
+    procs.append(
+      subprocess.Popen(
+        [sys.executable, "-c", SCRIPT], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+      )
+    )
   outs = [p.communicate(timeout=180) for p in procs]
   for p, (_, err) in zip(procs, outs):
     assert p.returncode == 0, err[-2000:]
@@ -56,6 +64,7 @@ def test_two_processes_join_and_reduce():
 
 def test_partial_distributed_settings_are_named(monkeypatch):
   from tars3d_mjx import training
+
   monkeypatch.setenv("TARS3D_COORDINATOR", "localhost:1")
   monkeypatch.delenv("TARS3D_NUM_PROCESSES", raising=False)
   monkeypatch.setenv("TARS3D_PROCESS_ID", "0")

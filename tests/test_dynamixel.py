@@ -59,8 +59,10 @@ def test_rolls_through_the_sdk_at_100hz(bus):
   assert summary["jitter_p99_ms"] < 8.0
 
 
-@pytest.mark.parametrize("kind,reason", [("drop", "no status packet"), ("crc", "CRC"),
-                                         ("hardware_error", "hardware error"), ("stale_imu", "stale IMU")])
+@pytest.mark.parametrize(
+  "kind,reason",
+  [("drop", "no status packet"), ("crc", "CRC"), ("hardware_error", "hardware error"), ("stale_imu", "stale IMU")],
+)
 def test_injected_faults_reach_the_safe_state(bus, kind, reason):
   env, emulator, backend = bus
   spec = env.task_spec

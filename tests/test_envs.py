@@ -96,8 +96,9 @@ def test_unknown_env_and_config_key_are_named():
     tars3d_mjx.make_env("roll", {"physics.solver_iterations": 0})
   with pytest.raises(ValueError, match=r"physics.terrain_feet 'wheels'; valid choices: spheres, mesh"):
     tars3d_mjx.make_env("terrain", {"physics.terrain_feet": "wheels"})
-  old = tars3d_mjx.make_env("roll", {"physics.integrator": "implicitfast", "physics.solver_iterations": 2,
-                                     "physics.max_contact_points": 6})
+  old = tars3d_mjx.make_env(
+    "roll", {"physics.integrator": "implicitfast", "physics.solver_iterations": 2, "physics.max_contact_points": 6}
+  )
   assert old.mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
   assert old.mj_model.opt.iterations == 2 and old.mjx_model.opt.iterations == 2
   assert old.mj_model.numeric("max_contact_points").data[0] == 6
@@ -113,6 +114,7 @@ def test_kinematics_match_mujoco_velocities(compiled_env):
   """The heading-frame velocities agree with MuJoCo's own object velocity of the axle centre."""
   import mujoco
   from mujoco import mjx
+
   env, _, _ = compiled_env("walk")
   m = env.mj_model
   d = mujoco.MjData(m)
@@ -128,13 +130,21 @@ def test_kinematics_match_mujoco_velocities(compiled_env):
   assert float(kin["yaw"]) == pytest.approx(0.6, abs=1e-5)
 
 
-@pytest.mark.parametrize("name, turned_deg, fallen", [
-    ("walk", 30, False), ("walk", 70, True), ("walk", 180, False),  # 180: the symmetric block upside down
-    ("roll", 70, False), ("roll", 135, False)])
+@pytest.mark.parametrize(
+  "name, turned_deg, fallen",
+  [
+    ("walk", 30, False),
+    ("walk", 70, True),
+    ("walk", 180, False),  # 180: the symmetric block upside down
+    ("roll", 70, False),
+    ("roll", 135, False),
+  ],
+)
 def test_walk_falls_when_it_goes_over_its_feet_roll_does_not(compiled_env, name, turned_deg, fallen):
   """Turning the whole robot about its axle (the hip axis, world y at rest) is rolling: a fall for
   `walk` once the mean leg axis passes 60 deg from vertical, the point of `roll`."""
   from mujoco import mjx
+
   env, _, _ = compiled_env(name)
   m = env.mj_model
   d = mujoco.MjData(m)
@@ -152,6 +162,7 @@ def test_drop_settles_on_its_feet_in_mjx(compiled_env):
   """The env's own MJX physics (integrator, solver iterations, contacts kept), not C MuJoCo's:
   dropped from 2 cm it comes to rest standing, no deep penetration, no blow-up."""
   from mujoco import mjx
+
   env, _, _ = compiled_env("walk")
   m = env.mj_model
   data = mjx.make_data(m).replace(qpos=jnp.asarray(m.qpos0).at[2].add(0.02), ctrl=jnp.zeros(m.nu))
@@ -161,10 +172,11 @@ def test_drop_settles_on_its_feet_in_mjx(compiled_env):
       d = mjx.step(env.mjx_model, d)
       contact = d._impl.contact if hasattr(d, "_impl") else d.contact
       return d, (jnp.min(contact.dist), d.qvel)
+
     return jax.lax.scan(body, d, None, length=int(1.5 / m.opt.timestep))
 
   data, (dist, qvel) = jax.jit(run)(data)
-  qvel = np.asarray(qvel)[-int(0.5 / m.opt.timestep):]  # the last half second
+  qvel = np.asarray(qvel)[-int(0.5 / m.opt.timestep) :]  # the last half second
   assert np.all(np.isfinite(np.asarray(data.qpos)))
   assert float(dist.min()) > -0.005
   # At rest on the bottom plates; the block on arc feet may still roll slowly (neutral, like a

@@ -18,10 +18,12 @@ def random_policy(tmp_path_factory):
   """A randomly initialised [400, 200, 100] ELU policy with a non-trivial normaliser."""
   from brax.training.acme import running_statistics
   from brax.training.agents.ppo import networks as ppo_networks
+
   env, _, _ = compiled("roll")
   cfg = ppo_config.ppo_config("roll", "full")
-  network = ppo_config.make_network_factory(cfg)(env.observation_size, env.action_size,
-                                               preprocess_observations_fn=running_statistics.normalize)
+  network = ppo_config.make_network_factory(cfg)(
+    env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
+  )
   key = jax.random.PRNGKey(3)
   policy_params = network.policy_network.init(key)
   stats = running_statistics.init_state(jax.ShapeDtypeStruct((env.observation_size,), np.float32))
@@ -88,10 +90,13 @@ def test_safety_never_leaves_limits(desired, last):
 def test_runtime_policy_needs_no_jax(random_policy):
   import subprocess
   import sys
+
   path, _, env = random_policy
-  code = ("import sys, numpy as np; from tars3d_mjx.runtime import Policy; "
-          f"p = Policy.load({str(path)!r}); a = p.action(np.zeros({env.observation_size})); "
-          "assert a.shape == (7,) and 'jax' not in sys.modules, sorted(m for m in sys.modules if 'jax' in m)")
+  code = (
+    "import sys, numpy as np; from tars3d_mjx.runtime import Policy; "
+    f"p = Policy.load({str(path)!r}); a = p.action(np.zeros({env.observation_size})); "
+    "assert a.shape == (7,) and 'jax' not in sys.modules, sorted(m for m in sys.modules if 'jax' in m)"
+  )
   subprocess.run([sys.executable, "-c", code], check=True, cwd=str(c.PACKAGE_ROOT.parent))
 
 
@@ -99,6 +104,7 @@ def test_cli_run_sim_backend(random_policy, tmp_path, capsys):
   import json
 
   from tars3d_mjx import cli
+
   path, _, _ = random_policy
   log = tmp_path / "run.jsonl"
   assert cli.main(["run", "--policy", str(path), "--backend", "sim", "--duration", "0.5", "--log", str(log)]) == 0

@@ -57,7 +57,7 @@ def test_foot_arcs_and_height(mj_model):
     if mj_model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
       mesh = mj_model.geom_dataid[g]
       start, n = mj_model.mesh_vertadr[mesh], mj_model.mesh_vertnum[mesh]
-      verts = mj_model.mesh_vert[start:start + n]
+      verts = mj_model.mesh_vert[start : start + n]
       zs.append((d.geom_xpos[g] + verts @ d.geom_xmat[g].reshape(3, 3).T)[:, 2])
   zs = np.concatenate(zs)
   assert zs.max() - zs.min() == pytest.approx(0.248, abs=0.005)
@@ -75,7 +75,8 @@ def test_only_feet_collide(mj_model):
   for a in range(mj_model.ngeom):
     for b in range(a + 1, mj_model.ngeom):
       collide = (mj_model.geom_contype[a] & mj_model.geom_conaffinity[b]) or (
-          mj_model.geom_contype[b] & mj_model.geom_conaffinity[a])
+        mj_model.geom_contype[b] & mj_model.geom_conaffinity[a]
+      )
       assert bool(collide) == ({a, b} & feet != set() and floor in {a, b}), (a, b)
 
 
@@ -119,6 +120,7 @@ def test_terrain_amplitude():
 def test_leg_pair_inertia_matches_the_gait_models(mj_model):
   # The hybrid rolling model's wheel is one leg pair (L1 + L2) about the axle.
   from tars3d_mjx.analytic import hybrid_roll
+
   pair = robot_model.inertia_about_axle(mj_model, ("leg_1", "leg_2"))
   assert pair == pytest.approx(hybrid_roll.HybridParams().wheel_inertia, rel=0.01)
   assert robot_model.inertia_about_axle(mj_model) == pytest.approx(2 * pair, rel=1e-6)  # the pairs are alike
@@ -152,14 +154,17 @@ def test_terrain_feet_choose_what_touches_the_heightfield(mj_model, feet):
   assert [g for g in range(m.ngeom) if m.geom_conaffinity[g]] == [floor]  # nothing else collides
   # On the plane the spheres never collide: the flat scene's contacts are the plates' alone.
   plane = _id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
-  assert not any(mj_model.geom_contype[_id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, n)] & mj_model.geom_conaffinity[plane]
-                 for n in spheres)
+  assert not any(
+    mj_model.geom_contype[_id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, n)] & mj_model.geom_conaffinity[plane]
+    for n in spheres
+  )
   with pytest.raises(ValueError, match="valid choices: spheres, mesh"):
     robot_model.load_model("terrain", terrain_feet="cubes")
 
 
 def test_drop_on_a_level_heightfield_rests_as_on_the_floor(mj_model):
   """On a heightfield of zero amplitude the spheres hold the robot at the plates' height on the plane."""
+
   def drop(m):
     d = mujoco.MjData(m)
     d.qpos[2] += 0.02
@@ -167,6 +172,7 @@ def test_drop_on_a_level_heightfield_rests_as_on_the_floor(mj_model):
       mujoco.mj_step(m, d)
     assert np.all(np.isfinite(d.qpos)) and np.abs(d.qvel).max() < 1e-2
     return d.qpos[2], min(d.contact[i].dist for i in range(d.ncon))
+
   plane_z, _ = drop(mj_model)
   field_z, rest = drop(robot_model.load_model("terrain", terrain_amplitude_m=0.0))
   assert field_z == pytest.approx(plane_z, abs=0.001)
@@ -177,6 +183,7 @@ def test_the_heightfield_outlasts_an_episode():
   """From anywhere it spawns, the robot stays on the field for a whole episode at 1.1 m/s (the
   fastest policy so far rolled at 0.99 m/s); off the edge there is no ground."""
   from tars3d_mjx.envs.base import default_config
+
   seconds = default_config().episode_length * c.CONTROL_DT_S
   spawn_half = c.TERRAIN_SIZE_M / 2 - c.TERRAIN_SPAWN_MARGIN_M
   assert spawn_half > 0

@@ -31,6 +31,7 @@ def test_zero_counts_fail_before_compiling(key):
 
 def test_train_kwargs_are_brax_ppo_train_arguments():
   from brax.training.agents.ppo import train as ppo_train
+
   kwargs = ppo_config.ppo_train_kwargs(ppo_config.ppo_config("walk", "full"))
   accepted = set(inspect.signature(ppo_train.train).parameters)
   assert set(kwargs) <= accepted, set(kwargs) - accepted

@@ -10,12 +10,15 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 def test_results_page_readme_and_model_cards_match_their_json():
-  out = subprocess.run([sys.executable, str(REPO / "benchmarks" / "results.py"), "--check"], capture_output=True, text=True)
+  out = subprocess.run(
+    [sys.executable, str(REPO / "benchmarks" / "results.py"), "--check"], capture_output=True, text=True
+  )
   assert out.returncode == 0, out.stderr
 
 
 def test_results_check_fails_on_a_figure_edited_by_hand(tmp_path, monkeypatch):
   import importlib.util
+
   spec = importlib.util.spec_from_file_location("results", REPO / "benchmarks" / "results.py")
   results = importlib.util.module_from_spec(spec)
   spec.loader.exec_module(results)
@@ -54,10 +57,10 @@ DIARY = re.compile(r"\b[Ss]ession \d+|lent (GPU )?machine|device time|no device 
 
 
 def test_project_files_speak_of_the_project():
-  files = subprocess.run(["git", "ls-files", "*.md", "*.py", "*.sh", "*.toml"], cwd=REPO, capture_output=True,
-                         text=True, check=True).stdout.split()
-  found = [f for f in files if DIARY.search((REPO / f).read_text(errors="replace"))
-           and f != "tests/test_results.py"]
+  files = subprocess.run(
+    ["git", "ls-files", "*.md", "*.py", "*.sh", "*.toml"], cwd=REPO, capture_output=True, text=True, check=True
+  ).stdout.split()
+  found = [f for f in files if DIARY.search((REPO / f).read_text(errors="replace")) and f != "tests/test_results.py"]
   assert not found, found
 
 

@@ -5,10 +5,24 @@ import numpy as np
 from tars3d_mjx import rewards
 
 
-def isaaclab_compute_rewards(actions, reset_terminated, up_weight, heading_weight, heading_proj,
-                             up_proj, dof_vel, dof_pos_scaled, potentials, prev_potentials,
-                             actions_cost_scale, energy_cost_scale, dof_vel_scale, death_cost,
-                             alive_reward_scale, motor_effort_ratio):
+def isaaclab_compute_rewards(
+  actions,
+  reset_terminated,
+  up_weight,
+  heading_weight,
+  heading_proj,
+  up_proj,
+  dof_vel,
+  dof_pos_scaled,
+  potentials,
+  prev_potentials,
+  actions_cost_scale,
+  energy_cost_scale,
+  dof_vel_scale,
+  death_cost,
+  alive_reward_scale,
+  motor_effort_ratio,
+):
   """Line by line from isaaclab_tasks/direct/locomotion/locomotion_env.py, torch -> numpy."""
   heading_weight_tensor = np.ones_like(heading_proj) * heading_weight
   heading_reward = np.where(heading_proj > 0.8, heading_weight_tensor, heading_weight * heading_proj / 0.8)
@@ -19,9 +33,15 @@ def isaaclab_compute_rewards(actions, reset_terminated, up_weight, heading_weigh
   dof_at_limit_cost = np.sum(dof_pos_scaled > 0.98, axis=-1)
   alive_reward = np.ones_like(potentials) * alive_reward_scale
   progress_reward = potentials - prev_potentials
-  total_reward = (progress_reward + alive_reward + up_reward + heading_reward
-                  - actions_cost_scale * actions_cost - energy_cost_scale * electricity_cost
-                  - dof_at_limit_cost)
+  total_reward = (
+    progress_reward
+    + alive_reward
+    + up_reward
+    + heading_reward
+    - actions_cost_scale * actions_cost
+    - energy_cost_scale * electricity_cost
+    - dof_at_limit_cost
+  )
   return np.where(reset_terminated, np.ones_like(total_reward) * death_cost, total_reward)
 
 
@@ -40,22 +60,55 @@ def test_matches_isaaclab_on_random_inputs():
   terminated = rng.uniform(size=n) < 0.1
   w = dict(up=0.1, heading=0.5, actions=0.005, energy=0.05, alive=0.5, death=-2.0, dof_vel_scale=0.2)
   expected = isaaclab_compute_rewards(
-      actions, terminated, w["up"], w["heading"], heading_proj, up_proj, dof_vel, dof_pos_scaled,
-      pot_now, pot_prev, w["actions"], w["energy"], w["dof_vel_scale"], w["death"], w["alive"],
-      np.ones(7, np.float32))
+    actions,
+    terminated,
+    w["up"],
+    w["heading"],
+    heading_proj,
+    up_proj,
+    dof_vel,
+    dof_pos_scaled,
+    pot_now,
+    pot_prev,
+    w["actions"],
+    w["energy"],
+    w["dof_vel_scale"],
+    w["death"],
+    w["alive"],
+    np.ones(7, np.float32),
+  )
   unscaled = rewards.terms(
-      potential_now=pot_now.astype(np.float32), potential_prev=pot_prev.astype(np.float32),
-      up_proj=up_proj, heading_proj=heading_proj, action=actions, dof_vel=dof_vel,
-      dof_pos_scaled=dof_pos_scaled, axle_rate_rad_s=np.zeros(n, np.float32),
-      dof_vel_scale=w["dof_vel_scale"], joint_soft_limit=0.95, spin_max_rad_s=10.0)
-  scales = {"progress": 1.0, "alive": w["alive"], "up": w["up"], "heading": w["heading"],
-            "actions": -w["actions"], "energy": -w["energy"], "dof_at_limit": -1.0,
-            "joint_limit": 0.0, "spin": 0.0}
+    potential_now=pot_now.astype(np.float32),
+    potential_prev=pot_prev.astype(np.float32),
+    up_proj=up_proj,
+    heading_proj=heading_proj,
+    action=actions,
+    dof_vel=dof_vel,
+    dof_pos_scaled=dof_pos_scaled,
+    axle_rate_rad_s=np.zeros(n, np.float32),
+    dof_vel_scale=w["dof_vel_scale"],
+    joint_soft_limit=0.95,
+    spin_max_rad_s=10.0,
+  )
+  scales = {
+    "progress": 1.0,
+    "alive": w["alive"],
+    "up": w["up"],
+    "heading": w["heading"],
+    "actions": -w["actions"],
+    "energy": -w["energy"],
+    "dof_at_limit": -1.0,
+    "joint_limit": 0.0,
+    "spin": 0.0,
+  }
   total, scaled = rewards.combine(unscaled, scales, terminated, w["death"])
   # Potentials are ~1e5 in float32: the progress difference carries ~1e-2 rounding.
   np.testing.assert_allclose(np.asarray(total), expected, atol=2e-2)
-  np.testing.assert_allclose(np.asarray(total) - np.asarray(scaled["progress"]) * ~terminated,
-                             expected - (pot_now - pot_prev) * ~terminated, atol=1e-4)
+  np.testing.assert_allclose(
+    np.asarray(total) - np.asarray(scaled["progress"]) * ~terminated,
+    expected - (pot_now - pot_prev) * ~terminated,
+    atol=1e-4,
+  )
   assert terminated.any() and (up_proj > 0.93).any() and (up_proj <= 0.93).any()
 
 

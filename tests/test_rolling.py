@@ -10,8 +10,7 @@ from tars3d_mjx import controllers, evaluate
 
 
 def test_scripted_pattern_rolls_half_a_metre_in_ten_seconds():
-  env = tars3d_mjx.make_env("roll", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0,
-                                     "noise.init_slide_m": 0.0})
+  env = tars3d_mjx.make_env("roll", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
 
   def rollout(rng):
     state = env.reset(rng)
@@ -19,6 +18,7 @@ def test_scripted_pattern_rolls_half_a_metre_in_ten_seconds():
     def body(s, _):
       s = env.step(s, controllers.wheel_roll_action(jnp, s.obs))
       return s, (s.pipeline_state.site_xpos[env.axle_site_id], s.done, env.kinematics(s.pipeline_state)["pitch"])
+
     return jax.lax.scan(body, state, None, length=int(10.0 / env.dt))[1]
 
   centre, done, pitch = map(np.asarray, jax.jit(rollout)(jax.random.PRNGKey(0)))

@@ -40,8 +40,16 @@ def test_estimator_against_ground_truth(roll_env):
     e = est.update(meas)
     truth = backend.ground_truth()
     obs = loop.observe(spec, e, meas, np.array([1000.0, 0.0]), np.zeros(7))
-    targets = actions.action_to_target(np, controllers.wheel_roll_action(np, obs), targets, spec.ctrl_low,
-                                       spec.ctrl_high, spec.locked_mask, spec.locked_value, spec.max_step)
+    targets = actions.action_to_target(
+      np,
+      controllers.wheel_roll_action(np, obs),
+      targets,
+      spec.ctrl_low,
+      spec.ctrl_high,
+      spec.locked_mask,
+      spec.locked_value,
+      spec.max_step,
+    )
     backend.write(targets)
     backend.advance()
     if k > 100:
@@ -59,19 +67,26 @@ def test_leg_odometry_uses_the_contact_legs_own_rate():
 
   from tars3d_mjx import constants as c
   from tars3d_mjx.runtime.estimator import leg_angular_velocity, quat_to_mat
+
   backend = SimBackend()
   rng = np.random.default_rng(0)
-  backend.data.qpos[backend._qpos[:len(c.HIP_JOINTS)]] = rng.uniform(-1.0, 1.0, len(c.HIP_JOINTS))
+  backend.data.qpos[backend._qpos[: len(c.HIP_JOINTS)]] = rng.uniform(-1.0, 1.0, len(c.HIP_JOINTS))
   backend.data.qvel[:] = rng.normal(0.0, 2.0, backend.model.nv)
   mujoco.mj_forward(backend.model, backend.data)
   meas = backend.read()
   rot = quat_to_mat(meas.imu_quat)
-  hip_vel = meas.joint_vel[:len(c.HIP_JOINTS)]
+  hip_vel = meas.joint_vel[: len(c.HIP_JOINTS)]
   assert np.abs(hip_vel).min() > 0.1  # every hip turning: a wrong sign or order would show
   for leg, body in enumerate(c.LEG_BODIES):
     v = np.zeros(6)
-    mujoco.mj_objectVelocity(backend.model, backend.data, mujoco.mjtObj.mjOBJ_BODY,
-                             mujoco.mj_name2id(backend.model, mujoco.mjtObj.mjOBJ_BODY, body), v, 0)
+    mujoco.mj_objectVelocity(
+      backend.model,
+      backend.data,
+      mujoco.mjtObj.mjOBJ_BODY,
+      mujoco.mj_name2id(backend.model, mujoco.mjtObj.mjOBJ_BODY, body),
+      v,
+      0,
+    )
     np.testing.assert_allclose(leg_angular_velocity(rot, rot @ meas.imu_gyro, hip_vel, leg), v[:3], atol=1e-6)
 
 
@@ -81,6 +96,7 @@ def test_runtime_observation_equals_env_observation(roll_env):
   Compared at reset, where the env has run mjx.forward: after a step, MuJoCo's kinematics
   (xmat, site_xpos) describe the state before the last substep's integration, 2 ms stale."""
   from tars3d_mjx.runtime.estimator import Estimate, quat_to_mat
+
   env, reset, _ = compiled("roll")  # the session's compiled batch reset; the first env of 4
   spec = env.task_spec
   batch = reset(jax.random.split(jax.random.PRNGKey(4), 4))  # random joints and velocities
@@ -89,6 +105,7 @@ def test_runtime_observation_equals_env_observation(roll_env):
   backend.data.qpos[:] = np.asarray(state.pipeline_state.qpos)
   backend.data.qvel[:] = np.asarray(state.pipeline_state.qvel)
   import mujoco
+
   mujoco.mj_forward(backend.model, backend.data)
   meas = backend.read()
   truth = backend.ground_truth()
@@ -194,6 +211,7 @@ def test_scripted_compass_walk_through_the_runtime():
     swaps[0] += int(new.stance_outer != mem[0].stance_outer)
     mem[0] = new
     return action
+
   summary = loop.run(walker, backend, spec, 10.0)
   assert summary["faults"] == []
   assert backend.ground_truth()["centre"][2] > 0.1  # still up: the axle at about the sole radius

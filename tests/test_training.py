@@ -42,8 +42,9 @@ def test_bad_overrides_fail_before_compiling(tmp_path):
     training.train("hop", tmp_path / "r", size="tiny", progress=False)
 
   with pytest.raises(ValueError, match=r"256 x 8 = 2048 is not a multiple of num_envs = 8192; e.g. batch_size=1024"):
-    training.train("roll", tmp_path / "r", ppo_overrides={"num_envs": 8192, "batch_size": 256}, size="full",
-                   progress=False)
+    training.train(
+      "roll", tmp_path / "r", ppo_overrides={"num_envs": 8192, "batch_size": 256}, size="full", progress=False
+    )
 
 
 def test_full_config_batch_follows_num_envs():
@@ -66,6 +67,7 @@ def test_walk_defaults_are_the_recipe_that_walked_on_the_h100():
   """walk: discounting 0.99 and progress capped at 0.25 m/s (the GPU walk policy's run config,
   benchmarks/results/walk_h100_config.json); roll and terrain keep IsaacLab's uncapped progress and 0.97."""
   import tars3d_mjx
+
   assert ppo_config.ppo_config("walk", "full").discounting == 0.99
   assert tars3d_mjx.default_config("walk").reward.target_speed_m_s == 0.25
   for task in ("roll", "terrain"):
@@ -85,6 +87,7 @@ def test_runs_saved_before_a_key_existed_load_as_trained(task):
   env = rundir.env_from_run(saved)
   assert env.config.termination.min_up_proj == 0.0
   import tars3d_mjx
+
   assert tars3d_mjx.default_config(saved["task"]).termination.min_up_proj == (0.5 if saved["task"] == "walk" else 0.0)
   # ... and the physics they trained in (implicitfast, 2 Newton iterations), not today's default.
   assert (env.mj_model.opt.integrator, env.mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
@@ -105,9 +108,16 @@ def _count(x):
 
 def test_init_from_is_refused_where_it_cannot_apply(tmp_path, tiny_roll_run):
   with pytest.raises(ValueError, match=r"policy_layers=\(400, 200, 100\) differs from the source run's \(32, 32\)"):
-    training.train("terrain", tmp_path / "bad", ppo_overrides={"policy_layers": (400, 200, 100)}, size="tiny",
-                   progress=False, init_from=tiny_roll_run)
+    training.train(
+      "terrain",
+      tmp_path / "bad",
+      ppo_overrides={"policy_layers": (400, 200, 100)},
+      size="tiny",
+      progress=False,
+      init_from=tiny_roll_run,
+    )
   from tars3d_mjx import cli
+
   with pytest.raises(SystemExit, match=r"--init-from starts a new run"):
     cli.main(["train", "--resume", str(tmp_path), "--init-from", str(tiny_roll_run)])
   with pytest.raises(FileNotFoundError, match=r"is .* a tars3d run directory"):
@@ -115,17 +125,31 @@ def test_init_from_is_refused_where_it_cannot_apply(tmp_path, tiny_roll_run):
 
 
 def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
-  """Also the multi-device path: trained on 2 devices, resumed on 1, same state shapes; and a
-  run started from another run's policy (--init-from the session's tiny roll run; the same task,
-  so the resumed run loads the fixture's compiled programs from the compilation cache)."""
+  """A run started from another run's policy (--init-from the session's tiny roll run), killed
+  after its first checkpoint and resumed. The same task and config as the source, so both the
+  killed process and the resumed run load the source's compiled programs from the session's
+  compilation cache. (Several devices and processes: tests/test_distributed.py.)"""
   SOURCE = tiny_roll_run
   run_dir = tmp_path / "run"
-  # The killed run is data-parallel over two (emulated) CPU devices, Brax's pmap path; the
-  # resumed one runs on this process's single device.
-  env = dict(os.environ, PYTHONPATH=str(REPO), XLA_FLAGS="--xla_force_host_platform_device_count=2")
+  env = dict(os.environ, PYTHONPATH=str(REPO))
   # 3 epochs of 160 steps; killed as soon as the first checkpoint is complete.
-  cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "roll", "--size", "tiny",
-         "--out", str(run_dir), "--ppo", "num_evals=4", "num_timesteps=480", "--init-from", str(SOURCE)]
+  cmd = [
+    sys.executable,
+    "-m",
+    "tars3d_mjx.cli",
+    "train",
+    "--task",
+    "roll",
+    "--size",
+    "tiny",
+    "--out",
+    str(run_dir),
+    "--ppo",
+    "num_evals=4",
+    "num_timesteps=480",
+    "--init-from",
+    str(SOURCE),
+  ]
   proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
   deadline = time.time() + 600
   while not rundir.checkpoint_steps(run_dir):
@@ -154,7 +178,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   assert rundir.read_run_config(run_dir)["init_from"] == {"run": str(SOURCE), "task": "roll", "step": src_step}
 
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-  assert before and all(r["num_devices"] == 2 for r in before)
+  assert before and all(r["num_devices"] == 1 for r in before)
   assert all(r["step"] > 0 for r in before)  # Brax's evaluation before training sees the fresh policy: not logged
   # Resumed as saved: the same programs as the session's tiny roll run, loaded from the cache.
   summary = training.train("walk", run_dir, resume=True, progress=False)
@@ -173,8 +197,11 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
 
   with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*480\]"):
     evaluate.evaluate(run_dir, episodes=2, seconds=0.2, step=170)
-  with pytest.raises(ValueError, match=r"physics.\* settings only, got reward.scales.alive; valid: physics.integrator, "
-                                       r"physics.max_contact_points, physics.solver_iterations"):
+  with pytest.raises(
+    ValueError,
+    match=r"physics.\* settings only, got reward.scales.alive; valid: physics.integrator, "
+    r"physics.max_contact_points, physics.solver_iterations",
+  ):
     evaluate.evaluate(run_dir, physics={"reward.scales.alive": 1.0})
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480)
   assert metrics["step"] == 480 and metrics["seed"] == 1
@@ -185,8 +212,14 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or {"episodes": 2})
   other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480, physics=other)
-  assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (mujoco.mjtIntegrator.mjINT_IMPLICITFAST, 2)
-  assert seen[0].config.reward.scales.alive == rundir.env_from_run(rundir.read_run_config(run_dir)).config.reward.scales.alive
+  assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (
+    mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    2,
+  )
+  assert (
+    seen[0].config.reward.scales.alive
+    == rundir.env_from_run(rundir.read_run_config(run_dir)).config.reward.scales.alive
+  )
   assert metrics["physics"] == other
 
 
@@ -195,28 +228,39 @@ def test_resume_records_changed_settings(tmp_path, tiny_roll_run):
   and the reward's, may change on resume; config.json records them with the step they start at.
   (The tiny run is finished, so nothing trains here.)"""
   import shutil
+
   run_dir = tmp_path / "run"
   shutil.copytree(tiny_roll_run, run_dir)
   last = rundir.checkpoint_steps(run_dir)[-1]
-  summary = training.train("walk", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.98},
-                           resume=True, progress=False)
+  summary = training.train(
+    "walk", run_dir, {"reward.target_speed_m_s": 0.3}, {"discounting": 0.98}, resume=True, progress=False
+  )
   assert summary["step"] == last
   run = rundir.read_run_config(run_dir)
   assert run["task"] == "roll" and run["ppo_config"]["discounting"] == 0.98
   assert run["env_config"]["reward"]["target_speed_m_s"] == 0.3
-  assert run["resume_overrides"] == [{"from_step": last, "ppo": {"discounting": 0.98},
-                                      "env": {"reward.target_speed_m_s": 0.3}}]
+  assert run["resume_overrides"] == [
+    {"from_step": last, "ppo": {"discounting": 0.98}, "env": {"reward.target_speed_m_s": 0.3}}
+  ]
 
 
 def test_time_to_rolling_reads_the_recorded_h100_run(capsys, tmp_path):
   import importlib.util
+
   spec = importlib.util.spec_from_file_location("time_to_rolling", REPO / "benchmarks" / "time_to_rolling.py")
   ttr = importlib.util.module_from_spec(spec)
   spec.loader.exec_module(ttr)
-  records = [{"step": 0, "wall_s": 70.0, "eval/episode_forward_speed": 4.0, "eval/avg_episode_length": 1000.0},
-             {"step": 10, "wall_s": 90.0, "eval/episode_forward_speed": 300.0, "eval/avg_episode_length": 500.0},  # fast, but falls
-             {"step": 20, "wall_s": 99.0},  # a training record
-             {"step": 30, "wall_s": 120.0, "eval/episode_forward_speed": 460.0, "eval/avg_episode_length": 1000.0}]
+  records = [
+    {"step": 0, "wall_s": 70.0, "eval/episode_forward_speed": 4.0, "eval/avg_episode_length": 1000.0},
+    {
+      "step": 10,
+      "wall_s": 90.0,
+      "eval/episode_forward_speed": 300.0,
+      "eval/avg_episode_length": 500.0,
+    },  # fast, but falls
+    {"step": 20, "wall_s": 99.0},  # a training record
+    {"step": 30, "wall_s": 120.0, "eval/episode_forward_speed": 460.0, "eval/avg_episode_length": 1000.0},
+  ]
   hit = ttr.first_at_bar(records, 0.45, 0.95, 1000)
   assert (hit["step"], hit["wall_s"]) == (30, 120.0) and hit["speed_m_s"] == pytest.approx(0.46)
   assert ttr.first_at_bar(records, 0.5, 0.95, 1000) is None
@@ -230,10 +274,10 @@ def test_time_to_rolling_reads_the_recorded_h100_run(capsys, tmp_path):
 
 def test_resume_refuses_settings_that_change_the_state(tmp_path, capsys):
   from tars3d_mjx import cli
+
   with pytest.raises(SystemExit, match=r"num_envs cannot change on resume.*those that can: discounting"):
     cli.main(["train", "--resume", str(tmp_path), "--ppo", "num_envs=4"])
   with pytest.raises(SystemExit, match=r"num_timesteps cannot change on resume"):
     cli.main(["train", "--resume", str(tmp_path), "--timesteps", "1000"])
   with pytest.raises(SystemExit, match=r"termination.min_up_proj cannot change on resume.*only the reward's can"):
     cli.main(["train", "--resume", str(tmp_path), "--set", "termination.min_up_proj=0.1"])
-

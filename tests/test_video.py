@@ -35,8 +35,9 @@ def test_video_path_must_be_mp4_or_gif(tmp_path):
 def test_renders_a_gif_or_says_why_not(tmp_path, backend):
   out = tmp_path / "clip.gif"
   env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
-  proc = subprocess.run([sys.executable, "-c", RENDER_SCRIPT, str(out)], env=env, capture_output=True,
-                        text=True, timeout=300)
+  proc = subprocess.run(
+    [sys.executable, "-c", RENDER_SCRIPT, str(out)], env=env, capture_output=True, text=True, timeout=300
+  )
   if proc.returncode != 0:  # MuJoCo itself could not load this GL backend: named at import
     assert f"MuJoCo could not load its OpenGL backend MUJOCO_GL={backend}" in proc.stderr, proc.stderr[-2000:]
     assert "unset MUJOCO_GL" in proc.stderr and not out.exists()

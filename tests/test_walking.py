@@ -13,8 +13,7 @@ from tars3d_mjx import controllers
 
 def test_scripted_compass_walk_steps_forward(compiled_env):
   env, _, step = compiled_env("walk")  # the shared jitted step; only the start is noise-free
-  quiet = tars3d_mjx.make_env("walk", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0,
-                                       "noise.init_slide_m": 0.0})
+  quiet = tars3d_mjx.make_env("walk", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
   state = jax.jit(jax.vmap(quiet.reset))(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
   p = controllers.CompassWalkParams()
   mem = controllers.compass_walk_memory(np)

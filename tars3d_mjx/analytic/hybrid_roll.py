@@ -39,16 +39,16 @@ from tars3d_mjx.analytic.rolling import G
 
 @dataclass(frozen=True)
 class HybridParams:
-  mass_kg: float = 0.99            # paper
-  length_m: float = 0.124          # paper: spoke = foot-arc radius
-  spokes: int = 8                  # paper: 2 alpha = 45 deg
-  wheel_inertia: float = 0.0037    # model: one leg pair about the axle (2 x 0.00186 kg m^2, MJCF)
-  lead_gain: float = 0.5           # c in phi* = c theta (the airborne wheel's lead per stance angle)
-  hip_kp: float = c.HIP_KP         # N m/rad
-  hip_kd: float = 0.5              # N m s/rad, about critical for I_w and kp
+  mass_kg: float = c.TOTAL_MASS_KG  # paper
+  length_m: float = c.PAPER_LEG_LENGTH_M  # paper: spoke = foot-arc radius
+  spokes: int = 8  # paper: 2 alpha = 45 deg
+  wheel_inertia: float = 0.0037  # model: one leg pair about the axle (2 x 0.00186 kg m^2, MJCF)
+  lead_gain: float = 0.5  # c in phi* = c theta (the airborne wheel's lead per stance angle)
+  hip_kp: float = c.HIP_KP  # N m/rad
+  hip_kd: float = 0.5  # N m s/rad, about critical for I_w and kp
   hip_torque_max: float = c.SERVO_STALL_TORQUE_NM  # N m
-  impulse: float = 0.0             # J per contact (N m s), the stance leg's extension
-  dt: float = 1e-4                 # RK4 step (s); the stance lasts ~0.25 s
+  impulse: float = 0.0  # J per contact (N m s), the stance leg's extension
+  dt: float = 1e-4  # RK4 step (s); the stance lasts ~0.25 s
 
   @property
   def alpha(self) -> float:
@@ -134,8 +134,15 @@ def step_map(x, p: HybridParams):
   pre, lands, t, work, clearance = out
   post, delta = impact(pre, lands, p)
   return np.array([post[0], post[2], post[1], post[3]]), {
-      "lands": lands, "time_s": t, "delta_rad": delta, "hip_work_J": work, "pre_rate": pre[2],
-      "phi_pre": pre[1], "theta_pre": pre[0], "clearance_m": clearance}
+    "lands": lands,
+    "time_s": t,
+    "delta_rad": delta,
+    "hip_work_J": work,
+    "pre_rate": pre[2],
+    "phi_pre": pre[1],
+    "theta_pre": pre[0],
+    "clearance_m": clearance,
+  }
 
 
 def fixed_point(p: HybridParams, rate0: float = 3.0, tol: float = 1e-9, iters: int = 40, x0=None):
@@ -178,13 +185,22 @@ def cycle(p: HybridParams, x, contacts: int = 8) -> list[dict]:
     turned[side] += rec["theta_pre"] - x[0]
     turned[other] += rec["theta_pre"] - x[0] + (rec["phi_pre"] - x[2])
     landing = other if rec["lands"] == "other" else side
-    steps.append({"contact": k + 1, "stance": side, "lands": landing, "time_s": rec["time_s"],
-                  "delta_deg": math.degrees(rec["delta_rad"]),
-                  "speed_m_s": 2 * p.length_m * math.sin(rec["delta_rad"] / 2) / rec["time_s"],
-                  "hip_deg_at_touchdown": math.degrees(rec["phi_pre"] if side == "left" else -rec["phi_pre"]),
-                  "hip_work_J": rec["hip_work_J"], "pre_rate_rad_s": rec["pre_rate"],
-                  "airborne_clearance_min_m": rec["clearance_m"],
-                  "left_turned_deg": math.degrees(turned["left"]), "right_turned_deg": math.degrees(turned["right"])})
+    steps.append(
+      {
+        "contact": k + 1,
+        "stance": side,
+        "lands": landing,
+        "time_s": rec["time_s"],
+        "delta_deg": math.degrees(rec["delta_rad"]),
+        "speed_m_s": 2 * p.length_m * math.sin(rec["delta_rad"] / 2) / rec["time_s"],
+        "hip_deg_at_touchdown": math.degrees(rec["phi_pre"] if side == "left" else -rec["phi_pre"]),
+        "hip_work_J": rec["hip_work_J"],
+        "pre_rate_rad_s": rec["pre_rate"],
+        "airborne_clearance_min_m": rec["clearance_m"],
+        "left_turned_deg": math.degrees(turned["left"]),
+        "right_turned_deg": math.degrees(turned["right"]),
+      }
+    )
     side, x = landing, nxt
   return steps
 
@@ -194,22 +210,35 @@ def report(p: HybridParams, rate0: float = 3.0, x0=None) -> dict:
   `impulse_for_pre_rate`), saves the Newton iterations."""
   x, mult = fixed_point(p, rate0, x0=x0)
   steps = cycle(p, x)
-  return {"fixed_point": {"theta_deg": math.degrees(x[0]), "rate_post_rad_s": x[1],
-                          "phi_deg": math.degrees(x[2]), "phi_rate": x[3]},
-          "floquet_multipliers_abs": sorted(np.abs(mult).tolist()), "stable": bool(np.all(np.abs(mult) < 1)),
-          "alternates": all(s["lands"] != s["stance"] for s in steps),
-          "left_turned_deg_per_8": steps[-1]["left_turned_deg"], "right_turned_deg_per_8": steps[-1]["right_turned_deg"],
-          "max_hip_deg": max(abs(s["hip_deg_at_touchdown"]) for s in steps),
-          "speed_m_s": float(np.mean([s["speed_m_s"] for s in steps])), "steps": steps}
+  return {
+    "fixed_point": {
+      "theta_deg": math.degrees(x[0]),
+      "rate_post_rad_s": x[1],
+      "phi_deg": math.degrees(x[2]),
+      "phi_rate": x[3],
+    },
+    "floquet_multipliers_abs": sorted(np.abs(mult).tolist()),
+    "stable": bool(np.all(np.abs(mult) < 1)),
+    "alternates": all(s["lands"] != s["stance"] for s in steps),
+    "left_turned_deg_per_8": steps[-1]["left_turned_deg"],
+    "right_turned_deg_per_8": steps[-1]["right_turned_deg"],
+    "max_hip_deg": max(abs(s["hip_deg_at_touchdown"]) for s in steps),
+    "speed_m_s": float(np.mean([s["speed_m_s"] for s in steps])),
+    "steps": steps,
+  }
 
 
-def impulse_for_pre_rate(p: HybridParams, rate: float, bracket=(0.006, 0.012), tol: float = 1e-4) -> tuple[float, np.ndarray]:
+def impulse_for_pre_rate(
+  p: HybridParams, rate: float, bracket=(0.006, 0.012), tol: float = 1e-4
+) -> tuple[float, np.ndarray]:
   """(J, x*): the extension impulse whose limit cycle has pre-impact rate `rate` (the paper's
   measured 3.1 rad/s), by the secant method on the cycle's pre-impact rate (it rises with J)."""
+
   def pre_rate(j, x0=None):  # each solve starts from the last cycle found
     q = replace(p, impulse=j)
     x, _ = fixed_point(q, x0=x0)
     return step_map(x, q)[1]["pre_rate"] - rate, x
+
   (j0, j1) = bracket
   f0, x = pre_rate(j0)
   f1, x = pre_rate(j1, x)

@@ -14,17 +14,19 @@ import math
 
 import numpy as np
 
-G = 9.81
+from tars3d_mjx import constants as c
+
+G = c.GRAVITY_M_S2
 
 
 @dataclass(frozen=True)
 class WheelParams:
-  mass_kg: float = 0.99          # paper
-  length_m: float = 0.124        # paper: spoke = foot-arc radius
-  spokes: int = 8                # paper: 2 alpha = 45 deg
-  pre_impact_rate: float = 3.1   # paper: measured theta'- (rad/s)
-  hip_torque_nm: float = 0.0     # assist torque over the stance (reduced model: on the stance wheel)
-  extension_speed_m_s: float = 0.078  # paper: telescopic shank speed
+  mass_kg: float = c.TOTAL_MASS_KG  # paper
+  length_m: float = c.PAPER_LEG_LENGTH_M  # paper: spoke = foot-arc radius
+  spokes: int = 8  # paper: 2 alpha = 45 deg
+  pre_impact_rate: float = 3.1  # paper: measured theta'- (rad/s)
+  hip_torque_nm: float = 0.0  # assist torque over the stance (reduced model: on the stance wheel)
+  extension_speed_m_s: float = c.SHANK_SPEED_M_S  # paper: telescopic shank speed
 
   @property
   def alpha(self) -> float:
@@ -151,40 +153,59 @@ def report(p: WheelParams) -> dict:
   dl = extension(j_star, w_pre, p)
   w_post, slope = fixed_point(j_star, p)
   derived = {
-      "alpha_deg": math.degrees(p.alpha),
-      "min_rate_rad_s": min_rate(p),
-      "post_impact_rate_rad_s": collision(w_pre, p),
-      "steady_impulse_Nms": j_star,
-      "extension_mm": dl * 1e3,
-      "actuation_window_ms": dl / p.extension_speed_m_s * 1e3,
-      "speed_m_s": p.length_m * w_pre,
-      "cot": cost_of_transport(j_star, w_pre, p),
-      "fixed_point_rate_rad_s": w_post,
-      "map_derivative": slope,
-      "feasible": collision(w_pre, p) > min_rate(p) or p.hip_torque_nm > 0,
+    "alpha_deg": math.degrees(p.alpha),
+    "min_rate_rad_s": min_rate(p),
+    "post_impact_rate_rad_s": collision(w_pre, p),
+    "steady_impulse_Nms": j_star,
+    "extension_mm": dl * 1e3,
+    "actuation_window_ms": dl / p.extension_speed_m_s * 1e3,
+    "speed_m_s": p.length_m * w_pre,
+    "cot": cost_of_transport(j_star, w_pre, p),
+    "fixed_point_rate_rad_s": w_post,
+    "map_derivative": slope,
+    "feasible": collision(w_pre, p) > min_rate(p) or p.hip_torque_nm > 0,
   }
   # Readings that would give the printed numbers (see docs in `comparison`).
   half = WheelParams(**{**asdict(p), "spokes": 2 * p.spokes})
   j_half = steady_impulse(w_pre, half)
   comparison = [
-      {"quantity": "extension_mm", "printed": 5.0, "from_equation": dl * 1e3,
-       "follows": abs(dl * 1e3 - 5.0) < 0.5,
-       "assumption": f"with cos(alpha) in place of cos(2 alpha) (a 22.5 deg collision angle) "
-                     f"Delta l = {extension(j_half, w_pre, p) * 1e3:.2f} mm"},
-      {"quantity": "actuation_window_ms", "printed": 30.0, "from_equation": 5.0 / 78.0 * 1e3,
-       "follows": False,
-       "assumption": "5 mm at 78 mm/s takes 64 ms; 30 ms needs 2.3 mm, or 167 mm/s"},
-      {"quantity": "speed_m_s", "printed": 0.51, "from_equation": p.length_m * w_pre,
-       "follows": abs(p.length_m * w_pre - 0.51) < 0.02,
-       "assumption": f"v = l theta' needs theta' = {0.51 / p.length_m:.2f} rad/s, not the measured 3.1"},
-      {"quantity": "cot", "printed": 0.145, "from_equation": cost_of_transport(j_star, w_pre, p),
-       "follows": abs(cost_of_transport(j_star, w_pre, p) - 0.145) < 0.01,
-       "assumption": f"at theta' = 0.51 / l the formula gives "
-                     f"{cost_of_transport(steady_impulse(0.51 / p.length_m, p), 0.51 / p.length_m, p):.3f}; "
-                     "no single reading found that gives 0.145"},
-      {"quantity": "feasibility", "printed": "rolls", "from_equation":
-       f"theta'+ = {collision(w_pre, p):.2f} < theta'_min = {min_rate(p):.2f} rad/s",
-       "follows": derived["feasible"],
-       "assumption": "the measured 3.1 rad/s cannot vault passively; the hip-torque assist the paper adds must supply the rest"},
+    {
+      "quantity": "extension_mm",
+      "printed": 5.0,
+      "from_equation": dl * 1e3,
+      "follows": abs(dl * 1e3 - 5.0) < 0.5,
+      "assumption": f"with cos(alpha) in place of cos(2 alpha) (a 22.5 deg collision angle) "
+      f"Delta l = {extension(j_half, w_pre, p) * 1e3:.2f} mm",
+    },
+    {
+      "quantity": "actuation_window_ms",
+      "printed": 30.0,
+      "from_equation": 5.0 / 78.0 * 1e3,
+      "follows": False,
+      "assumption": "5 mm at 78 mm/s takes 64 ms; 30 ms needs 2.3 mm, or 167 mm/s",
+    },
+    {
+      "quantity": "speed_m_s",
+      "printed": 0.51,
+      "from_equation": p.length_m * w_pre,
+      "follows": abs(p.length_m * w_pre - 0.51) < 0.02,
+      "assumption": f"v = l theta' needs theta' = {0.51 / p.length_m:.2f} rad/s, not the measured 3.1",
+    },
+    {
+      "quantity": "cot",
+      "printed": 0.145,
+      "from_equation": cost_of_transport(j_star, w_pre, p),
+      "follows": abs(cost_of_transport(j_star, w_pre, p) - 0.145) < 0.01,
+      "assumption": f"at theta' = 0.51 / l the formula gives "
+      f"{cost_of_transport(steady_impulse(0.51 / p.length_m, p), 0.51 / p.length_m, p):.3f}; "
+      "no single reading found that gives 0.145",
+    },
+    {
+      "quantity": "feasibility",
+      "printed": "rolls",
+      "from_equation": f"theta'+ = {collision(w_pre, p):.2f} < theta'_min = {min_rate(p):.2f} rad/s",
+      "follows": derived["feasible"],
+      "assumption": "the measured 3.1 rad/s cannot vault passively; the hip-torque assist the paper adds must supply the rest",
+    },
   ]
   return {"params": asdict(p), "derived": derived, "comparison": comparison}

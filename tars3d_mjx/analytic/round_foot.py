@@ -32,16 +32,18 @@ import math
 import numpy as np
 from scipy import integrate, optimize
 
+from tars3d_mjx import constants as c
 from tars3d_mjx.analytic import walking
 
-G = 9.81
+G = c.GRAVITY_M_S2
 
 
 def _stance_acc(th, thd, rho, gamma):
   e = 1.0 - rho
   d2 = rho**2 + e**2 + 2 * rho * e * math.cos(th)
-  return (e * math.sin(th) * math.cos(gamma) + (rho + e * math.cos(th)) * math.sin(gamma)
-          + rho * e * math.sin(th) * thd**2) / d2
+  return (
+    e * math.sin(th) * math.cos(gamma) + (rho + e * math.cos(th)) * math.sin(gamma) + rho * e * math.sin(th) * thd**2
+  ) / d2
 
 
 def _rhs(t, y, rho, gamma):
@@ -85,14 +87,17 @@ def step(state, rho: float, gamma: float, t_max: float = 8.0):
 
   def fell(t, y, rho, gamma):
     return abs(y[0]) - math.pi / 2
+
   fell.terminal = True
 
   def stalled(t, y, rho, gamma):  # rolled back: the stance leg returns past its start
     return y[0] - (state[0] - 1e-3)
+
   stalled.terminal = True
   stalled.direction = -1
-  sol = integrate.solve_ivp(_rhs, (0.0, t_max), y0, args=(rho, gamma), events=(strike, fell, stalled),
-                            rtol=1e-10, atol=1e-12)
+  sol = integrate.solve_ivp(
+    _rhs, (0.0, t_max), y0, args=(rho, gamma), events=(strike, fell, stalled), rtol=1e-10, atol=1e-12
+  )
   for t_e, y_e in zip(sol.t_events[0], sol.y_events[0]):
     if t_e > 1e-3 and y_e[0] > 0.02:  # not the start, not the scuff at mid-stance
       th_p, thd_p, _, _ = impact(y_e[0], y_e[1], rho)
@@ -102,9 +107,11 @@ def step(state, rho: float, gamma: float, t_max: float = 8.0):
 
 def fixed_point(rho: float, gamma: float, guess):
   """Period-one gait (theta+, theta'+) and its scaled step time."""
+
   def residual(x):
     nxt, _ = step(x, rho, gamma)
     return [1.0, 1.0] if nxt is None else [nxt[0] - x[0], nxt[1] - x[1]]
+
   x, _, ok, msg = optimize.fsolve(residual, guess, full_output=True, xtol=1e-11)
   if ok != 1 or step(x, rho, gamma)[0] is None:
     raise RuntimeError(f"no period-one gait at R/L={rho}, gamma={gamma}: {msg}")
@@ -145,8 +152,16 @@ def continuation_in_radius(rhos, gamma: float = walking.GARCIA_GAMMA):
   for rho in sorted(rhos):
     (th, thd), t = fixed_point(rho, gamma, seed)
     seed = (th, thd)
-    rows.append({"rho": float(rho), "gamma": gamma, "theta": th, "theta_dot": thd, "step_time": t,
-                 "eigenvalue_abs": sorted(float(abs(v)) for v in eigenvalues(rho, gamma, seed))})
+    rows.append(
+      {
+        "rho": float(rho),
+        "gamma": gamma,
+        "theta": th,
+        "theta_dot": thd,
+        "step_time": t,
+        "eigenvalue_abs": sorted(float(abs(v)) for v in eigenvalues(rho, gamma, seed)),
+      }
+    )
   return rows
 
 
@@ -158,8 +173,13 @@ def dimensional(row: dict, leg_m: float) -> dict:
   return {"step_length_m": step_m, "step_time_s": t, "speed_m_s": step_m / t}
 
 
-def tars_walk(extensions_m=(0.008, 0.016), gammas=(0.009, 0.003, 0.001, 0.0003),
-              radius_m: float = 0.1242, sole_half_span_rad: float = math.radians(22.5), steps: int = 45):
+def tars_walk(
+  extensions_m=(0.008, 0.016),
+  gammas=(0.009, 0.003, 0.001, 0.0003),
+  radius_m: float = 0.1242,
+  sole_half_span_rad: float = math.radians(22.5),
+  steps: int = 45,
+):
   """Gaits of TARS3D's walking leg: sole radius `radius_m` about the axle, the stance frame
   extended by s (L = R + s), on a slope or Asano virtual slope gamma; each reached from point
   feet by continuation in R/L. A gait whose heel-strike angle exceeds the sole's half span
@@ -175,6 +195,5 @@ def tars_walk(extensions_m=(0.008, 0.016), gammas=(0.009, 0.003, 0.001, 0.0003),
       except RuntimeError as e:
         out.append({**base, "error": str(e).splitlines()[0]})
         continue
-      out.append({**base, **row, **dimensional(row, leg),
-                  "fits_sole": abs(row["theta"]) <= sole_half_span_rad})
+      out.append({**base, **row, **dimensional(row, leg), "fits_sole": abs(row["theta"]) <= sole_half_span_rad})
   return out

@@ -17,7 +17,9 @@ import math
 import numpy as np
 from scipy import integrate, optimize
 
-G = 9.81
+from tars3d_mjx import constants as c
+
+G = c.GRAVITY_M_S2
 # Garcia et al. 1998, Table / text: the stable long-period gait at gamma = 0.009.
 GARCIA_GAMMA = 0.009
 GARCIA_FIXED_POINT = (0.20031090049483, -0.19983247291764)
@@ -41,9 +43,11 @@ def step(state, gamma: float, t_max: float = 8.0):
 
   def fell(t, y, gamma):
     return abs(y[0]) - math.pi / 2
+
   fell.terminal = True
-  sol = integrate.solve_ivp(_rhs, (0.0, t_max), y0, args=(gamma,), events=(strike, fell),
-                            rtol=1e-11, atol=1e-12, dense_output=True)
+  sol = integrate.solve_ivp(
+    _rhs, (0.0, t_max), y0, args=(gamma,), events=(strike, fell), rtol=1e-11, atol=1e-12, dense_output=True
+  )
   # The first zero of phi - 2 theta, at t = 0, and the swing leg passing the stance leg near
   # theta = 0 (foot scuffing, ignored as in the model) are not heel strikes.
   for t_e, y_e in zip(sol.t_events[0], sol.y_events[0]):
@@ -55,11 +59,13 @@ def step(state, gamma: float, t_max: float = 8.0):
 
 def fixed_point(gamma: float, guess=GARCIA_FIXED_POINT):
   """Period-one gait (theta*, theta'*) and its step time (scaled) at slope gamma."""
+
   def residual(x):
     nxt, _ = step(x, gamma)
     if nxt is None:
       return [1.0, 1.0]
     return [nxt[0] - x[0], nxt[1] - x[1]]
+
   x, info, ok, msg = optimize.fsolve(residual, guess, full_output=True, xtol=1e-12)
   if ok != 1:
     raise RuntimeError(f"no period-one gait found at gamma={gamma}: {msg}")
@@ -105,8 +111,9 @@ def dimensional(row: dict, leg_m: float) -> dict:
   return {"step_length_m": step_len, "step_time_s": step_s, "speed_m_s": step_len / step_s}
 
 
-def design_search(target_step_m: float = 0.035, target_speed_m_s: float = 0.18,
-                  legs_m=(0.108, 0.124, 0.134), gammas=None) -> dict:
+def design_search(
+  target_step_m: float = 0.035, target_speed_m_s: float = 0.18, legs_m=(0.108, c.PAPER_LEG_LENGTH_M, 0.134), gammas=None
+) -> dict:
   """The slope and leg length whose period-one gait is closest to the paper's 35 mm at 0.18 m/s
   (relative error summed over step length and speed). The walker's step time is fixed near
   3.8 sqrt(L/g), so both targets cannot be met at once with these legs: the closest is returned."""
@@ -120,8 +127,12 @@ def design_search(target_step_m: float = 0.035, target_speed_m_s: float = 0.18,
       if best is None or err < best["error"]:
         best = {"error": err, "leg_m": leg, **r, **d}
   # Speed the point-foot walker reaches at the target step on the central leg length.
-  return {"target_step_m": target_step_m, "target_speed_m_s": target_speed_m_s, "closest": best,
-          "exists": best["error"] < 0.05}
+  return {
+    "target_step_m": target_step_m,
+    "target_speed_m_s": target_speed_m_s,
+    "closest": best,
+    "exists": best["error"] < 0.05,
+  }
 
 
 # ---------------------------------------------------------------- curved feet and level ground
@@ -140,8 +151,9 @@ def curved_foot_impact_angle(theta_rad: float, leg_m: float, foot_radius_m: floa
   return math.atan2(d * math.sin(theta_rad), d * math.cos(theta_rad) + foot_radius_m)
 
 
-def curved_foot_energy_change(mass_kg: float, v_pre_m_s: float, theta_rad: float, leg_m: float,
-                              foot_radius_m: float) -> float:
+def curved_foot_energy_change(
+  mass_kg: float, v_pre_m_s: float, theta_rad: float, leg_m: float, foot_radius_m: float
+) -> float:
   """The paper's Delta E = -1/2 m v^2 (1 - cos 2 angle) with the curved-foot impact angle."""
   return energy_change(mass_kg, v_pre_m_s, curved_foot_impact_angle(theta_rad, leg_m, foot_radius_m))
 
@@ -150,21 +162,34 @@ def level_ground_equivalent(mass_kg: float, step_m: float, energy_loss_j: float)
   """Asano's level-ground walking: the stance-leg lengthening must return the heel-strike loss
   each step, the work gravity does on a virtual slope gamma: m g step sin(gamma) = |Delta E|."""
   loss = abs(energy_loss_j)
-  return {"work_per_step_J": loss,
-          "virtual_slope_rad": math.asin(min(1.0, loss / (mass_kg * G * step_m))),
-          # the same work as a lift of the CoM by a stance-leg extension: dl = |dE| / (m g)
-          "extension_m": loss / (mass_kg * G)}
+  return {
+    "work_per_step_J": loss,
+    "virtual_slope_rad": math.asin(min(1.0, loss / (mass_kg * G * step_m))),
+    # the same work as a lift of the CoM by a stance-leg extension: dl = |dE| / (m g)
+    "extension_m": loss / (mass_kg * G),
+  }
 
 
-def curved_foot_design(step_m: float = 0.035, speed_m_s: float = 0.18, leg_m: float = 0.124,
-                       foot_radius_m: float = 0.124, mass_kg: float = 0.99) -> dict:
+def curved_foot_design(
+  step_m: float = 0.035,
+  speed_m_s: float = 0.18,
+  leg_m: float = c.PAPER_LEG_LENGTH_M,
+  foot_radius_m: float = c.PAPER_LEG_LENGTH_M,
+  mass_kg: float = c.TOTAL_MASS_KG,
+) -> dict:
   """The paper's 35 mm at 0.18 m/s with curved feet: the step's impact loss and level-ground
   work, and whether a passive swing (half a pendulum period, pi sqrt(L/g)) is fast enough."""
   theta = math.asin(step_m / (2 * leg_m))
   loss = curved_foot_energy_change(mass_kg, speed_m_s, theta, leg_m, foot_radius_m)
   passive_s = math.pi * math.sqrt(leg_m / G)
   needed_s = step_m / speed_m_s
-  return {"theta_rad": theta, "impact_angle_rad": curved_foot_impact_angle(theta, leg_m, foot_radius_m),
-          "energy_change_J": loss, **level_ground_equivalent(mass_kg, step_m, loss),
-          "passive_swing_s": passive_s, "needed_step_s": needed_s,
-          "passive_speed_m_s": step_m / passive_s, "passive_swing_fast_enough": passive_s <= needed_s}
+  return {
+    "theta_rad": theta,
+    "impact_angle_rad": curved_foot_impact_angle(theta, leg_m, foot_radius_m),
+    "energy_change_J": loss,
+    **level_ground_equivalent(mass_kg, step_m, loss),
+    "passive_swing_s": passive_s,
+    "needed_step_s": needed_s,
+    "passive_speed_m_s": step_m / passive_s,
+    "passive_swing_fast_enough": passive_s <= needed_s,
+  }

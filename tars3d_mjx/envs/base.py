@@ -31,60 +31,68 @@ from tars3d_mjx.config import apply_overrides  # noqa: E402
 
 def default_config() -> ml_collections.ConfigDict:
   """Config shared by all tasks; a fresh ConfigDict each call."""
-  return ml_collections.ConfigDict({
+  return ml_collections.ConfigDict(
+    {
       "scene": "flat",
       "episode_length": 1000,  # control steps: 10 s at 100 Hz
       "physics": {
-          # MuJoCo integrator: euler (default: cheaper per step in MJX) or implicitfast (damping-stable,
-          # the MJCF's; runs saved before this default changed keep the implicitfast they trained with).
-          "integrator": c.MJX_INTEGRATOR,
-          # Newton iterations per physics step, from the warm start (MuJoCo's opt.iterations).
-          "solver_iterations": c.MJX_SOLVER_ITERATIONS,
-          # MJX keeps only this many deepest foot contacts per step (see constants).
-          "max_contact_points": c.MAX_CONTACT_POINTS,
-          # On the heightfield (scene terrain): the plates as spheres (default, ~10x cheaper in MJX)
-          # or as the convex meshes the flat floor uses (constants.TERRAIN_FEET).
-          "terrain_feet": c.TERRAIN_FEET[0],
+        # MuJoCo integrator: euler (default: cheaper per step in MJX) or implicitfast (damping-stable,
+        # the MJCF's; runs saved before this default changed keep the implicitfast they trained with).
+        "integrator": c.MJX_INTEGRATOR,
+        # Newton iterations per physics step, from the warm start (MuJoCo's opt.iterations).
+        "solver_iterations": c.MJX_SOLVER_ITERATIONS,
+        # MJX keeps only this many deepest foot contacts per step (see constants).
+        "max_contact_points": c.MAX_CONTACT_POINTS,
+        # On the heightfield (scene terrain): the plates as spheres (default, ~10x cheaper in MJX)
+        # or as the convex meshes the flat floor uses (constants.TERRAIN_FEET).
+        "terrain_feet": c.TERRAIN_FEET[0],
       },
       "task": {
-          "heading_offset_deg": 0.0,  # target direction relative to the start heading
-          "target_distance_m": 1000.0,  # IsaacLab's far target
-          "initial_hips_rad": tuple(c.STAND_HIPS_RAD),
-          # Hips held at fixed targets (the servo holds position, as on the robot): a tuple of
-          # (hip index, angle rad). The roll task locks both outer hips at 90 deg.
-          "locked_hips": (),
+        "heading_offset_deg": 0.0,  # target direction relative to the start heading
+        "target_distance_m": 1000.0,  # IsaacLab's far target
+        "initial_hips_rad": tuple(c.STAND_HIPS_RAD),
+        # Hips held at fixed targets (the servo holds position, as on the robot): a tuple of
+        # (hip index, angle rad). The roll task locks both outer hips at 90 deg.
+        "locked_hips": (),
       },
       "reward": {
-          "scales": {
-              "progress": 1.0, "alive": 0.5, "up": 0.1, "heading": 0.5,
-              "actions": -0.005, "energy": -0.05, "dof_at_limit": -1.0,
-              "joint_limit": 0.0, "spin": 0.0,
-          },
-          "death_cost": -2.0,
-          "dof_vel_scale": 0.2,
-          "joint_soft_limit": 0.95,  # scaled units: the paper's joint-limit penalty starts here
-          "spin_max_rad_s": 10.0,
-          # 0: off, IsaacLab's progress. > 0: progress counts only up to this speed (m/s).
-          "target_speed_m_s": 0.0,
+        "scales": {
+          "progress": 1.0,
+          "alive": 0.5,
+          "up": 0.1,
+          "heading": 0.5,
+          "actions": -0.005,
+          "energy": -0.05,
+          "dof_at_limit": -1.0,
+          "joint_limit": 0.0,
+          "spin": 0.0,
+        },
+        "death_cost": -2.0,
+        "dof_vel_scale": 0.2,
+        "joint_soft_limit": 0.95,  # scaled units: the paper's joint-limit penalty starts here
+        "spin_max_rad_s": 10.0,
+        # 0: off, IsaacLab's progress. > 0: progress counts only up to this speed (m/s).
+        "target_speed_m_s": 0.0,
       },
       "obs": {"angular_velocity_scale": 0.25},
       "termination": {
-          "min_axle_height_m": 0.08,   # below: lying down
-          "max_axle_tilt_deg": 35.0,   # beyond: tipped over sideways
-          # Below: the mean leg axis tilted past 60 deg, i.e. the walker went over its feet. Without
-          # it a `walk` policy learns to roll end over end (a GPU run did: 10 turns in 10 s at
-          # 1 m/s, legs passing through horizontal), which the axle height and tilt never catch.
-          # The roll task, which turns about the axle by design, sets it to 0 (off).
-          "min_up_proj": 0.5,
+        "min_axle_height_m": 0.08,  # below: lying down
+        "max_axle_tilt_deg": 35.0,  # beyond: tipped over sideways
+        # Below: the mean leg axis tilted past 60 deg, i.e. the walker went over its feet. Without
+        # it a `walk` policy learns to roll end over end (a GPU run did: 10 turns in 10 s at
+        # 1 m/s, legs passing through horizontal), which the axle height and tilt never catch.
+        # The roll task, which turns about the axle by design, sets it to 0 (off).
+        "min_up_proj": 0.5,
       },
       "noise": {
-          "init_joint_rad": 0.05,   # uniform +- on hips at reset
-          "init_slide_m": 0.003,
-          "init_vel": 0.05,         # uniform +- on all velocities
-          "init_yaw_rad": 0.0,
+        "init_joint_rad": 0.05,  # uniform +- on hips at reset
+        "init_slide_m": 0.003,
+        "init_vel": 0.05,  # uniform +- on all velocities
+        "init_yaw_rad": 0.0,
       },
       "terrain": {"amplitude_m": 0.01, "seed": 0},
-  })
+    }
+  )
 
 
 INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
@@ -103,8 +111,9 @@ class Tars3dEnv(Env):
     self._config = apply_overrides(config, overrides, what=f"{type(self).__name__} config")
     cfg = self._config
     robot_model.check_choice("scene", cfg.scene, robot_model.SCENES)
-    self._mj_model = robot_model.load_model(cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed,
-                                            cfg.physics.terrain_feet)
+    self._mj_model = robot_model.load_model(
+      cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed, cfg.physics.terrain_feet
+    )
     robot_model.check_choice("physics.integrator", cfg.physics.integrator, tuple(INTEGRATORS))
     self._mj_model.opt.integrator = INTEGRATORS[cfg.physics.integrator]
     robot_model.set_solver(self._mj_model, cfg.physics.solver_iterations, cfg.physics.max_contact_points)
@@ -186,11 +195,19 @@ class Tars3dEnv(Env):
     """The task facts and action mapping an exported policy and the robot runtime need."""
     cfg = self._config
     return spec_lib.TaskSpec(
-        joint_names=tuple(c.ACTUATED_JOINTS), ctrl_low=np.asarray(self._ctrl_lo), ctrl_high=np.asarray(self._ctrl_hi),
-        max_step=np.asarray(self._max_step), locked_mask=np.asarray(self._locked),
-        locked_value=np.asarray(self._locked_value), up_kind=self.UP_KIND, target_dir=np.asarray(self._target_dir),
-        target_distance_m=float(cfg.task.target_distance_m), angular_velocity_scale=float(cfg.obs.angular_velocity_scale),
-        dof_vel_scale=float(cfg.reward.dof_vel_scale), control_dt_s=float(self._dt))
+      joint_names=tuple(c.ACTUATED_JOINTS),
+      ctrl_low=np.asarray(self._ctrl_lo),
+      ctrl_high=np.asarray(self._ctrl_hi),
+      max_step=np.asarray(self._max_step),
+      locked_mask=np.asarray(self._locked),
+      locked_value=np.asarray(self._locked_value),
+      up_kind=self.UP_KIND,
+      target_dir=np.asarray(self._target_dir),
+      target_distance_m=float(cfg.task.target_distance_m),
+      angular_velocity_scale=float(cfg.obs.angular_velocity_scale),
+      dof_vel_scale=float(cfg.reward.dof_vel_scale),
+      control_dt_s=float(self._dt),
+    )
 
   # ------------------------------------------------------------------ ids and poses, by name
   @property
@@ -240,8 +257,9 @@ class Tars3dEnv(Env):
   def action_to_target(self, action, prev_target):
     """Joint targets [.., 7] from actions in [-1, 1]: mapped to the ranges, locked hips held,
     then rate-limited from `prev_target` to the servo (hips) and shank (slides) speeds."""
-    return actions_lib.action_to_target(jnp, action, prev_target, self._ctrl_lo, self._ctrl_hi,
-                                        self._locked, self._locked_value, self._max_step)
+    return actions_lib.action_to_target(
+      jnp, action, prev_target, self._ctrl_lo, self._ctrl_hi, self._locked, self._locked_value, self._max_step
+    )
 
   # ------------------------------------------------------------------ kinematics
   def _kinematics(self, data):
@@ -253,10 +271,16 @@ class Tars3dEnv(Env):
     omega = rot @ data.qvel[3:6]  # a free joint's angular velocity is in its body frame
     lin_vel = data.qvel[0:3] + jnp.cross(omega, centre - data.xpos[self._leg_ids[0]])
     return {
-        "centre": centre, "frame": frame, "axle": axle, "forward": forward,
-        "lin_vel_b": frame @ lin_vel, "ang_vel_b": frame @ omega,
-        "yaw": yaw, "roll": roll, "pitch": pitch,
-        "legs_z": data.xmat[self._leg_ids][:, :, 2],  # [4, 3]
+      "centre": centre,
+      "frame": frame,
+      "axle": axle,
+      "forward": forward,
+      "lin_vel_b": frame @ lin_vel,
+      "ang_vel_b": frame @ omega,
+      "yaw": yaw,
+      "roll": roll,
+      "pitch": pitch,
+      "legs_z": data.xmat[self._leg_ids][:, :, 2],  # [4, 3]
     }
 
   def _up_projection(self, kin):
@@ -299,16 +323,15 @@ class Tars3dEnv(Env):
     target_xy = spawn + cfg.task.target_distance_m * self._target_dir
     kin = self._kinematics(data)
     info = {
-        "target_xy": target_xy,
-        "joint_target": joints,
-        "last_action": jnp.zeros(self.action_size),
-        "potential": self._potential(kin, target_xy),
-        "start_xy": kin["centre"][:2],
+      "target_xy": target_xy,
+      "joint_target": joints,
+      "last_action": jnp.zeros(self.action_size),
+      "potential": self._potential(kin, target_xy),
+      "start_xy": kin["centre"][:2],
     }
     obs = self._observation(data, kin, info, self._projections(data, kin, info))
     metrics = {f"reward/{name}": jnp.zeros(()) for name in rewards.TERM_NAMES}
-    metrics.update({"forward_speed": jnp.zeros(()), "nonfinite": jnp.zeros(()),
-                    "distance": jnp.zeros(())})
+    metrics.update({"forward_speed": jnp.zeros(()), "nonfinite": jnp.zeros(()), "distance": jnp.zeros(())})
     return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 
   def _potential(self, kin, target_xy):
@@ -339,12 +362,19 @@ class Tars3dEnv(Env):
     fallen = self._fallen(kin)
     proj = self._projections(data, kin, info)  # shared by the reward and the observation
     unscaled = rewards.terms(
-        potential_now=info["potential"], potential_prev=state.info["potential"],
-        up_proj=proj["up_proj"], heading_proj=proj["heading_proj"],
-        action=action, dof_vel=data.qvel[self._qvel_idx],
-        dof_pos_scaled=proj["dof_pos_scaled"], axle_rate_rad_s=kin["ang_vel_b"][1],
-        dof_vel_scale=cfg.reward.dof_vel_scale, joint_soft_limit=cfg.reward.joint_soft_limit,
-        spin_max_rad_s=cfg.reward.spin_max_rad_s, target_speed_m_s=cfg.reward.target_speed_m_s)
+      potential_now=info["potential"],
+      potential_prev=state.info["potential"],
+      up_proj=proj["up_proj"],
+      heading_proj=proj["heading_proj"],
+      action=action,
+      dof_vel=data.qvel[self._qvel_idx],
+      dof_pos_scaled=proj["dof_pos_scaled"],
+      axle_rate_rad_s=kin["ang_vel_b"][1],
+      dof_vel_scale=cfg.reward.dof_vel_scale,
+      joint_soft_limit=cfg.reward.joint_soft_limit,
+      spin_max_rad_s=cfg.reward.spin_max_rad_s,
+      target_speed_m_s=cfg.reward.target_speed_m_s,
+    )
     reward, scaled = rewards.combine(unscaled, cfg.reward.scales, fallen, cfg.reward.death_cost)
     reward = jnp.where(finite, reward, 0.0)
     done = (fallen | ~finite).astype(jnp.float32)
@@ -354,8 +384,7 @@ class Tars3dEnv(Env):
     metrics["forward_speed"] = kin["lin_vel_b"][0]
     metrics["nonfinite"] = (~finite).astype(jnp.float32)
     metrics["distance"] = jnp.linalg.norm(kin["centre"][:2] - info["start_xy"])
-    return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
-                         metrics=metrics, info=info)
+    return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
 
   # ------------------------------------------------------------------ observation
   def _dof_pos_scaled(self, data):
@@ -367,17 +396,27 @@ class Tars3dEnv(Env):
     return kin["forward"][:2] @ direction
 
   def _projections(self, data, kin, info):
-    return {"up_proj": self._up_projection(kin), "heading_proj": self._heading_projection(kin, info),
-            "dof_pos_scaled": self._dof_pos_scaled(data)}
+    return {
+      "up_proj": self._up_projection(kin),
+      "heading_proj": self._heading_projection(kin, info),
+      "dof_pos_scaled": self._dof_pos_scaled(data),
+    }
 
   def _observation(self, data, kin, info, proj):
     to_target = info["target_xy"] - kin["centre"][:2]
     inputs = obs_lib.ObservationInputs(
-        base_height=kin["centre"][2], lin_vel=kin["lin_vel_b"], ang_vel=kin["ang_vel_b"],
-        yaw=kin["yaw"], roll=kin["roll"],
-        angle_to_target=jnp.arctan2(to_target[1], to_target[0]) - kin["yaw"],
-        up_proj=proj["up_proj"], heading_proj=proj["heading_proj"],
-        base_pitch=kin["pitch"], dof_pos_scaled=proj["dof_pos_scaled"],
-        dof_vel=data.qvel[self._qvel_idx], last_action=info["last_action"])
+      base_height=kin["centre"][2],
+      lin_vel=kin["lin_vel_b"],
+      ang_vel=kin["ang_vel_b"],
+      yaw=kin["yaw"],
+      roll=kin["roll"],
+      angle_to_target=jnp.arctan2(to_target[1], to_target[0]) - kin["yaw"],
+      up_proj=proj["up_proj"],
+      heading_proj=proj["heading_proj"],
+      base_pitch=kin["pitch"],
+      dof_pos_scaled=proj["dof_pos_scaled"],
+      dof_vel=data.qvel[self._qvel_idx],
+      last_action=info["last_action"],
+    )
     cfg = self._config
     return obs_lib.build_observation(jnp, inputs, cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)

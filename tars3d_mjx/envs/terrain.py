@@ -9,7 +9,6 @@ from tars3d_mjx.envs.roll import Roll, roll_config
 
 
 class Terrain(Roll):
-
   @classmethod
   def default_config(cls):
     cfg = roll_config()

@@ -32,6 +32,7 @@ VELOCITY_UNIT_RAD_S = 0.229 * 2 * math.pi / 60
 @dataclass
 class RobotConfig:
   """Servo IDs, zero offsets (ticks) and directions (+-1) in actuator order, and bus settings."""
+
   ids: tuple = (1, 2, 3, 4, 5, 6, 7)
   offsets: tuple = (0, 0, 0, 0, 0, 0, 0)
   directions: tuple = (1, 1, 1, 1, 1, 1, 1)
@@ -62,8 +63,9 @@ class RobotConfig:
 
   def to_ticks(self, joint) -> np.ndarray:
     angle = np.asarray(joint, float) / self.scale()
-    return np.round(np.asarray(self.directions) * angle * TICKS_PER_REV / (2 * math.pi)
-                    + CENTER_TICK + np.asarray(self.offsets)).astype(np.int64)
+    return np.round(
+      np.asarray(self.directions) * angle * TICKS_PER_REV / (2 * math.pi) + CENTER_TICK + np.asarray(self.offsets)
+    ).astype(np.int64)
 
   def from_ticks(self, ticks) -> np.ndarray:
     angle = (np.asarray(ticks, float) - CENTER_TICK - np.asarray(self.offsets)) * 2 * math.pi / TICKS_PER_REV
@@ -109,6 +111,7 @@ class DynamixelBackend:
   def __post_init__(self):
     import dynamixel_sdk as sdk
     from dynamixel_sdk import port_handler
+
     port_handler.LATENCY_TIMER = self.config.latency_timer_ms  # see RobotConfig.latency_timer_ms
     self.sdk = sdk
     self.port = sdk.PortHandler(self.port_name)
@@ -146,17 +149,21 @@ class DynamixelBackend:
         break
     if result != sdk.COMM_SUCCESS:
       raise ConnectionError(f"servo {dxl_id} does not answer on {self.port_name}: {self.packet.getTxRxResult(result)}")
-    for addr, size, value in ((dxl.ADDR_TORQUE_ENABLE, 1, 0), (dxl.ADDR_OPERATING_MODE, 1, dxl.POSITION_MODE),
-                              (dxl.ADDR_PROFILE_VELOCITY, 4, self.config.profile_velocity),
-                              (dxl.ADDR_TORQUE_ENABLE, 1, 1)):
+    for addr, size, value in (
+      (dxl.ADDR_TORQUE_ENABLE, 1, 0),
+      (dxl.ADDR_OPERATING_MODE, 1, dxl.POSITION_MODE),
+      (dxl.ADDR_PROFILE_VELOCITY, 4, self.config.profile_velocity),
+      (dxl.ADDR_TORQUE_ENABLE, 1, 1),
+    ):
       write = self.packet.write1ByteTxRx if size == 1 else self.packet.write4ByteTxRx
       for _ in range(PING_TRIES):
         result, error = write(self.port, dxl_id, addr, value)
         if result == sdk.COMM_SUCCESS and not error:
           break
       if result != sdk.COMM_SUCCESS or error:
-        raise ConnectionError(f"servo {dxl_id}: setup write to {addr} failed "
-                              f"({self.packet.getTxRxResult(result)}, error {error})")
+        raise ConnectionError(
+          f"servo {dxl_id}: setup write to {addr} failed ({self.packet.getTxRxResult(result)}, error {error})"
+        )
 
   def describe(self, result: int) -> str:
     """The SDK's text for a communication result, naming a corrupted reply as a CRC error."""
@@ -172,8 +179,9 @@ class DynamixelBackend:
       quat, gyro, acc, stamp = self.imu.read()
     except ConnectionError as e:
       n = len(self.config.ids)
-      return Measurement(t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3),
-                         ok=False, fault=str(e))
+      return Measurement(
+        t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=str(e)
+      )
     stamp = stamp - self._imu_t0  # seconds since start, on the IMU's clock
     ids = self.config.ids
     params = list(ids)
@@ -193,10 +201,26 @@ class DynamixelBackend:
       pos.append(_signed32(int.from_bytes(bytes(data[4:8]), "little")))
     if fault:
       n = len(ids)
-      return Measurement(t, np.zeros(n), np.zeros(n), np.asarray(quat), np.asarray(gyro), np.asarray(acc),
-                         imu_stamp_s=stamp, ok=False, fault=fault)
-    return Measurement(t, self.config.from_ticks(pos), self.config.from_velocity_units(vel), np.asarray(quat),
-                       np.asarray(gyro), np.asarray(acc), imu_stamp_s=stamp)
+      return Measurement(
+        t,
+        np.zeros(n),
+        np.zeros(n),
+        np.asarray(quat),
+        np.asarray(gyro),
+        np.asarray(acc),
+        imu_stamp_s=stamp,
+        ok=False,
+        fault=fault,
+      )
+    return Measurement(
+      t,
+      self.config.from_ticks(pos),
+      self.config.from_velocity_units(vel),
+      np.asarray(quat),
+      np.asarray(gyro),
+      np.asarray(acc),
+      imu_stamp_s=stamp,
+    )
 
   def write(self, targets) -> None:
     self._writer.clearParam()

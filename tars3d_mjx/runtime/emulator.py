@@ -58,7 +58,7 @@ class _Bus:
     if not self._take("stale_imu"):
       self._imu_ms = int((time.perf_counter() - self._t0) * 1e3)
     values = np.concatenate([m.imu_quat, m.imu_gyro, m.imu_acc]).astype("<f4").tobytes()
-    self.tables[IMU_ID][IMU_ADDR:IMU_ADDR + IMU_BYTES] = values + self._imu_ms.to_bytes(4, "little")
+    self.tables[IMU_ID][IMU_ADDR : IMU_ADDR + IMU_BYTES] = values + self._imu_ms.to_bytes(4, "little")
 
   # ---------------------------------------------------------------- bus
   def _refresh_present(self) -> None:
@@ -68,8 +68,8 @@ class _Bus:
     units = np.round(np.asarray(self.config.directions) * m.joint_vel / scale / VELOCITY_UNIT_RAD_S).astype(np.int64)
     for dxl_id, k in self._index.items():
       t = self.tables[dxl_id]
-      t[dxl.ADDR_PRESENT_VELOCITY:dxl.ADDR_PRESENT_VELOCITY + 4] = int(units[k]).to_bytes(4, "little", signed=True)
-      t[dxl.ADDR_PRESENT_POSITION:dxl.ADDR_PRESENT_POSITION + 4] = int(ticks[k]).to_bytes(4, "little", signed=True)
+      t[dxl.ADDR_PRESENT_VELOCITY : dxl.ADDR_PRESENT_VELOCITY + 4] = int(units[k]).to_bytes(4, "little", signed=True)
+      t[dxl.ADDR_PRESENT_POSITION : dxl.ADDR_PRESENT_POSITION + 4] = int(ticks[k]).to_bytes(4, "little", signed=True)
 
   def _reply(self, dxl_id: int, params: bytes = b"") -> None:
     if self._take("drop"):
@@ -86,8 +86,10 @@ class _Bus:
     os.write(self._master, bytes(packet))
 
   def _apply_goals(self) -> None:
-    ticks = [int.from_bytes(self.tables[i][dxl.ADDR_GOAL_POSITION:dxl.ADDR_GOAL_POSITION + 4], "little", signed=True)
-             for i in self.config.ids]
+    ticks = [
+      int.from_bytes(self.tables[i][dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4], "little", signed=True)
+      for i in self.config.ids
+    ]
     if any(self.tables[i][dxl.ADDR_TORQUE_ENABLE] == 0 for i in self.config.ids):
       self.sim.torque_off()
     self.sim.write(self.config.from_ticks(ticks))
@@ -102,26 +104,26 @@ class _Bus:
       self._reply(dxl_id, self.tables[dxl_id][0:2] + bytes([0x26]))
     elif inst == dxl.WRITE and ours:
       addr = p[0] | (p[1] << 8)
-      self.tables[dxl_id][addr:addr + len(p) - 2] = p[2:]
+      self.tables[dxl_id][addr : addr + len(p) - 2] = p[2:]
       self._reply(dxl_id)
     elif inst == dxl.READ and ours:
       addr, size = p[0] | (p[1] << 8), p[2] | (p[3] << 8)
       self._refresh_present() if dxl_id != IMU_ID else self._refresh_imu()
-      self._reply(dxl_id, bytes(self.tables[dxl_id][addr:addr + size]))
+      self._reply(dxl_id, bytes(self.tables[dxl_id][addr : addr + size]))
     elif inst == dxl.SYNC_READ:
       addr, size = p[0] | (p[1] << 8), p[2] | (p[3] << 8)
       self._refresh_present()
       for i in p[4:]:
         if i in self.tables:
           time.sleep(self._latency_s / max(len(p) - 4, 1))
-          self._reply(i, bytes(self.tables[i][addr:addr + size]))
+          self._reply(i, bytes(self.tables[i][addr : addr + size]))
     elif inst == dxl.SYNC_WRITE:
       addr, size = p[0] | (p[1] << 8), p[2] | (p[3] << 8)
       body = p[4:]
       for k in range(0, len(body), size + 1):
         i = body[k]
         if i in self.tables:
-          self.tables[i][addr:addr + size] = body[k + 1:k + 1 + size]
+          self.tables[i][addr : addr + size] = body[k + 1 : k + 1 + size]
       if addr == dxl.ADDR_GOAL_POSITION:
         self._apply_goals()
 
@@ -151,6 +153,7 @@ class _Bus:
 
 def _emulator_main(config, initial_joints, latency_s, commands):
   from tars3d_mjx.runtime.sim import SimBackend
+
   master, slave = os.openpty()
   tty.setraw(slave)
   bus = _Bus(SimBackend(initial_joints=initial_joints), config, master, latency_s)
@@ -163,14 +166,14 @@ class ServoBusEmulator:
 
   def __init__(self, config: RobotConfig | None = None, initial_joints=None, latency_s: float = 0.001):
     import multiprocessing as mp
+
     self.config = config or RobotConfig()
     # spawn, not fork: the parent may run jax, whose threads do not survive a fork. The child
     # owns the pty and reports the name of its device end.
     ctx = mp.get_context("spawn")
     self._commands, child = ctx.Pipe()
     joints = None if initial_joints is None else np.asarray(initial_joints, float)
-    self._process = ctx.Process(target=_emulator_main, daemon=True,
-                                args=(self.config, joints, latency_s, child))
+    self._process = ctx.Process(target=_emulator_main, daemon=True, args=(self.config, joints, latency_s, child))
     self._process.start()
     if not self._commands.poll(120):
       raise RuntimeError("the servo bus emulator did not start")

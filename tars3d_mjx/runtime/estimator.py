@@ -22,10 +22,13 @@ LEG_Y_M = np.array([sum(c.LEG_PITCH_M) / 2 - sum(c.LEG_PITCH_M[:i]) for i in ran
 
 def quat_to_mat(q) -> np.ndarray:
   w, x, y, z = q / np.linalg.norm(q)
-  return np.array([
+  return np.array(
+    [
       [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
       [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+  )
 
 
 def _rot_y(a):
@@ -43,7 +46,7 @@ def leg_rotations(imu_rot, hips) -> list[np.ndarray]:
 
 def lowest_contact(imu_rot, joint_pos) -> tuple[np.ndarray, int]:
   """(world vector from the axle centre to the lowest foot-arc point [3], index of its leg)."""
-  hips, slides = joint_pos[:len(c.HIP_JOINTS)], joint_pos[len(c.HIP_JOINTS):]
+  hips, slides = joint_pos[: len(c.HIP_JOINTS)], joint_pos[len(c.HIP_JOINTS) :]
   half = c.ARC_SPAN_RAD / 2
   best, leg = None, 0
   for i, (rot, y, d) in enumerate(zip(leg_rotations(imu_rot, hips), LEG_Y_M, slides)):
@@ -65,10 +68,10 @@ def leg_angular_velocity(imu_rot, imu_omega_world, hip_vel, leg: int) -> np.ndar
 
 @dataclass
 class Estimate:
-  rot: np.ndarray        # [3, 3] IMU leg in the world
-  omega: np.ndarray      # [3] world rad/s
-  lin_vel: np.ndarray    # [3] world m/s, axle centre
-  position: np.ndarray   # [3] world m, axle centre (dead-reckoned xy, kinematic height)
+  rot: np.ndarray  # [3, 3] IMU leg in the world
+  omega: np.ndarray  # [3] world rad/s
+  lin_vel: np.ndarray  # [3] world m/s, axle centre
+  position: np.ndarray  # [3] world m, axle centre (dead-reckoned xy, kinematic height)
 
 
 @dataclass
@@ -83,7 +86,7 @@ class ComplementaryEstimator:
     rot = quat_to_mat(np.asarray(meas.imu_quat, float))
     omega = rot @ np.asarray(meas.imu_gyro, float)
     r_contact, leg = lowest_contact(rot, np.asarray(meas.joint_pos, float))
-    hip_vel = np.asarray(meas.joint_vel, float)[:len(c.HIP_JOINTS)]
+    hip_vel = np.asarray(meas.joint_vel, float)[: len(c.HIP_JOINTS)]
     v_odom = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -r_contact)
     acc_world = rot @ np.asarray(meas.imu_acc, float) - np.array([0.0, 0.0, c.GRAVITY_M_S2])
     self._vel = self.blend * (self._vel + acc_world * self.dt_s) + (1 - self.blend) * v_odom

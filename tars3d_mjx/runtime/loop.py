@@ -21,7 +21,7 @@ def observe(spec: TaskSpec, est, meas, target_xy, last_action) -> np.ndarray:
   """The policy's observation on the robot, through the env's own builder."""
   frame, axle, forward = obs_lib.heading_frame(np, est.rot)
   yaw, roll, pitch = obs_lib.frame_angles(np, est.rot, frame)
-  hips = meas.joint_pos[:len(c.HIP_JOINTS)]
+  hips = meas.joint_pos[: len(c.HIP_JOINTS)]
   if spec.up_kind == "axle":
     up = obs_lib.up_projection_axle(np, axle)
   else:
@@ -29,16 +29,25 @@ def observe(spec: TaskSpec, est, meas, target_xy, last_action) -> np.ndarray:
   to_target = target_xy - est.position[:2]
   direction = to_target / (np.linalg.norm(to_target) + 1e-9)
   inputs = obs_lib.ObservationInputs(
-      base_height=est.position[2], lin_vel=frame @ est.lin_vel, ang_vel=frame @ est.omega,
-      yaw=yaw, roll=roll, angle_to_target=np.arctan2(to_target[1], to_target[0]) - yaw,
-      up_proj=up, heading_proj=forward[:2] @ direction, base_pitch=pitch,
-      dof_pos_scaled=obs_lib.unscale(np, meas.joint_pos, spec.ctrl_low, spec.ctrl_high), dof_vel=meas.joint_vel,
-      last_action=last_action)
+    base_height=est.position[2],
+    lin_vel=frame @ est.lin_vel,
+    ang_vel=frame @ est.omega,
+    yaw=yaw,
+    roll=roll,
+    angle_to_target=np.arctan2(to_target[1], to_target[0]) - yaw,
+    up_proj=up,
+    heading_proj=forward[:2] @ direction,
+    base_pitch=pitch,
+    dof_pos_scaled=obs_lib.unscale(np, meas.joint_pos, spec.ctrl_low, spec.ctrl_high),
+    dof_vel=meas.joint_vel,
+    last_action=last_action,
+  )
   return obs_lib.build_observation(np, inputs, spec.angular_velocity_scale, spec.dof_vel_scale).astype(np.float32)
 
 
-def check_fault(meas, period_start_s: float | None, now_s: float | None, max_imu_age_s: float,
-                max_overrun_s: float) -> str:
+def check_fault(
+  meas, period_start_s: float | None, now_s: float | None, max_imu_age_s: float, max_overrun_s: float
+) -> str:
   """Why this period must go to the safe state ('' if it need not): a bus fault reported by
   the backend, an IMU sample older than max_imu_age_s, or a period that overran its deadline."""
   if not meas.ok:
@@ -50,9 +59,18 @@ def check_fault(meas, period_start_s: float | None, now_s: float | None, max_imu
   return ""
 
 
-def run(policy, backend, spec: TaskSpec, duration_s: float, realtime: bool = False,
-        safe_state: str = "hold", log_path=None, status=None, max_imu_age_s: float = 0.05,
-        max_overrun_s: float = 0.02) -> dict:
+def run(
+  policy,
+  backend,
+  spec: TaskSpec,
+  duration_s: float,
+  realtime: bool = False,
+  safe_state: str = "hold",
+  log_path=None,
+  status=None,
+  max_imu_age_s: float = 0.05,
+  max_overrun_s: float = 0.02,
+) -> dict:
   """Run the loop for duration_s; returns a summary (speed, jitter, faults).
 
   On a fault the loop commands the safe state in the same period: `hold` keeps the last safe
@@ -94,8 +112,9 @@ def run(policy, backend, spec: TaskSpec, duration_s: float, realtime: bool = Fal
       est = estimator.update(meas)
       obs = observe(spec, est, meas, target_xy, last_action)
       action = np.asarray(policy(obs), float) if np.all(np.isfinite(obs)) else np.full(len(targets), np.nan)
-      desired = actions_lib.action_to_target(np, action, targets, spec.ctrl_low, spec.ctrl_high,
-                                             spec.locked_mask, spec.locked_value, spec.max_step)
+      desired = actions_lib.action_to_target(
+        np, action, targets, spec.ctrl_low, spec.ctrl_high, spec.locked_mask, spec.locked_value, spec.max_step
+      )
       targets, held = safe_targets(desired, targets, spec.ctrl_low, spec.ctrl_high, spec.max_step)
       if held:
         faults.append({"step": k, "fault": "non-finite observation or action", "action": "hold"})
@@ -103,7 +122,9 @@ def run(policy, backend, spec: TaskSpec, duration_s: float, realtime: bool = Fal
         last_action = np.clip(action, -1, 1)
       backend.write(targets)
       if log_path is not None:
-        records.append({"t": meas.t_s, "obs": obs.tolist(), "action": last_action.tolist(), "targets": targets.tolist()})
+        records.append(
+          {"t": meas.t_s, "obs": obs.tolist(), "action": last_action.tolist(), "targets": targets.tolist()}
+        )
     if hasattr(backend, "advance"):
       backend.advance()
     if realtime:
@@ -115,11 +136,16 @@ def run(policy, backend, spec: TaskSpec, duration_s: float, realtime: bool = Fal
       status(f"t={meas.t_s:6.2f}s  v={est.lin_vel[0]:+.2f} m/s  faults={len(faults)}")
   truth1 = backend.ground_truth() if hasattr(backend, "ground_truth") else None
   period = np.diff(np.array(periods)) if len(periods) > 1 else np.zeros(1)
-  summary = {"steps": steps, "faults": faults, "period_p99_ms": float(np.percentile(period, 99) * 1e3),
-             "jitter_p99_ms": float(np.percentile(np.abs(period - c.CONTROL_DT_S), 99) * 1e3) if realtime else None}
+  summary = {
+    "steps": steps,
+    "faults": faults,
+    "period_p99_ms": float(np.percentile(period, 99) * 1e3),
+    "jitter_p99_ms": float(np.percentile(np.abs(period - c.CONTROL_DT_S), 99) * 1e3) if realtime else None,
+  }
   if truth0 and truth1:
     summary["forward_speed_m_s"] = float((truth1["centre"][:2] - truth0["centre"][:2]) @ spec.target_dir / duration_s)
   if log_path is not None:
     from tars3d_mjx.io import atomic_write_text
+
     atomic_write_text(log_path, "\n".join(json.dumps(r) for r in records + [{"summary": summary}]))
   return summary

@@ -20,8 +20,18 @@ from tars3d_mjx.spec import FIELDS as SPEC_FIELDS
 from tars3d_mjx.spec import TaskSpec
 
 SCHEMA_VERSION = 1
-REQUIRED = ("schema_version", "obs_size", "action_size", "layer_count", "activation", "obs_mean", "obs_std",
-            "obs_layout_names", "obs_layout_sizes", "source_checksum") + SPEC_FIELDS
+REQUIRED = (
+  "schema_version",
+  "obs_size",
+  "action_size",
+  "layer_count",
+  "activation",
+  "obs_mean",
+  "obs_std",
+  "obs_layout_names",
+  "obs_layout_sizes",
+  "source_checksum",
+) + SPEC_FIELDS
 
 
 class PolicyFileError(ValueError):
@@ -68,6 +78,7 @@ class Policy:
     if str(data["activation"]) != "elu":
       raise PolicyFileError(f"{path}: activation {data['activation']!s} unsupported (valid: elu)")
     from tars3d_mjx.observation import OBS_LAYOUT
+
     layout = tuple(zip(data["obs_layout_names"].tolist(), data["obs_layout_sizes"].tolist()))
     if layout != OBS_LAYOUT:
       raise PolicyFileError(f"{path}: observation layout {layout} differs from this runtime's {OBS_LAYOUT}")
@@ -78,8 +89,15 @@ class Policy:
       spec = TaskSpec.from_arrays(data)
     except ValueError as e:
       raise PolicyFileError(f"{path}: {e}") from e
-    return cls(data["obs_mean"].astype(np.float32), data["obs_std"].astype(np.float32), kernels, biases,
-               int(data["action_size"]), spec, str(data["source_checksum"]))
+    return cls(
+      data["obs_mean"].astype(np.float32),
+      data["obs_std"].astype(np.float32),
+      kernels,
+      biases,
+      int(data["action_size"]),
+      spec,
+      str(data["source_checksum"]),
+    )
 
   def action(self, obs) -> np.ndarray:
     """Deterministic action in [-1, 1], [..., action_size], from observations [..., obs]."""
@@ -88,4 +106,4 @@ class Policy:
       x = x @ k + b
       if i < len(self.kernels) - 1:
         x = _elu(x)
-    return np.tanh(x[..., :self.action_size])  # Brax's tanh-normal mode: tanh(loc)
+    return np.tanh(x[..., : self.action_size])  # Brax's tanh-normal mode: tanh(loc)

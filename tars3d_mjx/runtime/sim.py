@@ -21,11 +21,11 @@ class Measurement:
   t_s: float
   joint_pos: np.ndarray  # [7] rad / m, actuator order
   joint_vel: np.ndarray  # [7]
-  imu_quat: np.ndarray   # [4] w x y z, L1 in the world
-  imu_gyro: np.ndarray   # [3] rad/s, L1 body frame
-  imu_acc: np.ndarray    # [3] m/s^2 specific force, L1 body frame
+  imu_quat: np.ndarray  # [4] w x y z, L1 in the world
+  imu_gyro: np.ndarray  # [3] rad/s, L1 body frame
+  imu_acc: np.ndarray  # [3] m/s^2 specific force, L1 body frame
   imu_stamp_s: float | None = None  # when the IMU sample was taken (None: with t_s)
-  ok: bool = True        # False: the backend could not read the bus this period
+  ok: bool = True  # False: the backend could not read the bus this period
   fault: str = ""
 
 
@@ -58,9 +58,13 @@ class SimBackend:
     d = self.data
     rot = d.xmat[self._root].reshape(3, 3)
     return Measurement(
-        t_s=float(d.time), joint_pos=d.qpos[self._qpos].copy(), joint_vel=d.qvel[self._qvel].copy(),
-        imu_quat=d.xquat[self._root].copy(), imu_gyro=d.qvel[3:6].copy(),  # free joint: body frame
-        imu_acc=rot.T @ self._acc)
+      t_s=float(d.time),
+      joint_pos=d.qpos[self._qpos].copy(),
+      joint_vel=d.qvel[self._qvel].copy(),
+      imu_quat=d.xquat[self._root].copy(),
+      imu_gyro=d.qvel[3:6].copy(),  # free joint: body frame
+      imu_acc=rot.T @ self._acc,
+    )
 
   def write(self, targets) -> None:
     self.data.ctrl[:] = targets
