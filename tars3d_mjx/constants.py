@@ -86,7 +86,8 @@ PHYSICS_DT_S = 0.002  # [assume] 5 substeps per control step (as Brax MJX ant)
 N_SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
 SOLVER_ITERATIONS = 2  # [assume] Newton iterations per step from the warm start, in the MJCF (C MuJoCo)
 # [assume] The MJX training envs' default physics: Euler with 1 Newton iteration (as Brax's MJX ant),
-# about 1.5x the physics steps/s of implicitfast with 2 on this model (benchmarks/RESULTS.md). 1
+# 1.6x the physics steps/s of implicitfast with 2 on this model (0.82x and 0.50x Brax's ant on an H100:
+# benchmarks/results/bench_h100_2048.json, its variant rows). 1
 # iteration needs Euler here: with implicitfast the robot buzzes and hops on a drop, in C MuJoCo
 # and in MJX (tests/test_envs.py checks the env's own physics on that drop). The MJCF keeps
 # implicitfast with 2 iterations: the runtime's C MuJoCo stand-in for the robot differs from the
@@ -122,7 +123,7 @@ TERRAIN_SPAWN_MARGIN_M = 11.0  # [assume] spawn this far inside the edge: 10 s a
 # a heightfield with a convex mesh by clipping the mesh against every terrain prism near it (18
 # per plate here), 75x slower than the plane on the CPU; spheres against the same prisms are ~10x
 # cheaper, and the mesh sinks 8 mm into a level heightfield where the spheres rest as the plates do
-# on the plane (benchmarks/RESULTS.md, "Sphere feet on the heightfield"). Which one touches the
+# on the plane (experiments/bench_cpu_2026-12-15_terrain_feet.json, physics_checks_terrain_feet.json). Which one touches the
 # heightfield is the env's `physics.terrain_feet`. Two rows (the plate's side edges) of this many
 # spheres per plate:
 TERRAIN_FOOT_SPHERES_PER_ROW = 5  # [assume] 10.3 deg apart: the surface sags 0.5 mm between them

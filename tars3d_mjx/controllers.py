@@ -7,12 +7,12 @@ rimless wheel). Each near-vertical (stance) leg slides its foot frame so that it
 behind the axle, and each near-horizontal leg carries its frame forward: the centre of mass
 leads the contact and gravity torques the wheel forward (the CoG shift of the paper's rolling
 gait). Legs in between return to the middle so that a leading plate is never extended when it
-lands. The defaults come from small grids over phase, zone widths and shift (recorded in
-benchmarks/RESULTS.md); the slides are rate-limited by the env like any action.
+lands. The defaults come from small grids over phase, zone widths and shift
+(experiments/roll_pattern_grid.py); the slides are rate-limited by the env like any action.
 
 `compass_walk_action`: the curved-foot compass walk, the outer and inner pairs as the two legs
-(state: `CompassWalkMemory`, which pair stands). Measured in the MJX `walk` env in
-benchmarks/RESULTS.md, "Scripted curved-foot walking".
+(state: `CompassWalkMemory`, which pair stands). Measured in the MJX `walk` env by
+experiments/scripted_walk.py (experiments/README.md).
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ class CompassWalkParams(NamedTuple):
   """The scripted compass walk's settings (see `compass_walk_action`); angles rad, lengths m.
 
   The defaults are the rounded final mean of a 4-generation cross-entropy search from hand-set
-  values (benchmarks/walk_search.json; `speed`, `band`, `lag_s`, `ahead`, `extend`, `start_tol`
+  values (experiments/walk_search.json; `speed`, `band`, `lag_s`, `ahead`, `extend`, `start_tol`
   were not searched).
 
   "Extension" is how far a pair's frames push its bottom soles out from the axle: a slide of -e

@@ -54,8 +54,8 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
     }
   )
   if task == "walk":
-    # A longer horizon: with 0.97 walk policies learn to move but fall (the GPU walk policy of
-    # benchmarks/RESULTS.md trained with 0.99 from the start).
+    # A longer horizon: with 0.97 walk policies learn to move but fall (the shipped walk policy,
+    # policies/walk.md, trained with 0.99 from the start).
     cfg.update({"num_timesteps": 70_000_000, "num_evals": 8, "discounting": 0.99})
   if size == "small":
     # 256 envs, each update one 20-step unroll of every env in 4 minibatches of 64 envs: 16

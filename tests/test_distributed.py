@@ -1,7 +1,7 @@
 """The multi-host path: two local CPU processes join through `training.maybe_init_distributed`
 (the TARS3D_* variables `tars3d train` reads), reduce across hosts with psum, and build the env
 on their own devices; checkpoints are written by one process without cross-process barriers.
-A full two-process `tars3d train` (benchmarks/RESULTS.md) takes minutes on 2 cores, so CI runs
+A full two-process `tars3d train` (README, Multi-device) takes minutes on 2 cores, so CI runs
 only these parts of it."""
 
 import json

@@ -1,4 +1,4 @@
-"""The scripted curved-foot compass walk walks in the MJX `walk` env (benchmarks/scripted_walk.py
+"""The scripted curved-foot compass walk walks in the MJX `walk` env (experiments/scripted_walk.py
 measures it over random starts)."""
 
 from conftest import NUM_ENVS
@@ -28,7 +28,7 @@ def test_scripted_compass_walk_steps_forward(compiled_env):
     xs.append(np.asarray(state.pipeline_state.site_xpos[:, env.axle_site_id]))
   xs = np.array(xs)
   travel = xs[-1, :, 0] - x0[:, 0]
-  assert (travel > 0.3).all(), travel  # 0.152 m/s once going (benchmarks/RESULTS.md)
+  assert (travel > 0.3).all(), travel  # 0.152 m/s once going (experiments/scripted_walk.json)
   assert (np.abs(xs[-1, :, 1] - x0[:, 1]) < 0.1).all()  # straight ahead
   # A compass gait, not a shuffle: about two swaps a second ...
   assert (swaps >= 5).all() and (swaps <= 12).all(), swaps

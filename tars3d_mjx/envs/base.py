@@ -79,8 +79,8 @@ def default_config() -> ml_collections.ConfigDict:
         "min_axle_height_m": 0.08,  # below: lying down
         "max_axle_tilt_deg": 35.0,  # beyond: tipped over sideways
         # Below: the mean leg axis tilted past 60 deg, i.e. the walker went over its feet. Without
-        # it a `walk` policy learns to roll end over end (a GPU run did: 10 turns in 10 s at
-        # 1 m/s, legs passing through horizontal), which the axle height and tilt never catch.
+        # it a `walk` policy can score its progress by rolling end over end (about 1 m/s, legs
+        # passing through horizontal), which the axle height and tilt never catch.
         # The roll task, which turns about the axle by design, sets it to 0 (off).
         "min_up_proj": 0.5,
       },

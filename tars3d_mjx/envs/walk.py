@@ -3,8 +3,8 @@
 from tars3d_mjx.envs.base import Tars3dEnv, default_config
 
 # Progress toward the target counts only up to this speed. Uncapped, walk policies traded footing
-# for speed (a CPU run: 0.42 m/s with 9 of 64 starts falling); at 0.25 m/s, an H100 run walked at
-# 0.36 m/s with no falls in 96 starts (benchmarks/RESULTS.md, "Walking on one H100").
+# for speed (0.42 m/s with 9 of 64 starts falling); at 0.25 m/s the shipped walk policy walks at
+# 0.36 m/s with no falls in 64 starts (policies/walk.md).
 WALK_TARGET_SPEED_M_S = 0.25
 
 
