@@ -7,21 +7,18 @@ import numpy as np
 import tars3d_mjx
 from tars3d_mjx import constants as c
 from tars3d_mjx import controllers, evaluate
+from tars3d_mjx.rollout import rollout
 
 
 def test_scripted_pattern_rolls_half_a_metre_in_ten_seconds():
   env = tars3d_mjx.make_env("roll", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
 
-  def rollout(rng):
-    state = env.reset(rng)
+  def run(rng):
+    record = lambda s: (s.pipeline_state.site_xpos[env.axle_site_id], s.done, env.kinematics(s.pipeline_state)["pitch"])
+    policy = lambda obs: controllers.wheel_roll_action(jnp, obs)
+    return rollout(env, policy, env.reset(rng), int(10.0 / env.dt), record, batched=False)[1]
 
-    def body(s, _):
-      s = env.step(s, controllers.wheel_roll_action(jnp, s.obs))
-      return s, (s.pipeline_state.site_xpos[env.axle_site_id], s.done, env.kinematics(s.pipeline_state)["pitch"])
-
-    return jax.lax.scan(body, state, None, length=int(10.0 / env.dt))[1]
-
-  centre, done, pitch = map(np.asarray, jax.jit(rollout)(jax.random.PRNGKey(0)))
+  centre, done, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(0)))
   assert not done.any()
   travel = centre[-1, 0] - centre[0, 0]
   assert travel >= 0.5
