@@ -89,6 +89,10 @@ def summary_text(summary: dict) -> str:
       f"last evaluation: {last['eval/mean_forward_speed_m_s']:.3f} m/s forward, episodes "
       f"{last.get('eval/avg_episode_length', 0):.0f} steps long (Brax's deterministic evaluation)"
     )
+  if summary.get("timing"):
+    from tars3d_mjx.timing import describe
+
+    lines.append(f"wall time: {describe(summary['timing'])} ({out}/timing.json)")
   lines += [
     f"checkpoints {out}/checkpoints, metrics {out}/metrics.jsonl, TensorBoard: tensorboard --logdir {out}/tb",
     f"next: tars3d eval {out}   (speed, falls, CoT; --video roll.gif films it)",
@@ -276,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     "--size",
     choices=("auto", "full", "small", "tiny"),
     help="auto (default): full on a GPU (2048 envs, the paper's network), small on a CPU (256 envs, "
-    "rolls in about 15 min on 2 cores); tiny: a smoke test that does not learn",
+    "rolls in about 20 min on 2 cores); tiny: a smoke test that does not learn",
   )
   p.add_argument("--out", help="run directory (default runs/TASK)")
   p.add_argument(

@@ -131,6 +131,38 @@ def training_state_hook(tap):
   original = ppo_train._strip_weak_type
   ppo_train._strip_weak_type = lambda tree: tap(original, tree)
   try:
-    yield
+    with evaluations_compiled_once():
+      yield
   finally:
     ppo_train._strip_weak_type = original
+
+
+def one_layout(tree, like):
+  """`tree` without weak types, committed to the sharding of `like`'s first leaf."""
+  sharding = getattr(jax.tree_util.tree_leaves(like)[0], "sharding", None)
+  return jax.tree_util.tree_map(lambda x: jax.device_put(jnp.asarray(x, dtype=x.dtype), sharding), tree)
+
+
+@contextlib.contextmanager
+def evaluations_compiled_once():
+  """Within the block, Brax's `Evaluator` compiles its evaluation once.
+
+  `Evaluator.run_evaluation` donates an env state to its jitted unroll: first the one its
+  `__init__` made by `reset` (uncommitted arrays), then the one the previous evaluation returned
+  (committed to the parameters' device, one field weak-typed). Two argument layouts, so the
+  second evaluation compiled the whole 1000-step unroll again (as long as the first). Here every
+  call gets the state in one layout: strong types, committed where the parameters are."""
+  from brax.training import acting
+
+  original = acting.Evaluator.__init__
+
+  def init(self, *args, **kwargs):
+    original(self, *args, **kwargs)
+    unroll = self._generate_eval_unroll
+    self._generate_eval_unroll = lambda state, params, key: unroll(one_layout(state, params), params, key)
+
+  acting.Evaluator.__init__ = init
+  try:
+    yield
+  finally:
+    acting.Evaluator.__init__ = original

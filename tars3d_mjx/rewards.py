@@ -17,18 +17,26 @@ HEADING_THRESHOLD = 0.8  # IsaacLab: full heading bonus when heading_proj > 0.8
 DOF_LIMIT_THRESHOLD = 0.98  # IsaacLab: a scaled joint position above this is "at its limit"
 
 
+PROGRESS_DT = ("physics", "control")  # what the potential is divided by (reward.progress_dt)
+
+
 def potential(distance_to_target_m, dt_s):
-  """IsaacLab's potential: -distance / dt, so a step's potential gain is the speed to target."""
+  """IsaacLab's potential: -distance / dt.
+
+  IsaacLab's `LocomotionEnv` divides by `cfg.sim.dt`, the physics step, while a reward is paid
+  once a control step: a step's potential gain is then (decimation x speed to target). Dividing
+  by the control period instead gives the speed itself (reward.progress_dt = "control").
+  """
   return -distance_to_target_m / dt_s
 
 
-def _reward_progress(potential_now, potential_prev, target_speed_m_s=0.0):
-  """Speed toward the target (IsaacLab). With `target_speed_m_s` > 0, counted only up to that
-  speed: the paper trained its walks at low target speeds, and a walker paid for every extra
-  m/s trades its footing for speed (our CPU walk run did: faster, with more falls)."""
+def _reward_progress(potential_now, potential_prev, cap=0.0):
+  """The potential's gain over a control step (IsaacLab). With `cap` > 0, counted only up to
+  `cap` (the env turns reward.target_speed_m_s into these units): the paper trained its walks at
+  low target speeds, and a walker paid for every extra m/s trades its footing for speed."""
   progress = potential_now - potential_prev
-  if target_speed_m_s > 0:
-    progress = jnp.minimum(progress, target_speed_m_s)
+  if cap > 0:
+    progress = jnp.minimum(progress, cap)
   return progress
 
 
@@ -80,11 +88,11 @@ def terms(
   dof_vel_scale,
   joint_soft_limit,
   spin_max_rad_s,
-  target_speed_m_s=0.0,
+  progress_cap=0.0,
 ) -> dict:
   """All unscaled terms, each [...]."""
   return {
-    "progress": _reward_progress(potential_now, potential_prev, target_speed_m_s),
+    "progress": _reward_progress(potential_now, potential_prev, progress_cap),
     "alive": _reward_alive(up_proj),
     "up": _reward_up(up_proj),
     "heading": _reward_heading(heading_proj),

@@ -28,6 +28,7 @@ CHECKPOINT_DIR = "checkpoints"
 COMPLETE_MARKER = "COMPLETE"
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.jsonl"
+TIMING_FILE = "timing.json"  # one entry per training session of the run (a resume adds one)
 
 
 def checkpoint_steps(run_dir) -> list[int]:
@@ -129,6 +130,13 @@ def env_steps(training_state) -> int:
 
 
 # ---------------------------------------------------------------------------- config.json
+def write_timing(run_dir, summary: dict) -> None:
+  """Append a training session's timing breakdown (timing.PhaseTimer.summary) to timing.json."""
+  path = pathlib.Path(run_dir) / TIMING_FILE
+  sessions = json.loads(path.read_text()) if path.is_file() else []
+  atomic_write_text(path, json.dumps(sessions + [summary], indent=2))
+
+
 def write_run_config(
   run_dir, task: str, env_cfg, ppo_cfg, resume_overrides=None, init_from=None, size: str | None = None
 ) -> None:
@@ -164,6 +172,7 @@ def tuples(value):
 ADDED_ENV_KEYS = {
   "termination.min_up_proj": 0.0,  # walk's "went over its feet" fall; runs before it had none
   "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
+  "reward.progress_dt": "control",  # progress paid the speed itself before IsaacLab's form
   "physics.solver_iterations": 2,  # the solver settings before they were config keys
   "physics.max_contact_points": 8,
   # Runs trained on a heightfield before the spheres came touched it with the plates; a run

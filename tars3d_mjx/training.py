@@ -17,7 +17,7 @@ import jax
 import ml_collections
 import numpy as np
 
-from tars3d_mjx import compat, rundir
+from tars3d_mjx import compat, rundir, timing
 from tars3d_mjx import ppo_config as ppo_lib
 from tars3d_mjx.config import apply_overrides
 
@@ -272,18 +272,31 @@ def train(
     resume_tree, num_devices, init_tree, on_epoch_end=logger.evaluating
   )  # init_tree only where there is no checkpoint
   resumed_step = done_steps
+  timer = timing.PhaseTimer(t_launch)
+  # Brax's training metrics between evaluations (the bar moving within an epoch) come from a host
+  # callback inside the compiled epoch: its pointer is part of the program, so the persistent
+  # cache cannot give that program to another process, and every update waits on the host.
+  # Worth it only where an epoch takes minutes: the small config on a CPU.
+  live_metrics = jax.default_backend() == "cpu" and size != "tiny"
 
   def policy_params_fn(step, make_policy, params):
     if tap.latest is None or step <= resumed_step:
       return  # Brax calls this once before training, with the initial parameters
+    timer.end("epoch")  # Brax has waited for the epoch's results to read its step count
     if is_main:
       rundir.save_checkpoint(run_dir, int(step), tap.unreplicated())
+    timer.end("checkpoint")
 
   def progress_fn(step, metrics):
+    evaluation = "eval/episode_reward" in metrics
+    if evaluation:
+      timer.end("startup" if not timer.phases else "eval")
     if step <= resumed_step and (resume_tree is not None or init_tree is not None):
       logger.started()
       return  # the pre-training evaluation of a resumed (or --init-from) run sees the fresh initial policy
     extra = {"num_devices": num_devices, "num_processes": jax.process_count()}
+    if evaluation:
+      extra.update(timer.pop_fields())
     if tap.resumed is not None:
       extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
     logger.log(int(step), metrics, extra)
@@ -298,11 +311,15 @@ def train(
         seed=ppo_cfg.seed + done_steps // per_epoch,  # fresh randomness after a resume
         progress_fn=progress_fn,
         policy_params_fn=policy_params_fn,
-        log_training_metrics=True,
+        log_training_metrics=live_metrics,
       )
   finally:
     logger.close()
+    timer.close()
   steps = rundir.checkpoint_steps(run_dir)
+  times = timer.summary()
+  if is_main:
+    rundir.write_timing(run_dir, times)
   return {
     "step": steps[-1] if steps else 0,
     "total_steps": total_steps,
@@ -311,6 +328,7 @@ def train(
     "run_dir": str(run_dir),
     "wall_s": time.time() - t_launch,
     "last_eval": logger.last_eval,
+    "timing": times,
     "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()},
   }
 

@@ -17,6 +17,7 @@ os.environ[compat.CACHE_ENV] = tempfile.mkdtemp(prefix="tars3d-test-jax-cache-")
 compat.enable_compilation_cache(os.environ[compat.CACHE_ENV])
 
 NUM_ENVS = 4
+TINY_RUN_PPO = {"num_evals": 4, "num_timesteps": 480}  # 3 epochs of 160 steps
 
 
 @functools.lru_cache(maxsize=None)
@@ -34,9 +35,10 @@ def compiled_env():
 @pytest.fixture(scope="session")
 def tiny_roll_run(tmp_path_factory):
   """A `roll` run of the tiny config (it compiles and runs; it does not learn), trained once per
-  test session: the source for export, evaluation and --init-from tests."""
+  test session: the source for export, evaluation, timing and --init-from tests. Three epochs
+  of the tiny config's 160 steps: the third shows that nothing compiles after the second."""
   from tars3d_mjx import training
 
   run_dir = tmp_path_factory.mktemp("runs") / "tiny_roll"
-  training.train("roll", run_dir, size="tiny", progress=False)
+  training.train("roll", run_dir, ppo_overrides=TINY_RUN_PPO, size="tiny", progress=False)
   return run_dir

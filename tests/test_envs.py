@@ -1,5 +1,7 @@
 """Every registered env under jit(vmap); action mapping; NaN handling; registry errors."""
 
+import functools
+
 from conftest import NUM_ENVS
 import jax
 import jax.numpy as jnp
@@ -124,10 +126,10 @@ def test_kinematics_match_mujoco_velocities(compiled_env):
   vel = np.zeros(6)
   mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, env.axle_site_id, vel, 0)
   kin = env.kinematics(mjx.put_data(m, d, impl="jax"))
-  frame = np.asarray(kin["frame"])
-  np.testing.assert_allclose(np.asarray(kin["ang_vel_b"]), frame @ vel[:3], atol=1e-5)
-  np.testing.assert_allclose(np.asarray(kin["lin_vel_b"]), frame @ vel[3:], atol=1e-5)
-  assert float(kin["yaw"]) == pytest.approx(0.6, abs=1e-5)
+  frame = np.asarray(kin.frame)
+  np.testing.assert_allclose(np.asarray(kin.ang_vel_b), frame @ vel[:3], atol=1e-5)
+  np.testing.assert_allclose(np.asarray(kin.lin_vel_b), frame @ vel[3:], atol=1e-5)
+  assert float(kin.yaw) == pytest.approx(0.6, abs=1e-5)
 
 
 @pytest.mark.parametrize(
@@ -154,7 +156,7 @@ def test_walk_falls_when_it_goes_over_its_feet_roll_does_not(compiled_env, name,
   d.qpos[3:7] = [np.cos(half), 0.0, np.sin(half), 0.0]
   mujoco.mj_forward(m, d)
   kin = env.kinematics(mjx.put_data(m, d, impl="jax"))
-  assert abs(float(kin["roll"])) < 1e-6  # the axle stays level: only the leg-axis rule can fire
+  assert abs(float(kin.roll)) < 1e-6  # the axle stays level: only the leg-axis rule can fire
   assert bool(env.fallen(kin)) is fallen
 
 
@@ -188,3 +190,31 @@ def test_drop_settles_on_its_feet_in_mjx(compiled_env):
   assert np.abs(qvel[:, 2]).max() < 0.02  # no hopping
   leg_z = np.asarray(data.xmat[env.leg_body_ids[0]]).reshape(3, 3)[:, 2]
   assert leg_z[2] > 0.99
+
+
+def test_progress_is_isaaclabs_potential_over_the_physics_step(compiled_env):
+  """IsaacLab's `LocomotionEnv`: potential = -|target - base|_xy / sim.dt, progress = its gain over
+  a control step, i.e. (decimation x speed to target); recomputed here from the raw MJX states."""
+  env, reset, step = compiled_env("roll")
+  assert env.config.reward.progress_dt == "physics"
+  state = reset(jax.random.split(jax.random.PRNGKey(3), NUM_ENVS))
+  site = env.axle_site_id
+  for _ in range(3):
+    before = np.asarray(state.pipeline_state.site_xpos[:, site, :2])
+    state = step(state, jnp.full((NUM_ENVS, env.action_size), 0.5))
+    after = np.asarray(state.pipeline_state.site_xpos[:, site, :2])
+    target = np.asarray(state.info["target_xy"])
+    dist = functools.partial(lambda xy, to: np.linalg.norm(to - xy, axis=-1), to=target)
+    sim_dt = env.mj_model.opt.timestep
+    assert c.CONTROL_DT_S / sim_dt == pytest.approx(c.N_SUBSTEPS)
+    expected = (-dist(after) / sim_dt) - (-dist(before) / sim_dt)
+    scale = env.config.reward.scales.progress
+    # The potentials are ~5e5 in float32: their difference carries ~0.03 of rounding.
+    np.testing.assert_allclose(np.asarray(state.metrics["reward/progress"]) / scale, expected, atol=0.1)
+  assert np.abs(expected).max() > 0.2  # it moves: the comparison is not of zeros
+
+
+def test_progress_over_the_control_period_pays_the_speed():
+  assert tars3d_mjx.make_env("walk", overrides={"reward.progress_dt": "control"}).config.reward.progress_dt == "control"
+  with pytest.raises(ValueError, match=r"reward.progress_dt.*'sim'.*physics, control"):
+    tars3d_mjx.make_env("walk", overrides={"reward.progress_dt": "sim"})

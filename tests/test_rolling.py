@@ -14,7 +14,7 @@ def test_scripted_pattern_rolls_half_a_metre_in_ten_seconds():
   env = tars3d_mjx.make_env("roll", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
 
   def run(rng):
-    record = lambda s: (s.pipeline_state.site_xpos[env.axle_site_id], s.done, env.kinematics(s.pipeline_state)["pitch"])
+    record = lambda s: (s.pipeline_state.site_xpos[env.axle_site_id], s.done, env.kinematics(s.pipeline_state).pitch)
     policy = lambda obs: controllers.wheel_roll_action(jnp, obs)
     return rollout(env, policy, env.reset(rng), int(10.0 / env.dt), record, batched=False)[1]
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+from conftest import TINY_RUN_PPO
 import jax
 import mujoco
 import pytest
@@ -132,7 +133,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   SOURCE = tiny_roll_run
   run_dir = tmp_path / "run"
   env = dict(os.environ, PYTHONPATH=str(REPO))
-  # 2 epochs of 160 steps; killed as soon as the first checkpoint is complete.
+  # The source's 3 epochs of 160 steps; killed as soon as the first checkpoint is complete.
   cmd = [
     sys.executable,
     "-m",
@@ -145,8 +146,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
     "--out",
     str(run_dir),
     "--ppo",
-    "num_evals=3",
-    "num_timesteps=320",
+    *(f"{k}={v}" for k, v in TINY_RUN_PPO.items()),
     "--init-from",
     str(SOURCE),
   ]
@@ -159,7 +159,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   proc.send_signal(signal.SIGKILL)
   proc.wait()
   steps = rundir.checkpoint_steps(run_dir)
-  assert steps[0] == 160 and steps[-1] < 320
+  assert steps[0] == 160 and steps[-1] < 480
   saved = json.loads((run_dir / "checkpoints" / f"{steps[-1]:012d}" / "COMPLETE").read_text())
   # A half-written checkpoint (no COMPLETE marker) is not taken for the latest.
   (run_dir / "checkpoints" / f"{10**9:012d}").mkdir()
@@ -171,8 +171,8 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   _, first = rundir.load_checkpoint_tree(run_dir, steps[0])
   assert _count(first["normalizer_params"]["count"]) == _count(src["normalizer_params"]["count"]) + 160
   assert _count(first["env_steps"]) == 160
-  # A fresh optimizer: one epoch's Adam steps, where the source took two epochs of the same size.
-  assert 2 * first["optimizer_state"]["1"]["count"] == src["optimizer_state"]["1"]["count"] > 0
+  # A fresh optimizer: one epoch's Adam steps, where the source took three epochs of the same size.
+  assert 3 * first["optimizer_state"]["1"]["count"] == src["optimizer_state"]["1"]["count"] > 0
   w, src_w = (t["params"]["policy"]["params"]["hidden_0"]["kernel"] for t in (first, src))
   assert w.shape == src_w.shape == (35, 32) and 0 < abs(w - src_w).max() < 0.5 * abs(src_w).max()
   assert rundir.read_run_config(run_dir)["init_from"] == {"run": str(SOURCE), "task": "roll", "step": src_step}
@@ -186,16 +186,16 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   resumed_step, resumed_lr = summary["resumed_from"]
   assert resumed_step == steps[-1]
   assert resumed_lr == pytest.approx(saved["learning_rate"], rel=1e-6)
-  assert rundir.checkpoint_steps(run_dir)[-1] == 320 == summary["step"]
-  # Not a fresh optimizer: Adam's count went on from the killed run's (2 epochs' worth, not 1).
-  _, last = rundir.load_checkpoint_tree(run_dir, 320)
-  assert last["optimizer_state"]["1"]["count"] == 2 * first["optimizer_state"]["1"]["count"] > 0
+  assert rundir.checkpoint_steps(run_dir)[-1] == 480 == summary["step"]
+  # Not a fresh optimizer: Adam's count went on from the killed run's (3 epochs' worth, not 2).
+  _, last = rundir.load_checkpoint_tree(run_dir, 480)
+  assert last["optimizer_state"]["1"]["count"] == 3 * first["optimizer_state"]["1"]["count"] > 0
   records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   after = [r for r in records if r["step"] > steps[-1]]
   assert after and all(r["resumed_from_step"] == steps[-1] and r["num_devices"] == 1 for r in after)
   assert any("training/learning_rate" in r for r in after)
 
-  with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*320\]"):
+  with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*480\]"):
     evaluate.evaluate(run_dir, episodes=2, seconds=0.2, step=170)
   with pytest.raises(
     ValueError,
@@ -203,15 +203,15 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
     r"physics.max_contact_points, physics.solver_iterations",
   ):
     evaluate.evaluate(run_dir, physics={"reward.scales.alive": 1.0})
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=320)
-  assert metrics["step"] == 320 and metrics["seed"] == 1
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480)
+  assert metrics["step"] == 480 and metrics["seed"] == 1
   assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
   # Under other physics: the run's env with the physics overrides on top (the rollouts themselves
   # are the ones just run, so they are not compiled again here).
   seen = []
   monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or {"episodes": 2})
   other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=320, physics=other)
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480, physics=other)
   assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (
     mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
     2,

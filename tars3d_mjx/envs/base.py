@@ -6,7 +6,9 @@ locked joints, pose), `_up_projection` (what "upright" means) and the scene.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -30,7 +32,31 @@ from tars3d_mjx.config import apply_overrides  # noqa: E402
 
 
 def default_config() -> ml_collections.ConfigDict:
-  """Config shared by all tasks; a fresh ConfigDict each call."""
+  """Config shared by all tasks; a fresh ConfigDict each call.
+
+  The reward and observation follow IsaacLab's `LocomotionEnv` with its Ant weights (alive 0.5,
+  up 0.1, heading 0.5, actions 0.005, energy 0.05, death -2, dof_vel_scale 0.2), the paper's
+  setup. Where this env knowingly differs from IsaacLab, and why:
+
+  - Actions are joint position targets for the servos (the robot's Dynamixels take positions),
+    not IsaacLab's torques (action x gear). The `actions` and `energy` costs keep IsaacLab's
+    formulas on these actions, so they are costs on target size and on target x joint velocity,
+    not on effort; `evaluate` reports the mechanical cost of transport from actuator forces.
+  - `obs.angular_velocity_scale` is 0.25, IsaacLab's Humanoid value (its Ant uses 1.0): the
+    robot turns about its axle at up to ~10 rad/s when rolling, far faster than Ant's torso.
+  - Termination: IsaacLab ends an Ant episode when the torso is below 0.31 m. Here an episode
+    ends when the axle is below `termination.min_axle_height_m`, tilts past
+    `termination.max_axle_tilt_deg`, or (walk) the mean leg axis tilts past
+    acos(`termination.min_up_proj`), plus a non-finite state; `death_cost` replaces the reward
+    on that step as in IsaacLab.
+  - "Up" is IsaacLab's torso z-projection for Ant. For walk it is the sign-aligned mean leg
+    axis (the compass walker's hip bisector); for roll, whose legs turn about the axle by
+    design, it is the axle's horizontality (`Tars3dRoll._up_projection`).
+  - Progress: IsaacLab's potential divided by its physics step (`reward.progress_dt` =
+    "physics", (substeps x speed) a step); "control" pays the speed itself, 5x less against
+    alive, up and heading.
+  - The paper's terms `joint_limit` and `spin` (roll's angular-velocity reward) are additions.
+  """
   return ml_collections.ConfigDict(
     {
       "scene": "flat",
@@ -73,6 +99,9 @@ def default_config() -> ml_collections.ConfigDict:
         "spin_max_rad_s": 10.0,
         # 0: off, IsaacLab's progress. > 0: progress counts only up to this speed (m/s).
         "target_speed_m_s": 0.0,
+        # What the potential is divided by (rewards.potential): "physics", IsaacLab's sim.dt, so
+        # progress pays (substeps x speed); "control", the control period, so it pays the speed.
+        "progress_dt": "physics",
       },
       "obs": {"angular_velocity_scale": 0.25},
       "termination": {
@@ -93,6 +122,21 @@ def default_config() -> ml_collections.ConfigDict:
       "terrain": {"amplitude_m": 0.01, "seed": 0},
     }
   )
+
+
+class Kinematics(NamedTuple):
+  """Heading-frame quantities of the robot from one state (a pytree: batched under vmap)."""
+
+  centre: jax.Array  # [3] world position of the axle's midpoint (m)
+  frame: jax.Array  # [3, 3] rows: heading-frame axes (forward, axle, up) in world coordinates
+  axle: jax.Array  # [3] the axle direction (world)
+  forward: jax.Array  # [3] the forward direction, horizontal (world)
+  lin_vel_b: jax.Array  # [3] the axle's velocity in the heading frame (m/s)
+  ang_vel_b: jax.Array  # [3] angular velocity in the heading frame (rad/s); [1] turns about the axle
+  yaw: jax.Array  # heading (rad)
+  roll: jax.Array  # tilt of the axle out of horizontal (rad)
+  pitch: jax.Array  # turn of the IMU leg about the axle (rad)
+  legs_z: jax.Array  # [4, 3] each leg's long axis (world)
 
 
 INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
@@ -120,8 +164,16 @@ class Tars3dEnv(Env):
     # MJX's default device is jax.devices()[0], the first device of the whole job: in a multi-host
     # run that is process 0's, which other processes cannot use. Each process takes its own.
     self._mjx_model = mjx.put_model(self._mj_model, impl="jax", device=jax.local_devices()[0])
+    # MuJoCo's step and forward as jitted functions of one identity: JAX traces each once per
+    # argument shape and reuses the jaxpr in every program that calls it (training epoch, env
+    # reset, evaluation), where a fresh closure per call would be traced again in each (seconds
+    # of Python a trace on start-up).
+    self._mjx_step = jax.jit(functools.partial(mjx.step, self._mjx_model))
+    self._mjx_forward = jax.jit(functools.partial(mjx.forward, self._mjx_model))
     self._n_substeps = c.N_SUBSTEPS
     self._dt = c.CONTROL_DT_S
+    robot_model.check_choice("reward.progress_dt", cfg.reward.progress_dt, rewards.PROGRESS_DT)
+    self._potential_dt = c.PHYSICS_DT_S if cfg.reward.progress_dt == "physics" else c.CONTROL_DT_S
     m = self._mj_model
     name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)
     self._leg_ids = np.array([name2id(mujoco.mjtObj.mjOBJ_BODY, b) for b in c.LEG_BODIES])
@@ -239,7 +291,7 @@ class Tars3dEnv(Env):
   def init_qpos(self) -> np.ndarray:
     return np.asarray(self._init_qpos)
 
-  def kinematics(self, data) -> dict:
+  def kinematics(self, data) -> Kinematics:
     """Heading-frame quantities of the axle from one `mjx.Data` (unbatched): centre, frame,
     axle, forward, lin_vel_b, ang_vel_b, yaw, roll, pitch, legs_z [4, 3]."""
     return self._kinematics(data)
@@ -270,26 +322,26 @@ class Tars3dEnv(Env):
     centre = data.site_xpos[self._axle_site]
     omega = rot @ data.qvel[3:6]  # a free joint's angular velocity is in its body frame
     lin_vel = data.qvel[0:3] + jnp.cross(omega, centre - data.xpos[self._leg_ids[0]])
-    return {
-      "centre": centre,
-      "frame": frame,
-      "axle": axle,
-      "forward": forward,
-      "lin_vel_b": frame @ lin_vel,
-      "ang_vel_b": frame @ omega,
-      "yaw": yaw,
-      "roll": roll,
-      "pitch": pitch,
-      "legs_z": data.xmat[self._leg_ids][:, :, 2],  # [4, 3]
-    }
+    return Kinematics(
+      centre=centre,
+      frame=frame,
+      axle=axle,
+      forward=forward,
+      lin_vel_b=frame @ lin_vel,
+      ang_vel_b=frame @ omega,
+      yaw=yaw,
+      roll=roll,
+      pitch=pitch,
+      legs_z=data.xmat[self._leg_ids][:, :, 2],
+    )
 
   def _up_projection(self, kin):
-    return obs_lib.up_projection_legs(jnp, kin["legs_z"])  # UP_KIND "legs"
+    return obs_lib.up_projection_legs(jnp, kin.legs_z)  # UP_KIND "legs"
 
   def _fallen(self, kin):
     t = self._config.termination
-    low = kin["centre"][2] < t.min_axle_height_m + self._ground_offset()
-    tipped = jnp.abs(kin["roll"]) > math.radians(t.max_axle_tilt_deg)
+    low = kin.centre[2] < t.min_axle_height_m + self._ground_offset()
+    tipped = jnp.abs(kin.roll) > math.radians(t.max_axle_tilt_deg)
     over = self._up_projection(kin) < t.min_up_proj
     return low | tipped | over
 
@@ -319,7 +371,7 @@ class Tars3dEnv(Env):
     qpos = self._init_qpos.at[0:3].set(root).at[3:7].set(quat).at[self._qpos_idx].set(joints)
     qvel = jax.random.uniform(k_v, (self._mj_model.nv,), minval=-1.0, maxval=1.0) * cfg.noise.init_vel
     data = mjx.make_data(self._mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=joints)
-    data = mjx.forward(self._mjx_model, data)
+    data = self._mjx_forward(data)
     target_xy = spawn + cfg.task.target_distance_m * self._target_dir
     kin = self._kinematics(data)
     info = {
@@ -327,7 +379,7 @@ class Tars3dEnv(Env):
       "joint_target": joints,
       "last_action": jnp.zeros(self.action_size),
       "potential": self._potential(kin, target_xy),
-      "start_xy": kin["centre"][:2],
+      "start_xy": kin.centre[:2],
     }
     obs = self._observation(data, kin, info, self._projections(data, kin, info))
     metrics = {f"reward/{name}": jnp.zeros(()) for name in rewards.TERM_NAMES}
@@ -335,12 +387,11 @@ class Tars3dEnv(Env):
     return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 
   def _potential(self, kin, target_xy):
-    return rewards.potential(jnp.linalg.norm(target_xy - kin["centre"][:2]), self._dt)
+    return rewards.potential(jnp.linalg.norm(target_xy - kin.centre[:2]), self._potential_dt)
 
   def _physics(self, data, target):
     data = data.replace(ctrl=target)
-    step = lambda _, d: mjx.step(self._mjx_model, d)
-    return jax.lax.fori_loop(0, self._n_substeps, step, data)
+    return jax.lax.fori_loop(0, self._n_substeps, lambda _, d: self._mjx_step(d), data)
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self._config
@@ -369,11 +420,11 @@ class Tars3dEnv(Env):
       action=action,
       dof_vel=data.qvel[self._qvel_idx],
       dof_pos_scaled=proj["dof_pos_scaled"],
-      axle_rate_rad_s=kin["ang_vel_b"][1],
+      axle_rate_rad_s=kin.ang_vel_b[1],
       dof_vel_scale=cfg.reward.dof_vel_scale,
       joint_soft_limit=cfg.reward.joint_soft_limit,
       spin_max_rad_s=cfg.reward.spin_max_rad_s,
-      target_speed_m_s=cfg.reward.target_speed_m_s,
+      progress_cap=cfg.reward.target_speed_m_s * self._dt / self._potential_dt,
     )
     reward, scaled = rewards.combine(unscaled, cfg.reward.scales, fallen, cfg.reward.death_cost)
     reward = jnp.where(finite, reward, 0.0)
@@ -381,9 +432,9 @@ class Tars3dEnv(Env):
     obs = self._observation(data, kin, info, proj)
     metrics = dict(state.metrics)  # wrappers may keep their own entries here
     metrics.update({f"reward/{name}": value for name, value in scaled.items()})
-    metrics["forward_speed"] = kin["lin_vel_b"][0]
+    metrics["forward_speed"] = kin.lin_vel_b[0]
     metrics["nonfinite"] = (~finite).astype(jnp.float32)
-    metrics["distance"] = jnp.linalg.norm(kin["centre"][:2] - info["start_xy"])
+    metrics["distance"] = jnp.linalg.norm(kin.centre[:2] - info["start_xy"])
     return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
 
   # ------------------------------------------------------------------ observation
@@ -391,9 +442,9 @@ class Tars3dEnv(Env):
     return obs_lib.unscale(jnp, data.qpos[self._qpos_idx], self._lower, self._upper)
 
   def _heading_projection(self, kin, info):
-    to_target = info["target_xy"] - kin["centre"][:2]
+    to_target = info["target_xy"] - kin.centre[:2]
     direction = to_target / (jnp.linalg.norm(to_target) + 1e-9)
-    return kin["forward"][:2] @ direction
+    return kin.forward[:2] @ direction
 
   def _projections(self, data, kin, info):
     return {
@@ -403,17 +454,17 @@ class Tars3dEnv(Env):
     }
 
   def _observation(self, data, kin, info, proj):
-    to_target = info["target_xy"] - kin["centre"][:2]
+    to_target = info["target_xy"] - kin.centre[:2]
     inputs = obs_lib.ObservationInputs(
-      base_height=kin["centre"][2],
-      lin_vel=kin["lin_vel_b"],
-      ang_vel=kin["ang_vel_b"],
-      yaw=kin["yaw"],
-      roll=kin["roll"],
-      angle_to_target=jnp.arctan2(to_target[1], to_target[0]) - kin["yaw"],
+      base_height=kin.centre[2],
+      lin_vel=kin.lin_vel_b,
+      ang_vel=kin.ang_vel_b,
+      yaw=kin.yaw,
+      roll=kin.roll,
+      angle_to_target=jnp.arctan2(to_target[1], to_target[0]) - kin.yaw,
       up_proj=proj["up_proj"],
       heading_proj=proj["heading_proj"],
-      base_pitch=kin["pitch"],
+      base_pitch=kin.pitch,
       dof_pos_scaled=proj["dof_pos_scaled"],
       dof_vel=data.qvel[self._qvel_idx],
       last_action=info["last_action"],

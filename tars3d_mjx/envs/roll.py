@@ -34,4 +34,4 @@ class Roll(Tars3dEnv):
     return roll_config()
 
   def _up_projection(self, kin):
-    return obs_lib.up_projection_axle(jnp, kin["axle"])
+    return obs_lib.up_projection_axle(jnp, kin.axle)

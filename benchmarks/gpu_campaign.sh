@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# The GPU measurements of benchmarks/RESULTS.md that come from training runs, in order, each
+# stage's results written under $OUT as it finishes (a time limit keeps the stages done).
+# Usage (on the GPU machine, after the wheel install): STAGES="small roll" bash benchmarks/gpu_campaign.sh
+# Stages:
+#   small     the CPU default (--size small) with IsaacLab's progress and with the control-period
+#             one, seeds 0-2, side by side on the card: evaluation speed per env step
+#   roll      the default `tars3d train --task roll`, seeds $SEEDS one after another, each alone on
+#             the card, each with an empty compilation cache; then seed 0 again with the cache warm
+#   walk      the default `tars3d train --task walk`, seed 0, alone on the card
+#   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
+# Env: OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
+#      EVALS (evaluations of the full-size runs, default 11: one every 5M steps of roll),
+#      WARM (default 1: the roll stage ends with a run on the warm cache).
+set -u
+OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
+ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
+mkdir -p "$OUT" runs
+unset MUJOCO_GL
+train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
+  local name=$1 seconds=$2; shift 2
+  rm -rf "runs/$name"
+  timeout "$seconds" python3 -m tars3d_mjx.cli train --out "runs/$name" "$@" > "runs/$name.log" 2>&1
+  echo "$name: train exit $?" >&2
+}
+summarise() {  # STAGE RUN...: eval rows of each run's metrics.jsonl -> $OUT/STAGE.json, logs -> $OUT/STAGE.logs.txt
+  local stage=$1 speed=0.5; shift
+  if [ "$1" = --speed ]; then speed=$2; shift 2; fi
+  python3 benchmarks/campaign_summary.py --stage "$stage" --speed "$speed" --json "$OUT/$stage.json" "$@"
+  for run in "$@"; do echo "== $run"; tail -c 3000 "$run.log"; done > "$OUT/$stage.logs.txt"
+}
+for stage in ${STAGES:-small roll walk ppo}; do
+  echo "== stage $stage $(date -u +%FT%TZ)" >&2
+  case $stage in
+    small)
+      export XLA_PYTHON_CLIENT_MEM_FRACTION=0.14
+      runs=()
+      for dt in physics control; do
+        for seed in 0 1 2; do
+          train "small_${dt}_s$seed" "$SMALL_S" --task roll --size small --seed "$seed" --set reward.progress_dt=$dt &
+          runs+=("runs/small_${dt}_s$seed")
+        done
+      done
+      wait
+      unset XLA_PYTHON_CLIENT_MEM_FRACTION
+      summarise small --speed 0.3 "${runs[@]}" ;;
+    roll)
+      runs=()
+      for seed in $SEEDS; do
+        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s$seed train "roll_s$seed" "$ROLL_S" --task roll --seed "$seed" --ppo num_evals=$EVALS
+        runs+=("runs/roll_s$seed")
+        summarise roll "${runs[@]}"
+      done
+      if [ "${WARM:-1}" = 1 ]; then
+        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s0 train roll_s0_warm "$ROLL_S" --task roll --seed 0 --ppo num_evals=$EVALS
+        runs+=(runs/roll_s0_warm)
+        summarise roll "${runs[@]}"
+      fi ;;
+    walk)
+      TARS3D_COMPILE_CACHE=/tmp/cache_walk train walk_s0 "$WALK_S" --task walk --seed 0 --ppo num_evals=15
+      summarise walk runs/walk_s0 ;;
+    ppo)
+      timeout 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
+        > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
+    *) echo "unknown stage $stage (stages: small roll walk ppo)" >&2; exit 2 ;;
+  esac
+done
+tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null

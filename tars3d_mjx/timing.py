@@ -1,0 +1,92 @@
+"""Where a training run's wall time goes: start-up (imports done to the first evaluation's end:
+building the env, compiling, evaluating the starting policy), then each epoch, checkpoint write
+and evaluation, each with the XLA compilations it asked for.
+
+Compilations are counted from JAX's monitoring event for a backend compile, which fires for every
+program JAX hands to XLA, loaded from the persistent cache or not: a phase with none ran only
+programs compiled before it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+
+COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+PHASES = ("startup", "epoch", "checkpoint", "eval")
+
+
+class PhaseTimer:
+  """Times consecutive phases: `end(phase)` closes the phase running since the previous `end`."""
+
+  def __init__(self, t_launch: float | None = None):
+    self._mark = time.time() if t_launch is None else t_launch
+    self._t_launch = self._mark
+    self._compiles, self._compile_s = 0, 0.0
+    self._at_mark = (0, 0.0)
+    self._active = True
+    self.phases: list[dict] = []
+    self._pending: dict = {}
+    # JAX keeps its listeners for the process; a closed timer's one stays registered and idle.
+    jax.monitoring.register_event_duration_secs_listener(self._on_event)
+
+  def _on_event(self, event: str, duration_s: float, **kwargs) -> None:
+    if self._active and event == COMPILE_EVENT:
+      self._compiles += 1
+      self._compile_s += duration_s
+
+  def end(self, phase: str) -> dict:
+    if phase not in PHASES:
+      raise ValueError(f"unknown phase {phase!r}; phases: {', '.join(PHASES)}")
+    now = time.time()
+    row = {
+      "phase": phase,
+      "index": sum(p["phase"] == phase for p in self.phases),
+      "s": now - self._mark,
+      "compiles": self._compiles - self._at_mark[0],
+      "compile_s": self._compile_s - self._at_mark[1],
+    }
+    self._mark, self._at_mark = now, (self._compiles, self._compile_s)
+    self.phases.append(row)
+    self._pending.update({f"timing/{phase}_s": row["s"], f"timing/{phase}_compiles": row["compiles"]})
+    return row
+
+  def pop_fields(self) -> dict:
+    """The `timing/<phase>_s` and `timing/<phase>_compiles` of the phases ended since the last call."""
+    fields, self._pending = self._pending, {}
+    return fields
+
+  def close(self) -> None:
+    self._active = False
+
+  def summary(self) -> dict:
+    of = lambda phase, key="s": [round(p[key], 3) for p in self.phases if p["phase"] == phase]
+    return {
+      "total_s": round(time.time() - self._t_launch, 3),
+      "startup_s": (of("startup") or [None])[0],
+      "epoch_s": of("epoch"),
+      "checkpoint_s": of("checkpoint"),
+      "eval_s": of("eval"),
+      "epoch_compiles": of("epoch", "compiles"),
+      "eval_compiles": of("eval", "compiles"),
+      "compiles": self._compiles,
+      "compile_s": round(self._compile_s, 3),
+    }
+
+
+def describe(summary: dict) -> str:
+  """One line for the end of a run: start-up, epochs, evaluations, checkpoints, compile time."""
+
+  def spread(values):
+    if not values:
+      return "none"
+    if len(values) == 1:
+      return f"{values[0]:.1f} s"
+    return f"{len(values)}, first {values[0]:.1f} s, later {min(values[1:]):.1f}-{max(values[1:]):.1f} s"
+
+  return (
+    f"start-up {summary['startup_s'] or 0:.1f} s; epochs {spread(summary['epoch_s'])}; "
+    f"evaluations {spread(summary['eval_s'])}; checkpoint writes {spread(summary['checkpoint_s'])}; "
+    f"XLA compilation {summary['compile_s']:.1f} s in {summary['compiles']} programs"
+  )

@@ -1,0 +1,51 @@
+"""The timing breakdown of a training run: written, and showing that nothing compiles again
+after the second epoch or in the evaluations after the first two."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tars3d_mjx import rundir, timing
+
+
+def test_phase_timer_counts_the_compilations_of_each_phase():
+  timer = timing.PhaseTimer()
+  f = jax.jit(lambda x: jnp.sin(x) * 3.0 + 1.25)
+  f(np.ones(3, np.float32)).block_until_ready()
+  first = timer.end("epoch")
+  f(np.ones(3, np.float32)).block_until_ready()  # the same shapes: no new program
+  second = timer.end("epoch")
+  f(np.ones(4, np.float32)).block_until_ready()  # a new shape: compiled again
+  third = timer.end("eval")
+  timer.close()
+  f(np.ones(5, np.float32)).block_until_ready()  # a closed timer counts nothing
+  assert (first["compiles"], second["compiles"], third["compiles"]) == (1, 0, 1)
+  assert timer.summary()["epoch_compiles"] == [1, 0] and timer.summary()["compiles"] == 2
+  assert timer.pop_fields() == {
+    "timing/epoch_s": second["s"],
+    "timing/epoch_compiles": 0,
+    "timing/eval_s": third["s"],
+    "timing/eval_compiles": 1,
+  }
+  with pytest.raises(ValueError, match=r"unknown phase 'compile'; phases: startup, epoch, checkpoint, eval"):
+    timer.end("compile")
+  assert "XLA compilation" in timing.describe(timer.summary())
+
+
+def test_training_writes_its_timing_and_compiles_nothing_after_the_second_epoch(tiny_roll_run):
+  (session,) = json.loads((tiny_roll_run / rundir.TIMING_FILE).read_text())
+  epochs = len(session["epoch_s"])
+  assert epochs == 3 == len(session["eval_s"]) == len(session["checkpoint_s"])
+  assert session["startup_s"] > 0 and session["compiles"] > 0 and all(t > 0 for t in session["epoch_s"])
+  # The first two epochs compile (the second again: the state the first returns differs in
+  # weak types); the evaluation before training and the first after it compile the evaluator
+  # for its two argument layouts. Nothing after that.
+  assert session["epoch_compiles"][2:] == [0] * (epochs - 2)
+  assert session["eval_compiles"][1:] == [0] * (epochs - 1)
+  rows = [json.loads(line) for line in (tiny_roll_run / rundir.METRICS_FILE).read_text().splitlines()]
+  evals = [r for r in rows if "eval/episode_reward" in r]
+  assert [r["timing/epoch_compiles"] for r in evals[1:]] == session["epoch_compiles"]
+  assert evals[0]["timing/startup_s"] == pytest.approx(session["startup_s"], abs=1e-3)
