@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from tars3d_mjx import constants as c
@@ -212,11 +213,17 @@ def _cmd_export(args) -> int:
   return 0
 
 
+def _stop_on_sigterm(signum, frame):
+  # Raised inside the control loop, which commands the safe state before it lets this through.
+  raise SystemExit(f"tars3d run: stopped by signal {signal.Signals(signum).name}; safe state commanded")
+
+
 def _cmd_run(args) -> int:
   import numpy as np
 
   from tars3d_mjx.runtime import Policy, loop
 
+  signal.signal(signal.SIGTERM, _stop_on_sigterm)
   policy = Policy.load(args.policy)
   spec = policy.spec
   if args.backend == "sim":
@@ -228,16 +235,23 @@ def _cmd_run(args) -> int:
 
     config = RobotConfig.load(args.robot_config) if args.robot_config else RobotConfig()
     backend = DynamixelBackend(args.port, config)
-  summary = loop.run(
-    policy.action,
-    backend,
-    spec,
-    args.duration,
-    realtime=args.realtime,
-    safe_state=args.safe_state,
-    log_path=args.log,
-    status=lambda line: print("\r" + line, end="", file=sys.stderr, flush=True),
-  )
+  try:
+    summary = loop.run(
+      policy.action,
+      backend,
+      spec,
+      args.duration,
+      realtime=args.realtime,
+      safe_state=args.safe_state,
+      log_path=args.log,
+      status=lambda line: print("\r" + line, end="", file=sys.stderr, flush=True),
+      escalate_after_s=args.escalate_after,
+    )
+  except KeyboardInterrupt:
+    raise SystemExit(f"\ntars3d run: interrupted; safe state ({args.safe_state}) commanded") from None
+  finally:
+    if hasattr(backend, "close"):
+      backend.close()
   print(file=sys.stderr)
   for k, v in summary.items():
     print(f"{k:<20} {len(v) if k == 'faults' else v}")
@@ -352,7 +366,19 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--robot-config", help="JSON: servo ids, tick offsets, directions, baudrate")
   p.add_argument("--duration", type=float, default=10.0)
   p.add_argument("--realtime", action="store_true", help="pace the loop at 100 Hz (default: as fast as possible)")
-  p.add_argument("--safe-state", choices=("hold", "torque_off"), default="hold")
+  p.add_argument(
+    "--safe-state",
+    choices=("hold", "torque_off"),
+    default="hold",
+    help="on a fault: hold the last safe targets, or torque off and stop (default: hold)",
+  )
+  p.add_argument(
+    "--escalate-after",
+    type=float,
+    default=0.5,
+    metavar="S",
+    help="a fault that lasts this long turns hold into torque off and stops the run (default 0.5 s)",
+  )
   p.add_argument("--log", help="write observations, actions, targets and faults here (JSON lines)")
   p.set_defaults(fn=_cmd_run)
 

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import pathlib
 import shutil
 import time
+import warnings
 
 import jax
 import ml_collections
@@ -28,6 +30,7 @@ CHECKPOINT_DIR = "checkpoints"
 COMPLETE_MARKER = "COMPLETE"
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.jsonl"
+LOCK_FILE = ".lock"
 TIMING_FILE = "timing.json"  # one entry per training session of the run (a resume adds one)
 
 
@@ -63,20 +66,110 @@ def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
   tree = jax.tree_util.tree_map(np.asarray, flax.serialization.to_state_dict(training_state))
   checkpointer().save(path, tree)
   lr = learning_rate_of(training_state)
-  atomic_write_text(path / COMPLETE_MARKER, json.dumps({"step": step, "learning_rate": lr, "time": time.time()}))
+  marker = {"step": step, "learning_rate": lr, "time": time.time(), "sha256": checkpoint_checksum(run_dir, step)}
+  atomic_write_text(path / COMPLETE_MARKER, json.dumps(marker))
   return path
 
 
+class CorruptCheckpoint(ValueError):
+  """A checkpoint whose files no longer hash to the content hash written when it was saved."""
+
+
+def verify_checkpoint(run_dir, step: int) -> None:
+  """Raise CorruptCheckpoint where the checkpoint's files differ from what was saved.
+  Checkpoints written before the hash was recorded pass unchecked."""
+  marker = json.loads((pathlib.Path(run_dir) / CHECKPOINT_DIR / f"{step:012d}" / COMPLETE_MARKER).read_text())
+  expected = marker.get("sha256")
+  if expected is not None and checkpoint_checksum(run_dir, step) != expected:
+    raise CorruptCheckpoint(
+      f"checkpoint {step} in {run_dir} is corrupt: its files no longer match the content hash written at save"
+    )
+
+
 def load_checkpoint_tree(run_dir, step: int | None = None) -> tuple[int, dict]:
-  """(step, state dict) of a complete checkpoint (the latest by default)."""
+  """(step, state dict) of a complete checkpoint, verified against its content hash.
+
+  By default the latest one; a corrupt or unreadable latest one is skipped with a warning for
+  the one before it. A `step` asked for by number must itself be sound."""
   steps = checkpoint_steps(run_dir)
   if not steps:
     raise FileNotFoundError(f"no complete checkpoint in {pathlib.Path(run_dir) / CHECKPOINT_DIR}")
-  step = steps[-1] if step is None else step
-  if step not in steps:
+  if step is not None and step not in steps:
     raise FileNotFoundError(f"no complete checkpoint at step {step}; complete steps: {steps}")
-  path = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR / f"{step:012d}"
-  return step, checkpointer().restore(path)
+  candidates = [step] if step is not None else steps[::-1]
+  for i, candidate in enumerate(candidates):
+    path = pathlib.Path(run_dir).resolve() / CHECKPOINT_DIR / f"{candidate:012d}"
+    try:
+      verify_checkpoint(run_dir, candidate)
+      tree = checkpointer().restore(path)
+    except Exception as e:
+      if step is not None:
+        raise CorruptCheckpoint(f"checkpoint {candidate} in {run_dir} cannot be used: {e}") from e
+      if i + 1 == len(candidates):
+        raise CorruptCheckpoint(f"no sound checkpoint in {run_dir}: the earliest, {candidate}, fails too ({e})") from e
+      warnings.warn(f"{e}; using the checkpoint at step {candidates[i + 1]} instead", stacklevel=2)
+      continue
+    return candidate, tree
+  raise AssertionError("unreachable")
+
+
+def truncate_metrics(run_dir, last_step: int) -> int:
+  """Drop the metrics rows logged after `last_step` (the checkpoint a run resumes from): the
+  resumed run logs them again. Returns how many rows were dropped."""
+  path = pathlib.Path(run_dir) / METRICS_FILE
+  if not path.is_file():
+    return 0
+  lines = [line for line in path.read_text().splitlines() if line.strip()]
+  keep = []
+  for line in lines:
+    try:
+      row = json.loads(line)
+    except json.JSONDecodeError:  # a row cut short by a kill
+      continue
+    if row.get("step", 0) <= last_step:
+      keep.append(line)
+  atomic_write_text(path, "".join(f"{line}\n" for line in keep))
+  return len(lines) - len(keep)
+
+
+class RunLocked(FileExistsError):
+  """Another trainer holds the run directory."""
+
+
+class RunLock:
+  """An exclusive lock on a run directory while a trainer writes it (`fcntl.flock` on
+  `<run>/.lock`, released when the process ends however it ends)."""
+
+  def __init__(self, run_dir):
+    self.path = pathlib.Path(run_dir) / LOCK_FILE
+    self._file = None
+
+  def __enter__(self):
+    import fcntl
+
+    self.path.parent.mkdir(parents=True, exist_ok=True)
+    self._file = open(self.path, "a+")
+    try:
+      fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+      self._file.seek(0)
+      holder = self._file.read().strip() or "another process"
+      self._file.close()
+      raise RunLocked(
+        f"{self.path.parent} is being written by another trainer ({holder}); wait for it to finish "
+        f"or choose another --out"
+      ) from None
+    self._file.seek(0)
+    self._file.truncate()
+    self._file.write(f"pid {os.getpid()}")
+    self._file.flush()
+    return self
+
+  def __exit__(self, *exc):
+    import fcntl
+
+    fcntl.flock(self._file, fcntl.LOCK_UN)
+    self._file.close()
 
 
 def learning_rate_of(training_state) -> float | None:
@@ -112,10 +205,11 @@ def inference_params(tree: dict):
 
 
 def checkpoint_checksum(run_dir, step: int) -> str:
-  """sha256 over a checkpoint's files (names and bytes): what an exported policy came from."""
+  """sha256 over a checkpoint's files (names and bytes) but its COMPLETE marker: the content
+  hash written at save, and what an exported policy came from."""
   root = pathlib.Path(run_dir) / CHECKPOINT_DIR / f"{step:012d}"
   h = hashlib.sha256()
-  for f in sorted(p for p in root.rglob("*") if p.is_file()):
+  for f in sorted(p for p in root.rglob("*") if p.is_file() and p.name != COMPLETE_MARKER):
     h.update(str(f.relative_to(root)).encode())
     h.update(f.read_bytes())
   return h.hexdigest()

@@ -53,3 +53,73 @@ class TaskSpec:
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(TaskSpec))
+
+
+@dataclass(frozen=True)
+class RobotLimits:
+  """The robot's own limits over the actuated joints [7]: what any policy may command."""
+
+  low: np.ndarray  # joint ranges (rad for hips, m for slides)
+  high: np.ndarray
+  max_step: np.ndarray  # one control period at the servo's no-load speed / the shank speed
+  control_dt_s: float
+
+
+def robot_limits() -> RobotLimits:
+  """The limits from the robot's numbers (constants.py), the same the MJCF model is built from."""
+  from tars3d_mjx import constants as c
+
+  hips, slides = len(c.HIP_JOINTS), len(c.SLIDE_JOINTS)
+  low = np.array([-c.HIP_RANGE_RAD] * hips + [c.SLIDE_RANGE_M[0]] * slides)
+  high = np.array([c.HIP_RANGE_RAD] * hips + [c.SLIDE_RANGE_M[1]] * slides)
+  speed = np.array([c.SERVO_NO_LOAD_SPEED_RAD_S] * hips + [c.SHANK_SPEED_M_S] * slides)
+  return RobotLimits(low, high, speed * c.CONTROL_DT_S, c.CONTROL_DT_S)
+
+
+def check_against_robot(spec: TaskSpec, limits: RobotLimits | None = None, tol: float = 1e-6) -> None:
+  """Raise ValueError naming the first field of `spec` that the robot's limits do not allow:
+  the joint names and order, target ranges outside the joint ranges, rate limits above the
+  servo speeds, locked values outside the ranges, a control period other than the robot's."""
+  from tars3d_mjx import constants as c
+
+  limits = limits or robot_limits()
+  n = len(limits.low)
+  if tuple(spec.joint_names) != tuple(c.ACTUATED_JOINTS):
+    raise ValueError(f"joint_names {tuple(spec.joint_names)} are not the robot's {tuple(c.ACTUATED_JOINTS)}")
+  arrays = {"ctrl_low": spec.ctrl_low, "ctrl_high": spec.ctrl_high, "max_step": spec.max_step}
+  arrays.update(locked_mask=spec.locked_mask, locked_value=spec.locked_value)
+  for name, value in arrays.items():
+    value = np.asarray(value)
+    if value.shape != (n,):
+      raise ValueError(f"{name} has shape {value.shape}; the robot has {n} actuated joints")
+    if value.dtype != bool and not np.all(np.isfinite(value)):
+      raise ValueError(f"{name} {value.tolist()} is not finite")
+  checks = (
+    ("ctrl_low", spec.ctrl_low < limits.low - tol, "below the joint range's low end", limits.low),
+    ("ctrl_high", spec.ctrl_high > limits.high + tol, "above the joint range's high end", limits.high),
+    ("ctrl_high", spec.ctrl_high <= spec.ctrl_low, "not above ctrl_low", spec.ctrl_low),
+    ("max_step", spec.max_step > limits.max_step + tol, "above one period at the servo speeds", limits.max_step),
+    ("max_step", spec.max_step <= 0, "not positive", np.zeros(n)),
+  )
+  for name, bad, why, bound in checks:
+    if np.any(bad):
+      i = int(np.argmax(bad))
+      value = np.asarray(getattr(spec, name))[i]
+      raise ValueError(f"{name}[{spec.joint_names[i]}] = {value:.6g} is {why} ({float(bound[i]):.6g})")
+  held = np.asarray(spec.locked_mask, bool)
+  outside = held & ((spec.locked_value < spec.ctrl_low - tol) | (spec.locked_value > spec.ctrl_high + tol))
+  if np.any(outside):
+    i = int(np.argmax(outside))
+    raise ValueError(f"locked_value[{spec.joint_names[i]}] = {spec.locked_value[i]:.6g} is outside its range")
+  if abs(spec.control_dt_s - limits.control_dt_s) > 1e-9:
+    raise ValueError(
+      f"control_dt_s = {spec.control_dt_s:g}: the robot runs at {1 / limits.control_dt_s:g} Hz "
+      f"({limits.control_dt_s:g} s)"
+    )
+  for name in ("target_distance_m", "angular_velocity_scale", "dof_vel_scale"):
+    value = getattr(spec, name)
+    if not (np.isfinite(value) and value > 0):
+      raise ValueError(f"{name} = {value} must be positive and finite")
+  direction = np.asarray(spec.target_dir, float)
+  if direction.shape != (2,) or not np.all(np.isfinite(direction)) or abs(np.linalg.norm(direction) - 1) > 1e-3:
+    raise ValueError(f"target_dir {direction.tolist()} is not a unit vector in the plane")

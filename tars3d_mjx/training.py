@@ -7,8 +7,10 @@ or with `init_from`, replaces it) through `compat.training_state_hook`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pathlib
+import shutil
 import sys
 import time
 from typing import Any
@@ -120,6 +122,14 @@ def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict
   return tree, {"run": str(source_dir), "task": source["task"], "step": step}
 
 
+def coordinator_bind(address: str) -> str:
+  """The address the coordinator listens on: the host and port given (host:port or [v6]:port)."""
+  host, sep, port = address.rpartition(":")
+  if not sep or not host or not port.isdigit():
+    raise ValueError(f"TARS3D_COORDINATOR = {address!r}: expected HOST:PORT, e.g. localhost:12355")
+  return address
+
+
 def maybe_init_distributed() -> bool:
   """Join a multi-host run when TARS3D_COORDINATOR (host:port), TARS3D_NUM_PROCESSES and
   TARS3D_PROCESS_ID are set: every host runs the same `tars3d train` command. Must run before
@@ -139,7 +149,11 @@ def maybe_init_distributed() -> bool:
     ) from e
   # CPU processes need a collectives backend for cross-process psum (GPUs use NCCL).
   jax.config.update("jax_cpu_collectives_implementation", "gloo")
-  jax.distributed.initialize(coordinator_address=address, num_processes=n, process_id=i)
+  # JAX's coordinator listens on every interface ([::]:PORT) unless told otherwise: bind it to
+  # the address given, so that localhost:PORT stays on this host.
+  jax.distributed.initialize(
+    coordinator_address=address, num_processes=n, process_id=i, coordinator_bind_address=coordinator_bind(address)
+  )
   return True
 
 
@@ -185,152 +199,194 @@ def train(
   is_main = jax.process_index() == 0  # in a multi-host run only process 0 writes files
   say = _say if (progress and is_main) else (lambda message: None)
   run_dir = pathlib.Path(run_dir)
-  init_tree = None
-  if resume and init_from is not None:
-    raise ValueError("--init-from starts a new run; a resumed run already has its parameters (drop one of them)")
-  if resume:
-    ppo_lib.check_resume_overrides(ppo_overrides)
-    check_resume_env_overrides(env_overrides)
-    run = rundir.read_run_config(run_dir)
-    task = run["task"]
-    size = run.get("size", "saved")
-    ppo_cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
-    env = rundir.env_from_run(run, env_overrides)
-    env_cfg = env.config
-    if ppo_overrides:
-      ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
-    if (ppo_overrides or env_overrides) and is_main:
-      change = {"from_step": (rundir.checkpoint_steps(run_dir) or [0])[-1]}
-      if ppo_overrides:
-        change["ppo"] = dict(ppo_overrides)
-      if env_overrides:
-        change["env"] = dict(env_overrides)
-      rundir.write_run_config(
-        run_dir,
-        task,
-        env_cfg,
-        ppo_cfg,
-        resume_overrides=run.get("resume_overrides", []) + [change],
-        init_from=run.get("init_from"),
-        size=run.get("size"),
-      )
-  else:
-    size = size or ppo_lib.default_size(jax.default_backend())
-    env_cfg = apply_overrides(tars3d_mjx.default_config(task), env_overrides, what=f"{task} env config")
-    ppo_cfg = apply_overrides(ppo_lib.ppo_config(task, size), ppo_overrides, what="PPO config")
-    if "batch_size" not in (ppo_overrides or {}):
-      ppo_lib.fit_batch_to_envs(ppo_cfg)
-    env_cfg.episode_length = ppo_cfg.episode_length
-    env = tars3d_mjx.make_env(task, config=env_cfg)
-    if rundir.checkpoint_steps(run_dir):
-      raise FileExistsError(
-        f"{run_dir} already holds checkpoints; resume it with --resume {run_dir} or choose another --out"
-      )
-    init_record = None
-    if init_from is not None:
-      init_tree, init_record = init_from_source(init_from, env, ppo_cfg, ppo_overrides)
-    num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
-    ppo_lib.check_batch(ppo_cfg, num_devices * jax.process_count())
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if is_main:
-      rundir.write_run_config(run_dir, task, env_cfg, ppo_cfg, init_from=init_record, size=size)
-
-  per_epoch = ppo_lib.steps_per_epoch(ppo_cfg)
-  total_epochs = max(ppo_cfg.num_evals - 1, 1)
-  total_steps = per_epoch * total_epochs
-  resume_tree, done_steps = None, 0
-  if resume and rundir.checkpoint_steps(run_dir):
-    done_steps, resume_tree = rundir.load_checkpoint_tree(run_dir)
-  elif resume and run.get("init_from"):  # killed before its first checkpoint: start from the source again
-    init_from = run["init_from"]["run"]
-    init_tree, _ = init_from_source(init_from, env, ppo_cfg)
-  remaining_epochs = total_epochs - done_steps // per_epoch
-  if remaining_epochs <= 0:
-    return {
-      "step": done_steps,
-      "total_steps": total_steps,
-      "resumed_from": None,
-      "metrics": {},
-      "run_dir": str(run_dir),
-    }
-
-  num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
-  ppo_lib.check_batch(ppo_cfg, num_devices * jax.process_count())
-  device = f"{jax.device_count()} x {jax.devices()[0].device_kind}" if jax.default_backend() != "cpu" else "the CPU"
-  layers = "x".join(str(n) for n in ppo_cfg.policy_layers)
-  say(
-    f"{task}, {size} config: {ppo_cfg.num_envs} envs, {total_steps:,} env steps in {total_epochs} epochs, "
-    f"MLP {layers}, on {device}; run directory {run_dir}"
-  )
-  if resume_tree is not None:
-    say(f"resuming from the checkpoint at step {done_steps:,}")
-  if size == "tiny":
-    say("the tiny config is a smoke test: it compiles and runs, it does not learn to move")
-  say("compiling the training and evaluation steps (a minute or two on a CPU) ...")
-  logger = _RunLogger(run_dir, total_steps, done_steps, progress, t_launch) if is_main else _NullLogger()
-  tap = _StateTap(
-    resume_tree, num_devices, init_tree, on_epoch_end=logger.evaluating
-  )  # init_tree only where there is no checkpoint
-  resumed_step = done_steps
-  timer = timing.PhaseTimer(t_launch)
-  # Brax's training metrics between evaluations (the bar moving within an epoch) come from a host
-  # callback inside the compiled epoch: its pointer is part of the program, so the persistent
-  # cache cannot give that program to another process, and every update waits on the host.
-  # Worth it only where an epoch takes minutes: the small config on a CPU.
-  live_metrics = jax.default_backend() == "cpu" and size != "tiny"
-
-  def policy_params_fn(step, make_policy, params):
-    if tap.latest is None or step <= resumed_step:
-      return  # Brax calls this once before training, with the initial parameters
-    timer.end("epoch")  # Brax has waited for the epoch's results to read its step count
-    if is_main:
-      rundir.save_checkpoint(run_dir, int(step), tap.unreplicated())
-    timer.end("checkpoint")
-
-  def progress_fn(step, metrics):
-    evaluation = "eval/episode_reward" in metrics
-    if evaluation:
-      timer.end("startup" if not timer.phases else "eval")
-    if step <= resumed_step and (resume_tree is not None or init_tree is not None):
-      logger.started()
-      return  # the pre-training evaluation of a resumed (or --init-from) run sees the fresh initial policy
-    extra = {"num_devices": num_devices, "num_processes": jax.process_count()}
-    if evaluation:
-      extra.update(timer.pop_fields())
-    if tap.resumed is not None:
-      extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
-    logger.log(int(step), metrics, extra)
-
+  existed = run_dir.exists()
   try:
-    with compat.training_state_hook(tap):
-      _, params, metrics = ppo_train.train(
-        environment=env,
-        num_timesteps=remaining_epochs * per_epoch,
-        num_evals=remaining_epochs + 1,
-        **ppo_lib.ppo_train_kwargs(ppo_cfg),
-        seed=ppo_cfg.seed + done_steps // per_epoch,  # fresh randomness after a resume
-        progress_fn=progress_fn,
-        policy_params_fn=policy_params_fn,
-        log_training_metrics=live_metrics,
+    with rundir.RunLock(run_dir) if is_main else contextlib.nullcontext():
+      init_tree = None
+      if resume and init_from is not None:
+        raise ValueError("--init-from starts a new run; a resumed run already has its parameters (drop one of them)")
+      if resume:
+        ppo_lib.check_resume_overrides(ppo_overrides)
+        check_resume_env_overrides(env_overrides)
+        run = rundir.read_run_config(run_dir)
+        task = run["task"]
+        size = run.get("size", "saved")
+        ppo_cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
+        env = rundir.env_from_run(run, env_overrides)
+        env_cfg = env.config
+        if ppo_overrides:
+          ppo_cfg = apply_overrides(ppo_cfg, ppo_overrides, what="PPO config")
+        if (ppo_overrides or env_overrides) and is_main:
+          change = {"from_step": (rundir.checkpoint_steps(run_dir) or [0])[-1]}
+          if ppo_overrides:
+            change["ppo"] = dict(ppo_overrides)
+          if env_overrides:
+            change["env"] = dict(env_overrides)
+          rundir.write_run_config(
+            run_dir,
+            task,
+            env_cfg,
+            ppo_cfg,
+            resume_overrides=run.get("resume_overrides", []) + [change],
+            init_from=run.get("init_from"),
+            size=run.get("size"),
+          )
+      else:
+        size = size or ppo_lib.default_size(jax.default_backend())
+        env_cfg = apply_overrides(tars3d_mjx.default_config(task), env_overrides, what=f"{task} env config")
+        ppo_cfg = apply_overrides(ppo_lib.ppo_config(task, size), ppo_overrides, what="PPO config")
+        if "batch_size" not in (ppo_overrides or {}):
+          ppo_lib.fit_batch_to_envs(ppo_cfg)
+        env_cfg.episode_length = ppo_cfg.episode_length
+        env = tars3d_mjx.make_env(task, config=env_cfg)
+        if rundir.checkpoint_steps(run_dir):
+          raise FileExistsError(
+            f"{run_dir} already holds checkpoints; resume it with --resume {run_dir} or choose another --out"
+          )
+        init_record = None
+        if init_from is not None:
+          init_tree, init_record = init_from_source(init_from, env, ppo_cfg, ppo_overrides)
+        num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
+        ppo_lib.check_batch(ppo_cfg, num_devices * jax.process_count())
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if is_main:
+          rundir.write_run_config(run_dir, task, env_cfg, ppo_cfg, init_from=init_record, size=size)
+
+      per_epoch = ppo_lib.steps_per_epoch(ppo_cfg)
+      total_epochs = max(ppo_cfg.num_evals - 1, 1)
+      total_steps = per_epoch * total_epochs
+      resume_tree, done_steps = None, 0
+      if resume and rundir.checkpoint_steps(run_dir):
+        done_steps, resume_tree = rundir.load_checkpoint_tree(run_dir)
+        if is_main:
+          rundir.truncate_metrics(run_dir, done_steps)
+      elif resume and run.get("init_from"):  # killed before its first checkpoint: start from the source again
+        init_from = run["init_from"]["run"]
+        init_tree, _ = init_from_source(init_from, env, ppo_cfg)
+      remaining_epochs = total_epochs - done_steps // per_epoch
+      if remaining_epochs <= 0:
+        return {
+          "step": done_steps,
+          "total_steps": total_steps,
+          "resumed_from": None,
+          "metrics": {},
+          "run_dir": str(run_dir),
+        }
+
+      num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
+      ppo_lib.check_batch(ppo_cfg, num_devices * jax.process_count())
+      device = f"{jax.device_count()} x {jax.devices()[0].device_kind}" if jax.default_backend() != "cpu" else "the CPU"
+      layers = "x".join(str(n) for n in ppo_cfg.policy_layers)
+      say(
+        f"{task}, {size} config: {ppo_cfg.num_envs} envs, {total_steps:,} env steps in {total_epochs} epochs, "
+        f"MLP {layers}, on {device}; run directory {run_dir}"
       )
-  finally:
-    logger.close()
-    timer.close()
-  steps = rundir.checkpoint_steps(run_dir)
-  times = timer.summary()
-  if is_main:
-    rundir.write_timing(run_dir, times)
-  return {
-    "step": steps[-1] if steps else 0,
-    "total_steps": total_steps,
-    "resumed_from": tap.resumed,
-    "initialised_from": tap.initialised and init_from,
-    "run_dir": str(run_dir),
-    "wall_s": time.time() - t_launch,
-    "last_eval": logger.last_eval,
-    "timing": times,
-    "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()},
-  }
+      if resume_tree is not None:
+        say(f"resuming from the checkpoint at step {done_steps:,}")
+      if size == "tiny":
+        say("the tiny config is a smoke test: it compiles and runs, it does not learn to move")
+      say("compiling the training and evaluation steps (a minute or two on a CPU) ...")
+      logger = _RunLogger(run_dir, total_steps, done_steps, progress, t_launch) if is_main else _NullLogger()
+      tap = _StateTap(
+        resume_tree, num_devices, init_tree, on_epoch_end=logger.evaluating
+      )  # init_tree only where there is no checkpoint
+      resumed_step = done_steps
+      timer = timing.PhaseTimer(t_launch)
+      # Brax's training metrics between evaluations (the bar moving within an epoch) come from a host
+      # callback inside the compiled epoch: its pointer is part of the program, so the persistent
+      # cache cannot give that program to another process, and every update waits on the host.
+      # Worth it only where an epoch takes minutes: the small config on a CPU.
+      live_metrics = jax.default_backend() == "cpu" and size != "tiny"
+
+      def policy_params_fn(step, make_policy, params):
+        if tap.latest is not None and step > resumed_step:
+          timer.end("epoch")  # Brax has waited for the epoch's results to read its step count
+
+      def progress_fn(step, metrics):
+        evaluation = "eval/episode_reward" in metrics
+        if evaluation:
+          timer.end("startup" if not timer.phases else "eval")
+        if step <= resumed_step and (resume_tree is not None or init_tree is not None):
+          logger.started()
+          return  # the pre-training evaluation of a resumed (or --init-from) run sees the fresh initial policy
+        if not evaluation:
+          # Brax counts the steps of its training-metrics rows from 0 at each ppo.train call.
+          step = int(step) + resumed_step
+        extra = {"num_devices": num_devices, "num_processes": jax.process_count()}
+        if evaluation:
+          extra.update(timer.pop_fields())
+        if tap.resumed is not None:
+          extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
+        if evaluation and tap.latest is not None and step > resumed_step:
+          state = tap.unreplicated()
+          check_finite(int(step), metrics, state.params)
+          logger.log(int(step), metrics, extra)
+          # The checkpoint comes after its evaluation row: a run killed between the two resumes
+          # from the previous checkpoint, and the rows after that are dropped and logged again.
+          if is_main:
+            rundir.save_checkpoint(run_dir, int(step), state)
+          timer.end("checkpoint")
+          return
+        logger.log(int(step), metrics, extra)
+
+      try:
+        with compat.training_state_hook(tap):
+          _, params, metrics = ppo_train.train(
+            environment=env,
+            num_timesteps=remaining_epochs * per_epoch,
+            num_evals=remaining_epochs + 1,
+            **ppo_lib.ppo_train_kwargs(ppo_cfg),
+            seed=ppo_cfg.seed + done_steps // per_epoch,  # fresh randomness after a resume
+            progress_fn=progress_fn,
+            policy_params_fn=policy_params_fn,
+            log_training_metrics=live_metrics,
+          )
+      finally:
+        logger.close()
+        timer.close()
+      steps = rundir.checkpoint_steps(run_dir)
+      times = timer.summary()
+      if is_main:
+        rundir.write_timing(run_dir, times)
+      return {
+        "step": steps[-1] if steps else 0,
+        "total_steps": total_steps,
+        "resumed_from": tap.resumed,
+        "initialised_from": tap.initialised and init_from,
+        "run_dir": str(run_dir),
+        "wall_s": time.time() - t_launch,
+        "last_eval": logger.last_eval,
+        "timing": times,
+        "metrics": {k: float(np.asarray(v)) for k, v in metrics.items()},
+      }
+
+  except BaseException:
+    if is_main and not existed and not (run_dir / rundir.CONFIG_FILE).is_file():
+      shutil.rmtree(run_dir, ignore_errors=True)  # a new run that failed before it began: nothing left behind
+    raise
+
+
+class NonFiniteTraining(ValueError):
+  """A loss, reward term or parameter went non-finite: training stops before it is checkpointed.
+  (A ValueError: what leads there is a setting, a reward weight or a PPO value.)"""
+
+
+def check_finite(step: int, metrics: dict, params) -> None:
+  """Raise NonFiniteTraining naming the first non-finite training or evaluation metric (losses,
+  reward terms) or parameter array at `step`."""
+  for name in sorted(metrics):
+    if (name.startswith("training/") or name.startswith("eval/")) and np.size(metrics[name]) == 1:
+      if not np.isfinite(float(np.asarray(metrics[name]))):
+        raise NonFiniteTraining(
+          f"{name} is {float(np.asarray(metrics[name]))} at step {step:,}: training stopped before "
+          f"checkpointing it (the last checkpoint is the one before); check the reward weights and --ppo settings"
+        )
+  for path, leaf in jax.tree_util.tree_flatten_with_path(params)[0]:
+    if not np.all(np.isfinite(np.asarray(leaf))):
+      raise NonFiniteTraining(
+        f"parameter {jax.tree_util.keystr(path)} is non-finite at step {step:,}: training stopped before "
+        f"checkpointing it; check the reward weights and --ppo settings"
+      )
 
 
 def mean_eval_speed(metrics: dict) -> float | None:

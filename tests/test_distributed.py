@@ -24,8 +24,19 @@ import tars3d_mjx
 env = tars3d_mjx.make_env("roll")
 local = all(x.devices() == {jax.local_devices()[0]} for x in jax.tree_util.tree_leaves(env.mjx_model)
             if isinstance(x, jax.Array))
+# The coordinator (process 0) listens on the address given, not on every interface.
+import os
+port = int(os.environ["TARS3D_COORDINATOR"].rsplit(":", 1)[1])
+listening = []
+for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+  for line in open(table).read().splitlines()[1:]:
+    local, state = line.split()[1], line.split()[3]
+    address, hex_port = local.split(":")
+    if state == "0A" and int(hex_port, 16) == port:
+      listening.append(address)
 print(json.dumps({"index": jax.process_index(), "count": jax.process_count(),
-                  "devices": jax.device_count(), "psum": float(total[0]), "model_local": local}))
+                  "devices": jax.device_count(), "psum": float(total[0]), "model_local": local,
+                  "listening": listening}))
 """
 
 
@@ -60,6 +71,8 @@ def test_two_processes_join_and_reduce():
   assert all(r["count"] == 2 and r["devices"] == 2 for r in results)
   assert all(r["psum"] == 3.0 for r in results)  # 1 (host 0) + 2 (host 1), seen on both hosts
   assert all(r["model_local"] for r in results)
+  # Bound to localhost only: no wildcard (all-zero) address listens on the port.
+  assert results[0]["listening"] and not any(set(a) == {"0"} for a in results[0]["listening"])
 
 
 def test_partial_distributed_settings_are_named(monkeypatch):

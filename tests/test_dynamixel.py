@@ -1,5 +1,7 @@
 """The `dynamixel` backend end to end through the real dynamixel-sdk against the bus emulator."""
 
+import pathlib
+
 from conftest import compiled
 import numpy as np
 import pytest
@@ -75,3 +77,59 @@ def test_injected_faults_reach_the_safe_state(bus, kind, reason):
   assert m.ok  # the bus recovers once the fault clears
   with pytest.raises(ValueError, match="valid: drop, crc"):
     emulator.inject("meteor")
+
+
+@pytest.mark.parametrize(
+  "field, value, message",
+  [
+    ("directions", [1, 0, 1, 1, 1, 1, 1], r"directions: \[0\]; each direction is 1 or -1"),
+    ("directions", [1, 2, 1, 1, 1, 1, 1], r"directions: \[2\]"),
+    ("ids", [1, 1, 3, 4, 5, 6, 7], r"ids = \[1, 1, 3, 4, 5, 6, 7\]: each servo needs its own ID"),
+    ("ids", [1, 2, 3, 4, 5, 6, 300], r"ids: \[300\] outside the servo IDs 0-252"),
+    ("ids", [1, 2, 3], r"ids = \(1, 2, 3\): needs 7 integers"),
+    ("offsets", [0, 0, 0, 0, 0, 0, 100000], r"offsets: \[100000\] ticks"),
+    ("offsets", [0.5, 0, 0, 0, 0, 0, 0], r"offsets = .*needs 7 integers"),
+    ("baudrate", "1000000", r"baudrate = '1000000'; valid: 9600, 57600"),
+    ("baudrate", 12345, r"baudrate = 12345"),
+    ("latency_timer_ms", -1, r"latency_timer_ms = -1: a number of ms in \(0, 16\]"),
+    ("profile_velocity", -3, r"profile_velocity = -3"),
+    ("colour", "red", r"unknown robot config keys \['colour'\]"),
+  ],
+)
+def test_robot_config_refuses_nonsense_field_by_field(tmp_path, field, value, message):
+  import json
+
+  path = tmp_path / "robot.json"
+  path.write_text(json.dumps({field: value}))
+  with pytest.raises(ValueError, match=message):
+    RobotConfig.load(path)
+
+
+def test_robot_config_errors_are_one_line_in_the_cli(tmp_path):
+  from tars3d_mjx import cli
+
+  path = tmp_path / "robot.json"
+  path.write_text('{"ids": [1, 2')
+  with pytest.raises(SystemExit, match=r"^tars3d run: .*robot.json: not valid JSON"):
+    policy = pathlib.Path(__file__).resolve().parents[1] / "policies" / "roll_cpu.npz"
+    cli.main(["run", "--policy", str(policy), "--backend", "dynamixel", "--robot-config", str(path)])
+
+
+def test_a_set_up_that_fails_midway_leaves_no_servo_torqued():
+  import dynamixel_sdk as sdk
+
+  emulator = ServoBusEmulator()
+  try:
+    config = RobotConfig(ids=(1, 2, 3, 4, 5, 6, 99))  # servo 99 is not on the bus
+    with pytest.raises(ConnectionError, match="servo 99 does not answer"):
+      DynamixelBackend(emulator.port_name, config)
+    port, packet = sdk.PortHandler(emulator.port_name), sdk.PacketHandler(2.0)
+    assert port.openPort()  # the failed backend closed the port it had opened
+    try:
+      for dxl_id in range(1, 7):
+        value, result, _ = packet.read1ByteTxRx(port, dxl_id, dxl.ADDR_TORQUE_ENABLE)
+        assert result == sdk.COMM_SUCCESS and value == 0, f"servo {dxl_id} left torqued"
+    finally:
+      port.closePort()
+  finally:
+    emulator.close()

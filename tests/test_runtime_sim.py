@@ -167,7 +167,7 @@ def test_faults_end_in_the_safe_state(roll_env, kind, safe_state):
     assert len(backend.writes) == fault_step  # nothing commanded after the fault
   else:
     held = backend.writes[fault_step:]
-    assert len(held) == 50 - fault_step
+    assert len(held) == 50 - fault_step + 1  # each period after the fault, and the hold at the end
     assert all(np.array_equal(w, backend.writes[fault_step - 1]) for w in held)
   with pytest.raises(ValueError, match="valid: hold, torque_off"):
     loop.run(policy, backend, spec, 0.1, safe_state="panic")
@@ -190,7 +190,7 @@ def test_ten_thousand_fuzzed_policy_outputs_stay_in_limits(roll_env):
 
   summary = loop.run(fuzz, backend, spec, 100.0)
   writes = np.array(backend.writes)
-  assert len(writes) == 10_000
+  assert len(writes) == 10_001  # each period, and the hold at the end
   assert np.all(np.isfinite(writes))
   assert np.all(writes >= spec.ctrl_low - 1e-12) and np.all(writes <= spec.ctrl_high + 1e-12)
   assert np.all(np.abs(np.diff(writes, axis=0)) <= spec.max_step + 1e-9)

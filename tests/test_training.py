@@ -191,6 +191,10 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   _, last = rundir.load_checkpoint_tree(run_dir, 480)
   assert last["optimizer_state"]["1"]["count"] == 3 * first["optimizer_state"]["1"]["count"] > 0
   records = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+  # Each evaluation row once, with its true step: the rows the killed run logged after its last
+  # checkpoint were dropped on resume and logged again.
+  eval_steps = [r["step"] for r in records if "eval/episode_reward" in r]
+  assert eval_steps == sorted(set(eval_steps)) == [160, 320, 480]
   after = [r for r in records if r["step"] > steps[-1]]
   assert after and all(r["resumed_from_step"] == steps[-1] and r["num_devices"] == 1 for r in after)
   assert any("training/learning_rate" in r for r in after)

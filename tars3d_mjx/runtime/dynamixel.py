@@ -27,6 +27,8 @@ from tars3d_mjx.runtime.sim import Measurement
 TICKS_PER_REV = 4096
 CENTER_TICK = 2048
 VELOCITY_UNIT_RAD_S = 0.229 * 2 * math.pi / 60
+MAX_SERVO_ID = 252  # 253 is reserved, 254 the broadcast ID
+BAUDRATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)  # the XL430's
 
 
 @dataclass
@@ -43,18 +45,46 @@ class RobotConfig:
   # lost reply is noticed after ~6 ms.
   latency_timer_ms: float = 2.0
 
+  def __post_init__(self):
+    """Every field checked: one line naming the field, the bad value and what is valid."""
+    n = len(c.ACTUATED_JOINTS)
+    is_int = lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+    for name in ("ids", "offsets", "directions"):
+      value = getattr(self, name)
+      if not isinstance(value, (tuple, list)) or len(value) != n or not all(is_int(v) for v in value):
+        raise ValueError(f"robot config {name} = {value!r}: needs {n} integers ({', '.join(c.ACTUATED_JOINTS)})")
+    bad = [i for i in self.ids if not 0 <= i <= MAX_SERVO_ID]
+    if bad:
+      raise ValueError(f"robot config ids: {bad} outside the servo IDs 0-{MAX_SERVO_ID}")
+    if len(set(self.ids)) != n:
+      raise ValueError(f"robot config ids = {list(self.ids)}: each servo needs its own ID")
+    bad = [o for o in self.offsets if abs(o) >= TICKS_PER_REV // 2]
+    if bad:
+      raise ValueError(f"robot config offsets: {bad} ticks; a zero offset is under half a turn (|offset| < 2048)")
+    bad = [d for d in self.directions if d not in (1, -1)]
+    if bad:
+      raise ValueError(f"robot config directions: {bad}; each direction is 1 or -1")
+    if not is_int(self.baudrate) or self.baudrate not in BAUDRATES:
+      raise ValueError(f"robot config baudrate = {self.baudrate!r}; valid: {', '.join(map(str, BAUDRATES))}")
+    if not is_int(self.profile_velocity) or not 0 <= self.profile_velocity <= 32767:
+      raise ValueError(f"robot config profile_velocity = {self.profile_velocity!r}: an integer 0-32767 (0: maximum)")
+    latency = self.latency_timer_ms
+    if isinstance(latency, bool) or not isinstance(latency, (int, float)) or not 0 < latency <= 16:
+      raise ValueError(f"robot config latency_timer_ms = {latency!r}: a number of ms in (0, 16]")
+
   @classmethod
   def load(cls, path) -> "RobotConfig":
-    data = json.loads(pathlib.Path(path).read_text())
+    try:
+      data = json.loads(pathlib.Path(path).read_text())
+    except json.JSONDecodeError as e:
+      raise ValueError(f"{path}: not valid JSON ({e})") from e
+    if not isinstance(data, dict):
+      raise ValueError(f"{path}: a robot config is a JSON object of {sorted(cls.__dataclass_fields__)}")
     valid = set(cls.__dataclass_fields__)
     bad = set(data) - valid
     if bad:
       raise ValueError(f"unknown robot config keys {sorted(bad)}; valid keys: {sorted(valid)}")
-    cfg = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
-    for name in ("ids", "offsets", "directions"):
-      if len(getattr(cfg, name)) != len(c.ACTUATED_JOINTS):
-        raise ValueError(f"robot config {name} needs {len(c.ACTUATED_JOINTS)} entries ({', '.join(c.ACTUATED_JOINTS)})")
-    return cfg
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
   def scale(self):
     """Joint units per servo radian: 1 on the hips, the pinion radius (m/rad) on the slides."""

@@ -11,8 +11,8 @@ from tars3d_mjx import actions as actions_lib
 from tars3d_mjx import constants as c
 from tars3d_mjx import observation as obs_lib
 from tars3d_mjx.runtime.estimator import ComplementaryEstimator, leg_rotations
-from tars3d_mjx.runtime.safety import safe_targets
-from tars3d_mjx.spec import TaskSpec
+from tars3d_mjx.runtime.safety import check_limits, safe_targets
+from tars3d_mjx.spec import TaskSpec, robot_limits
 
 SAFE_STATES = ("hold", "torque_off")
 
@@ -59,6 +59,44 @@ def check_fault(
   return ""
 
 
+class _StreamLog:
+  """The run's log as JSON lines, written as the loop runs (flushed every `flush_every` lines),
+  so that whatever ends the run, the periods before it are on disk."""
+
+  def __init__(self, path, flush_every: int = 10):
+    self._file = open(path, "w") if path is not None else None
+    self._flush_every = flush_every
+    self._lines = 0
+
+  def write(self, record: dict) -> None:
+    if self._file is None:
+      return
+    self._file.write(json.dumps(record) + "\n")
+    self._lines += 1
+    if self._lines % self._flush_every == 0:
+      self._file.flush()
+
+  def close(self) -> None:
+    if self._file is not None:
+      self._file.flush()
+      self._file.close()
+      self._file = None
+
+
+def command_safe_state(backend, targets, safe_state: str) -> str:
+  """Command the safe state now: `torque_off` disables the servos, `hold` writes the last safe
+  targets. Returns what was done; a backend that fails here is tried with torque off."""
+  try:
+    if safe_state == "torque_off":
+      backend.torque_off()
+      return "torque_off"
+    backend.write(targets)
+    return "hold"
+  except Exception:
+    backend.torque_off()
+    return "torque_off"
+
+
 def run(
   policy,
   backend,
@@ -70,14 +108,26 @@ def run(
   status=None,
   max_imu_age_s: float = 0.05,
   max_overrun_s: float = 0.02,
+  escalate_after_s: float = 0.5,
 ) -> dict:
   """Run the loop for duration_s; returns a summary (speed, jitter, faults).
 
-  On a fault the loop commands the safe state in the same period: `hold` keeps the last safe
-  targets (and keeps running, recovering when the fault clears); `torque_off` disables the
-  servos and stops. Each fault is logged with its reason."""
+  Targets stay inside the robot's own limits (`spec.robot_limits`, intersected with the
+  policy's), whatever the policy outputs. On a fault the loop commands the safe state in the
+  same period: `hold` keeps the last safe targets (and keeps running, recovering when the fault
+  clears, until it has lasted `escalate_after_s`: then torque off and stop); `torque_off`
+  disables the servos and stops. Each fault is logged with its reason. However the loop ends
+  (its duration, a fault, an exception, Ctrl-C or SIGTERM raised as an exception), it commands
+  the safe state before returning or raising; the log (`log_path`, JSON lines) is written as
+  it runs and ends with the summary."""
   if safe_state not in SAFE_STATES:
     raise ValueError(f"unknown safe state {safe_state!r}; valid: {', '.join(SAFE_STATES)}")
+  if not (escalate_after_s > 0):
+    raise ValueError(f"escalate_after_s = {escalate_after_s} must be positive")
+  limits = robot_limits()
+  low, high = np.maximum(spec.ctrl_low, limits.low), np.minimum(spec.ctrl_high, limits.high)
+  max_step = np.minimum(spec.max_step, limits.max_step)
+  check_limits(low, high, max_step)
   steps = int(round(duration_s / c.CONTROL_DT_S))
   faults = []
   for _attempt in range(10):  # the starting pose must be read: nothing is commanded before it
@@ -88,64 +138,78 @@ def run(
     time.sleep(c.CONTROL_DT_S)
   else:
     raise ConnectionError(f"no valid reading in 10 tries: {faults[-1]['fault']}")
-  targets = np.clip(first.joint_pos.copy(), spec.ctrl_low, spec.ctrl_high)
+  targets, _ = safe_targets(first.joint_pos, first.joint_pos, low, high, max_step)
   truth0 = backend.ground_truth() if hasattr(backend, "ground_truth") else None
   start_xy = truth0["centre"][:2] if truth0 else np.zeros(2)
   estimator = ComplementaryEstimator(start_xy=tuple(start_xy))
   target_xy = start_xy + spec.target_distance_m * spec.target_dir
   last_action = np.zeros(len(targets))
-  periods, records = [], []
+  periods = []
+  log = _StreamLog(log_path)
+  ended = {"reason": "duration", "safe_state": None}
+  fault_since = None
   tick = time.perf_counter()
   period_start = None
-  for k in range(steps):
-    meas = backend.read()
-    now = time.perf_counter()
-    reason = check_fault(meas, period_start if realtime else None, now, max_imu_age_s, max_overrun_s)
-    period_start = now
-    if reason:
-      faults.append({"step": k, "t": meas.t_s, "fault": reason, "action": safe_state})
-      if safe_state == "torque_off":
-        backend.torque_off()
-        break
-      backend.write(targets)  # hold the last safe targets
-    else:
-      est = estimator.update(meas)
-      obs = observe(spec, est, meas, target_xy, last_action)
-      action = np.asarray(policy(obs), float) if np.all(np.isfinite(obs)) else np.full(len(targets), np.nan)
-      desired = actions_lib.action_to_target(
-        np, action, targets, spec.ctrl_low, spec.ctrl_high, spec.locked_mask, spec.locked_value, spec.max_step
-      )
-      targets, held = safe_targets(desired, targets, spec.ctrl_low, spec.ctrl_high, spec.max_step)
-      if held:
-        faults.append({"step": k, "fault": "non-finite observation or action", "action": "hold"})
+  try:
+    for k in range(steps):
+      meas = backend.read()
+      now = time.perf_counter()
+      reason = check_fault(meas, period_start if realtime else None, now, max_imu_age_s, max_overrun_s)
+      period_start = now
+      if reason:
+        fault_since = meas.t_s if fault_since is None else fault_since
+        lasting = meas.t_s - fault_since >= escalate_after_s
+        action = "torque_off" if safe_state == "torque_off" or lasting else "hold"
+        faults.append({"step": k, "t": meas.t_s, "fault": reason, "action": action})
+        log.write({"t": meas.t_s, "fault": reason, "action": action})
+        if action == "torque_off":
+          ended.update(reason=f"fault: {reason}" + (f" for {escalate_after_s:g} s" if lasting else ""))
+          break
+        backend.write(targets)  # hold the last safe targets
       else:
-        last_action = np.clip(action, -1, 1)
-      backend.write(targets)
-      if log_path is not None:
-        records.append(
-          {"t": meas.t_s, "obs": obs.tolist(), "action": last_action.tolist(), "targets": targets.tolist()}
+        fault_since = None
+        est = estimator.update(meas)
+        obs = observe(spec, est, meas, target_xy, last_action)
+        action = np.asarray(policy(obs), float) if np.all(np.isfinite(obs)) else np.full(len(targets), np.nan)
+        desired = actions_lib.action_to_target(
+          np, action, targets, low, high, spec.locked_mask, spec.locked_value, max_step
         )
-    if hasattr(backend, "advance"):
-      backend.advance()
-    if realtime:
-      tick += c.CONTROL_DT_S
-      time.sleep(max(0.0, tick - time.perf_counter()))
-    now = time.perf_counter()
-    periods.append(now)
-    if status is not None and k % 10 == 0 and not reason:
-      status(f"t={meas.t_s:6.2f}s  v={est.lin_vel[0]:+.2f} m/s  faults={len(faults)}")
+        targets, held = safe_targets(desired, targets, low, high, max_step)
+        if held:
+          faults.append({"step": k, "fault": "non-finite observation or action", "action": "hold"})
+        else:
+          last_action = np.clip(action, -1, 1)
+        backend.write(targets)
+        log.write({"t": meas.t_s, "obs": obs.tolist(), "action": last_action.tolist(), "targets": targets.tolist()})
+      if hasattr(backend, "advance"):
+        backend.advance()
+      if realtime:
+        tick += c.CONTROL_DT_S
+        time.sleep(max(0.0, tick - time.perf_counter()))
+      now = time.perf_counter()
+      periods.append(now)
+      if status is not None and k % 10 == 0 and not reason:
+        status(f"t={meas.t_s:6.2f}s  v={est.lin_vel[0]:+.2f} m/s  faults={len(faults)}")
+  except BaseException as e:  # an exception, Ctrl-C (KeyboardInterrupt), SIGTERM raised by the CLI
+    ended["reason"] = f"{type(e).__name__}: {e}"
+    ended["safe_state"] = command_safe_state(backend, targets, safe_state)
+    log.write({"ended": ended, "faults": faults})
+    log.close()
+    raise
+  ended["safe_state"] = command_safe_state(
+    backend, targets, "torque_off" if ended["reason"] != "duration" else safe_state
+  )
   truth1 = backend.ground_truth() if hasattr(backend, "ground_truth") else None
   period = np.diff(np.array(periods)) if len(periods) > 1 else np.zeros(1)
   summary = {
     "steps": steps,
     "faults": faults,
+    "ended": ended,
     "period_p99_ms": float(np.percentile(period, 99) * 1e3),
     "jitter_p99_ms": float(np.percentile(np.abs(period - c.CONTROL_DT_S), 99) * 1e3) if realtime else None,
   }
   if truth0 and truth1:
     summary["forward_speed_m_s"] = float((truth1["centre"][:2] - truth0["centre"][:2]) @ spec.target_dir / duration_s)
-  if log_path is not None:
-    from tars3d_mjx.io import atomic_write_text
-
-    atomic_write_text(log_path, "\n".join(json.dumps(r) for r in records + [{"summary": summary}]))
+  log.write({"summary": summary})
+  log.close()
   return summary

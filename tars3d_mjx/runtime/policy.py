@@ -13,11 +13,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import pathlib
+import zipfile
 
 import numpy as np
 
 from tars3d_mjx.spec import FIELDS as SPEC_FIELDS
-from tars3d_mjx.spec import TaskSpec
+from tars3d_mjx.spec import TaskSpec, check_against_robot
 
 SCHEMA_VERSION = 1
 REQUIRED = (
@@ -55,16 +56,19 @@ class Policy:
   @classmethod
   def load(cls, path) -> "Policy":
     path = pathlib.Path(path)
+    if not path.is_file():
+      raise PolicyFileError(f"{path}: no such policy file")
     try:
       data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
       raise PolicyFileError(f"{path}: not a readable .npz policy file ({e})") from e
     try:
       with data:
         return cls._from_npz(path, data)
     except PolicyFileError:
       raise
-    except ValueError as e:  # e.g. an object array, which would need pickle
+    # A truncated or damaged member, or an object array (which would need pickle).
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
       raise PolicyFileError(f"{path}: unreadable entry ({e})") from e
 
   @classmethod
@@ -83,18 +87,45 @@ class Policy:
     if layout != OBS_LAYOUT:
       raise PolicyFileError(f"{path}: observation layout {layout} differs from this runtime's {OBS_LAYOUT}")
     n = int(data["layer_count"])
-    kernels = [data[f"layer_{i}_kernel"].astype(np.float32) for i in range(n)]
-    biases = [data[f"layer_{i}_bias"].astype(np.float32) for i in range(n)]
+    layers = sorted(k for k in data.files if k.startswith("layer_") and k.endswith("_kernel"))
+    if n < 1 or len(layers) != n:
+      raise PolicyFileError(f"{path}: layer_count = {n}, but the file holds {len(layers)} layers")
+    try:
+      kernels = [data[f"layer_{i}_kernel"].astype(np.float32) for i in range(n)]
+      biases = [data[f"layer_{i}_bias"].astype(np.float32) for i in range(n)]
+    except KeyError as e:
+      raise PolicyFileError(f"{path}: missing entry {e} of a {n}-layer network") from e
+    obs_size, action_size = int(data["obs_size"]), int(data["action_size"])
+    expected_obs = sum(size for _, size in OBS_LAYOUT)
+    if obs_size != expected_obs:
+      raise PolicyFileError(f"{path}: obs_size = {obs_size}; the runtime builds {expected_obs} observations")
+    width = obs_size
+    for i, (k, b) in enumerate(zip(kernels, biases)):
+      if k.ndim != 2 or k.shape[0] != width or b.shape != (k.shape[1],):
+        raise PolicyFileError(f"{path}: layer_{i} has kernel {k.shape} and bias {b.shape}; it takes {width} inputs")
+      if not (np.all(np.isfinite(k)) and np.all(np.isfinite(b))):
+        raise PolicyFileError(f"{path}: layer_{i} holds non-finite weights")
+      width = k.shape[1]
+    if width != 2 * action_size:
+      raise PolicyFileError(
+        f"{path}: the last layer outputs {width} values; a policy of {action_size} actions outputs {2 * action_size}"
+      )
+    obs_mean, obs_std = data["obs_mean"].astype(np.float32), data["obs_std"].astype(np.float32)
+    if obs_mean.shape != (obs_size,) or obs_std.shape != (obs_size,) or not np.all(obs_std > 0):
+      raise PolicyFileError(f"{path}: obs_mean / obs_std must be [{obs_size}] with a positive std")
     try:
       spec = TaskSpec.from_arrays(data)
-    except ValueError as e:
+      if action_size != len(spec.joint_names):
+        raise ValueError(f"action_size = {action_size}, but the spec names {len(spec.joint_names)} joints")
+      check_against_robot(spec)
+    except (ValueError, KeyError) as e:
       raise PolicyFileError(f"{path}: {e}") from e
     return cls(
-      data["obs_mean"].astype(np.float32),
-      data["obs_std"].astype(np.float32),
+      obs_mean,
+      obs_std,
       kernels,
       biases,
-      int(data["action_size"]),
+      action_size,
       spec,
       str(data["source_checksum"]),
     )
