@@ -110,15 +110,23 @@ def run_tests(files: list[str]) -> dict[str, str]:
 def main(argv=None) -> None:
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--json")
+  parser.add_argument(
+    "--only", type=int, nargs="*", help="rerun only these defects' rows, kept with the others of --json"
+  )
   args = parser.parse_args(argv)
-  files = sorted({t.split("::")[0] for *_, tests in ROWS for t in tests})
+  selected = [r for r in ROWS if not args.only or r[0] in args.only]
+  files = sorted({t.split("::")[0] for *_, tests in selected for t in tests})
   outcomes = run_tests(files)
-  rows = []
-  for defect, probe, outcome, tests in ROWS:
+  kept = []
+  if args.only and args.json and pathlib.Path(args.json).is_file():
+    kept = [r for r in json.loads(pathlib.Path(args.json).read_text())["rows"] if r["defect"] not in args.only]
+  rows = list(kept)
+  for defect, probe, outcome, tests in selected:
     ran = {name: o for name, o in outcomes.items() if any(name.startswith(t) for t in tests)}
     if tests and (not ran or any(o != "passed" for o in ran.values())):
       outcome = "failed"
     rows.append({"defect": defect, "probe": probe, "outcome": outcome, "tests": sorted(ran)})
+  rows.sort(key=lambda r: r["defect"])
   print("| defect | probe | outcome | tests |\n| ---: | --- | --- | ---: |")
   for r in rows:
     print(f"| {r['defect']} | {r['probe']} | {r['outcome']} | {len(r['tests'])} |")

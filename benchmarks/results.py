@@ -106,7 +106,7 @@ def model_card(p: dict) -> str:
   lines = [
     f"# `{p['name']}`: {p['summary']}",
     "",
-    f"- task: `{p['task']}`; physics: {p['physics']}",
+    f"- task: `{p['task']}`; physics: {p['physics']}" + (f"; reward: {p['reward']}" if p.get("reward") else ""),
     f"- trained on: {p['card']}, {p['date']}, {p['train']['env_steps']:,} env steps, "
     f"{p['train']['wall_s'] / 60:.1f} min wall time with compilation",
     f"- code: commit `{p['commit']}`",
@@ -220,6 +220,41 @@ def curve_section(name: str, title: str, card: str, date: str, command: str) -> 
   )
 
 
+def cpu_isaaclab_section() -> str:
+  """The CPU default with IsaacLab's progress term, on a slower 2-core machine (its ant baseline beside it)."""
+  timing = _load(RESULTS_DIR / "roll_cpu_isaaclab_timing.json")[0]
+  ev0, ev1 = (_load(RESULTS_DIR / f"roll_cpu_isaaclab_{n}.json") for n in ("eval", "eval_seed1"))
+  bench = {r["env"]: r for r in _load(RESULTS_DIR / "bench_cpu_256.json")["rows"]}
+  then = {r["env"]: r for r in _load(REPO / "experiments" / "bench_cpu_2026-12-15_solver.json")["rows"]}
+  slower = then["ant"]["control_steps_per_s"] / bench["ant"]["control_steps_per_s"]
+  command = (
+    "git clone <this repository> && cd tars3d_mjx && python3 -m venv venv && . venv/bin/activate\n"
+    "pip install -e . && tars3d train   # reward.progress_dt=physics, the default\n"
+    "tars3d eval runs/roll --json eval.json && tars3d eval runs/roll --episodes 32 --seed 1 --json eval_seed1.json\n"
+    "tars3d bench --envs roll --num-envs 256 --steps 100 --calls 3 --json bench_cpu_256.json"
+  )
+  return (
+    curve_section(
+      "roll_cpu_isaaclab",
+      "Roll on 2 CPU cores with IsaacLab's progress term (the default since it changed), in a fresh clone",
+      CPU,
+      "2026-12-16",
+      command,
+    )
+    + "\n\n"
+    + f"This machine stepped Brax's MJX ant at {bench['ant']['control_steps_per_s']:,.0f} control steps/s "
+    f"(256 envs, `benchmarks/results/bench_cpu_256.json`), {slower:.1f}x slower than the machine of the "
+    f"`roll_cpu` run ({then['ant']['control_steps_per_s']:,.0f}, `experiments/bench_cpu_2026-12-15_solver.json`): "
+    f"training took {timing['total_s'] / 60:.1f} min there (start-up {timing['startup_s']:.0f} s, epochs "
+    f"{min(timing['epoch_s']):.0f}-{max(timing['epoch_s']):.0f} s, evaluations {max(timing['eval_s']):.0f} s at most; "
+    "`benchmarks/results/roll_cpu_isaaclab_timing.json`), so its wall time says nothing of the 20-minute bar. "
+    "What it does show is the learning per sample of the default reward on the small config: "
+    + _eval_line(ev0, "roll_cpu_isaaclab_eval.json")
+    + " "
+    + _eval_line(ev1, "roll_cpu_isaaclab_eval_seed1.json")
+  )
+
+
 # ---------------------------------------------------------------------------- CPU checks
 def physics_checks_section() -> str:
   path = RESULTS_DIR / "physics_checks.json"
@@ -273,6 +308,23 @@ def dynamixel_section() -> str:
     + _source(
       CPU, "2026-12-15", "python benchmarks/dynamixel_loop.py --json benchmarks/results/dynamixel_loop.json", path
     )
+  )
+
+
+def fault_matrix_section() -> str:
+  path = RESULTS_DIR / "fault_matrix.json"
+  r = _load(path)
+  rows = [[str(x["defect"]), x["probe"], x["outcome"], str(len(x["tests"]))] for x in r["rows"]]
+  counts = {k: sum(x["outcome"] == k for x in r["rows"]) for k in ("refused", "survived", "still accepted", "failed")}
+  summary = ", ".join(f"{v} {k}" for k, v in counts.items())
+  return (
+    "## Fault matrix (`benchmarks/fault_matrix.py`)\n\n"
+    "Unsafe or broken inputs to the runtime and the trainer, each probed by the tests named in the JSON "
+    "(numbered as in the robustness issue): refused with a one-line error, or survived (the safe state "
+    f"commanded, nothing lost). {len(rows)} probes: {summary}.\n\n"
+    + _table(["defect", "probe", "outcome", "tests"], rows, "rllr")
+    + "\n\n"
+    + _source(CPU, r["date"], r["command"] + " --json benchmarks/results/fault_matrix.json", path)
   )
 
 
@@ -330,7 +382,11 @@ def results_page() -> str:
       ),
       "",
     ]
+  if (RESULTS_DIR / "roll_cpu_isaaclab_metrics.jsonl").is_file():
+    parts += [cpu_isaaclab_section(), ""]
   parts += [bench_section(), "", ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
+  if (RESULTS_DIR / "fault_matrix.json").is_file():
+    parts += [fault_matrix_section(), ""]
   return "\n".join(parts)
 
 

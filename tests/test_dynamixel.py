@@ -1,6 +1,7 @@
 """The `dynamixel` backend end to end through the real dynamixel-sdk against the bus emulator."""
 
 import pathlib
+import time
 
 from conftest import compiled
 import numpy as np
@@ -47,6 +48,31 @@ def bus():
   emulator.close()
 
 
+@pytest.fixture
+def own_bus():
+  """A bus of its own for a test that leaves servos latched, stopped or disconnected."""
+  env = compiled("roll")[0]
+  emulator = ServoBusEmulator(initial_joints=np.asarray(env.init_joints))
+  backend = DynamixelBackend(emulator.port_name)
+  yield env, emulator, backend
+  backend.close()
+  emulator.close()
+
+
+def _inject_at(emulator, kind, count, step=20):
+  """A still policy that injects a fault into the bus at its `step`-th call (the loop needs a
+  good first reading to start)."""
+  calls = []
+
+  def policy(obs):
+    calls.append(1)
+    if len(calls) == step:
+      emulator.inject(kind, count)
+    return np.zeros(7)
+
+  return policy
+
+
 def test_rolls_through_the_sdk_at_100hz(bus):
   env, emulator, backend = bus
   spec = env.task_spec
@@ -63,7 +89,7 @@ def test_rolls_through_the_sdk_at_100hz(bus):
 
 @pytest.mark.parametrize(
   "kind,reason",
-  [("drop", "no status packet"), ("crc", "CRC"), ("hardware_error", "hardware error"), ("stale_imu", "stale IMU")],
+  [("drop", "no status packet"), ("crc", "CRC"), ("stale_imu", "stale IMU"), ("lose_instruction", "no status packet")],
 )
 def test_injected_faults_reach_the_safe_state(bus, kind, reason):
   env, emulator, backend = bus
@@ -131,5 +157,68 @@ def test_a_set_up_that_fails_midway_leaves_no_servo_torqued():
         assert result == sdk.COMM_SUCCESS and value == 0, f"servo {dxl_id} left torqued"
     finally:
       port.closePort()
+  finally:
+    emulator.close()
+
+
+def test_a_hardware_error_latches_drops_torque_and_escalates(own_bus):
+  import dynamixel_sdk as sdk
+
+  env, emulator, backend = own_bus
+  summary = loop.run(
+    _inject_at(emulator, "hardware_error", 1), backend, env.task_spec, 1.0, realtime=True, escalate_after_s=0.2
+  )
+  faults = [f for f in summary["faults"] if "hardware error" in f["fault"]]
+  assert len(faults) > 5 and faults[-1]["action"] == "torque_off"  # it stays: latched, not cleared
+  assert summary["ended"]["safe_state"] == "torque_off"
+  hit = next(i for i in backend.config.ids if emulator.table(i)[dxl.ADDR_HARDWARE_ERROR])
+  assert emulator.table(hit)[dxl.ADDR_TORQUE_ENABLE] == 0
+  assert not backend.read().ok
+  assert backend.packet.reboot(backend.port, hit)[0] == sdk.COMM_SUCCESS  # only a reboot clears it
+  assert backend.read().ok
+
+
+def test_the_watchdog_stops_the_servos_when_the_host_goes_silent(own_bus):
+  env, emulator, backend = own_bus
+  loop.run(lambda o: np.zeros(7), backend, env.task_spec, 0.2, realtime=True)
+  assert emulator.table(1)[98] == backend.config.watchdog_ms // 20  # armed by the loop's first command
+  time.sleep(4 * backend.config.watchdog_ms / 1e3)  # the host says nothing
+  table = emulator.table(1)
+  assert table[98] == dxl.WATCHDOG_FIRED
+  assert table[dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4] == table[132:136]  # stopped where it was
+  backend.write(np.full(7, 0.01))  # ignored while the watchdog error stands: the host re-arms first
+  assert emulator.table(1)[dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4] == table[132:136]
+  backend.arm_watchdog()
+  backend.write(np.full(7, 0.01))
+  assert emulator.table(1)[dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4] != table[132:136]
+
+
+def test_a_disconnect_ends_in_the_safe_state_and_the_watchdog(own_bus):
+  env, emulator, backend = own_bus
+  disconnect = _inject_at(emulator, "disconnect", 150)  # 1.5 s without a packet in or out
+  summary = loop.run(disconnect, backend, env.task_spec, 3.0, realtime=True, escalate_after_s=0.3)
+  assert summary["faults"][-1]["action"] == "torque_off" and summary["ended"]["reason"].startswith("fault")
+  time.sleep(2.0)  # the torque-off packets were lost with the link: the watchdog stopped the servos
+  assert all(emulator.table(i)[98] == dxl.WATCHDOG_FIRED for i in backend.config.ids)
+
+
+def test_low_voltage_and_heat_are_faults(own_bus):
+  env, emulator, backend = own_bus
+  emulator.set_health(8.0, 35)
+  summary = loop.run(lambda o: np.zeros(7), backend, env.task_spec, 1.0, realtime=True, escalate_after_s=0.2)
+  assert any("input 8.0 V outside [9.6, 12.6] V" in f["fault"] for f in summary["faults"])
+  emulator.set_health(12.0, 75)
+  assert "at 75 deg C, above 70" in backend.health()
+  emulator.set_health(12.0, 35)
+  assert backend.health() == ""
+
+
+def test_preflight_refuses_a_pose_outside_the_ranges():
+  emulator = ServoBusEmulator()
+  try:
+    wrong = RobotConfig(offsets=(0, 0, 0, 1500, 0, 0, 0))  # a slide read 1500 ticks off: far outside its travel
+    with pytest.raises(ConnectionError, match=r"pre-flight: slide_1 \(servo 4\) reads .* outside its range"):
+      DynamixelBackend(emulator.port_name, wrong)
+    assert all(emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] == 0 for i in wrong.ids)  # never torqued
   finally:
     emulator.close()

@@ -9,29 +9,13 @@ import sys
 import time
 
 from conftest import TINY_RUN_PPO
-import jax
 import mujoco
 import pytest
 
-from tars3d_mjx import compat, evaluate, ppo_config, rundir, training
+from tars3d_mjx import evaluate, ppo_config, rundir, training
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data"
-
-
-def test_compat_shim_on_installed_jax(monkeypatch):
-  if compat.has_native_device_put_replicated():
-    native = jax.device_put_replicated
-    assert compat.install() is False and jax.device_put_replicated is native
-  else:
-    assert compat.install() is True
-  x = jax.device_put_replicated({"w": jax.numpy.arange(3.0)}, jax.local_devices())
-  assert x["w"].shape == (jax.local_device_count(), 3)
-  assert jax.pmap(lambda w: w * 2)(x["w"]).tolist()[0] == [0.0, 2.0, 4.0]
-  # Where jax has the function, the shim leaves it alone.
-  sentinel = lambda v, d: "native"
-  monkeypatch.setattr(jax, "device_put_replicated", sentinel, raising=False)
-  assert compat.install() is False and jax.device_put_replicated is sentinel
 
 
 def test_bad_overrides_fail_before_compiling(tmp_path):

@@ -9,14 +9,22 @@ before it. Stuffing: after any FF FF FD inside INST/PARAMS an extra FD is insert
 from __future__ import annotations
 
 HEADER = bytes([0xFF, 0xFF, 0xFD, 0x00])
-PING, READ, WRITE, SYNC_READ, SYNC_WRITE, STATUS = 0x01, 0x02, 0x03, 0x82, 0x83, 0x55
+PING, READ, WRITE, REBOOT, SYNC_READ, SYNC_WRITE, STATUS = 0x01, 0x02, 0x03, 0x08, 0x82, 0x83, 0x55
+MODEL_NUMBER_XL430 = 1060
+WATCHDOG_UNIT_S = 0.02
+WATCHDOG_FIRED = 0xFF
 BROADCAST_ID = 0xFE
 ERR_ALERT = 0x80  # status error byte: the servo has a hardware error (see address 70)
 
 # Control table of the XL430 family (addresses used by the runtime).
+ADDR_MODEL_NUMBER = 0  # 2 bytes; the XL430-W250 is 1060
+ADDR_RETURN_DELAY_TIME = 9  # 1 byte, 2 us units; 0: reply at once
 ADDR_OPERATING_MODE = 11
 ADDR_TORQUE_ENABLE = 64
-ADDR_HARDWARE_ERROR = 70
+ADDR_HARDWARE_ERROR = 70  # bits: 0 input voltage, 2 overheating, 3 encoder, 4 electrical shock, 5 overload
+ADDR_BUS_WATCHDOG = 98  # 1 byte, 20 ms units, 0: off; the servo writes 0xFF (-1) when it fires
+ADDR_PRESENT_INPUT_VOLTAGE = 144  # 2 bytes, 0.1 V units
+ADDR_PRESENT_TEMPERATURE = 146  # 1 byte, deg C
 ADDR_PROFILE_VELOCITY = 112
 ADDR_GOAL_POSITION = 116
 ADDR_PRESENT_VELOCITY = 128

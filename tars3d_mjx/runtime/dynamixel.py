@@ -4,7 +4,9 @@ Per joint, a robot config gives the servo ID, the tick offset of the joint's zer
 direction. Hips: rad = dir * (ticks - 2048 - offset) * 2 pi / 4096. Slides (rack and pinion):
 the same angle times the pinion radius. Present velocity is in 0.229 rpm units.
 
-Setup writes, per servo: torque off, operating mode 3 (position), profile velocity, torque on.
+Setup, per servo: ping and model check, torque off, return delay 0, operating mode 3
+(position), profile velocity; then a pre-flight check of all (the pose inside the joint ranges,
+goals set to it) and torque on. The Bus Watchdog is armed at the first command.
 Each period: one sync read of present velocity + position (address 128, 8 bytes) and one sync
 write of goal positions (address 116, 4 bytes). A failed read or a servo's alert bit is reported
 as a fault in the Measurement, which the loop turns into its safe state.
@@ -44,6 +46,19 @@ class RobotConfig:
   # assumes 16 ms and would wait ~34 ms for a lost reply, longer than a control period. At 2 ms a
   # lost reply is noticed after ~6 ms.
   latency_timer_ms: float = 2.0
+  # The servos' Bus Watchdog (20 ms units; 0: off): a servo that hears nothing from the host for
+  # this long stops where it is, so a crashed host or a cut cable cannot leave it chasing a goal.
+  watchdog_ms: int = 100
+  # Health, read every health_period_s: the servos' Hardware Error Status, input voltage and
+  # temperature. Outside these limits the period is a fault (the loop's safe state). 3S LiPo:
+  # 11.1 V nominal, 9.6 V empty; the XL430 shuts down at 72 deg C.
+  health_period_s: float = 0.5
+  min_voltage_v: float = 9.6
+  max_voltage_v: float = 12.6
+  max_temperature_c: float = 70.0
+  # Pre-flight: how far outside the robot's joint ranges, as a fraction of each range, the pose
+  # read before torque-on may be (encoder noise at the end stops) before the start is refused.
+  preflight_margin: float = 0.05
 
   def __post_init__(self):
     """Every field checked: one line naming the field, the bad value and what is valid."""
@@ -68,9 +83,26 @@ class RobotConfig:
       raise ValueError(f"robot config baudrate = {self.baudrate!r}; valid: {', '.join(map(str, BAUDRATES))}")
     if not is_int(self.profile_velocity) or not 0 <= self.profile_velocity <= 32767:
       raise ValueError(f"robot config profile_velocity = {self.profile_velocity!r}: an integer 0-32767 (0: maximum)")
+    number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
     latency = self.latency_timer_ms
-    if isinstance(latency, bool) or not isinstance(latency, (int, float)) or not 0 < latency <= 16:
+    if not number(latency) or not 0 < latency <= 16:
       raise ValueError(f"robot config latency_timer_ms = {latency!r}: a number of ms in (0, 16]")
+    if not is_int(self.watchdog_ms) or not 0 <= self.watchdog_ms <= 127 * 20 or self.watchdog_ms % 20:
+      raise ValueError(f"robot config watchdog_ms = {self.watchdog_ms!r}: 0 (off) or a multiple of 20 up to 2540")
+    for name, low, high in (
+      ("health_period_s", 0.01, 60.0),
+      ("min_voltage_v", 5.0, 16.0),
+      ("max_voltage_v", 5.0, 16.0),
+      ("max_temperature_c", 20.0, 80.0),
+      ("preflight_margin", 0.0, 0.5),
+    ):
+      value = getattr(self, name)
+      if not number(value) or not low <= value <= high:
+        raise ValueError(f"robot config {name} = {value!r}: a number in [{low:g}, {high:g}]")
+    if self.min_voltage_v >= self.max_voltage_v:
+      raise ValueError(
+        f"robot config min_voltage_v {self.min_voltage_v} must be below max_voltage_v {self.max_voltage_v}"
+      )
 
   @classmethod
   def load(cls, path) -> "RobotConfig":
@@ -155,10 +187,16 @@ class DynamixelBackend:
     try:
       for dxl_id in self.config.ids:
         self._set_up(dxl_id)
+      self._preflight()
+      for dxl_id in self.config.ids:
+        self._write(dxl_id, dxl.ADDR_TORQUE_ENABLE, 1, 1)
     except BaseException:
       self.torque_off()  # a set-up that fails midway leaves no servo torqued, and the port closed
       self.close()
       raise
+    self._health_every = max(1, round(self.config.health_period_s / c.CONTROL_DT_S))
+    self._reads = 0
+    self._watchdog_armed = False
     self._writer = sdk.GroupSyncWrite(self.port, self.packet, dxl.ADDR_GOAL_POSITION, 4)
     if self.imu is None:
       self.imu = BusImu()
@@ -168,32 +206,115 @@ class DynamixelBackend:
     self._t0 = time.perf_counter()
     self._imu_t0 = stamp  # the IMU's clock, aligned to ours at start
 
+  def _write(self, dxl_id: int, addr: int, size: int, value: int) -> None:
+    """One acknowledged write, with PING_TRIES tries (a servo just powered up, or a bus emulator
+    on a loaded machine, can miss one packet)."""
+    write = self.packet.write1ByteTxRx if size == 1 else self.packet.write4ByteTxRx
+    for _ in range(PING_TRIES):
+      result, error = write(self.port, dxl_id, addr, value)
+      if result == self.sdk.COMM_SUCCESS and not error:
+        return
+    raise ConnectionError(
+      f"servo {dxl_id}: setup write to {addr} failed ({self.packet.getTxRxResult(result)}, error {error})"
+    )
+
   def _set_up(self, dxl_id: int) -> None:
-    """Ping one servo, then torque off, position mode, profile velocity, torque on. A servo that
-    has just powered up, or a bus emulator still starting on a loaded machine, can miss one
-    packet: every exchange gets PING_TRIES tries."""
+    """Ping one servo and check its model; then torque off, no return delay, position mode,
+    profile velocity. Torque comes on only after the pre-flight check of all servos."""
     sdk = self.sdk
     for _ in range(PING_TRIES):
-      _, result, error = self.packet.ping(self.port, dxl_id)
+      model, result, error = self.packet.ping(self.port, dxl_id)
       if result == sdk.COMM_SUCCESS:
         break
     if result != sdk.COMM_SUCCESS:
       raise ConnectionError(f"servo {dxl_id} does not answer on {self.port_name}: {self.packet.getTxRxResult(result)}")
+    if model != dxl.MODEL_NUMBER_XL430:
+      raise ConnectionError(f"servo {dxl_id} is model {model}, not an XL430 ({dxl.MODEL_NUMBER_XL430})")
     for addr, size, value in (
       (dxl.ADDR_TORQUE_ENABLE, 1, 0),
+      (dxl.ADDR_RETURN_DELAY_TIME, 1, 0),
       (dxl.ADDR_OPERATING_MODE, 1, dxl.POSITION_MODE),
       (dxl.ADDR_PROFILE_VELOCITY, 4, self.config.profile_velocity),
-      (dxl.ADDR_TORQUE_ENABLE, 1, 1),
     ):
-      write = self.packet.write1ByteTxRx if size == 1 else self.packet.write4ByteTxRx
+      self._write(dxl_id, addr, size, value)
+
+  def _preflight(self) -> None:
+    """Before torque-on: the pose read from every servo lies inside the robot's joint ranges
+    (within preflight_margin), and each goal is set to where the servo is, so that torque-on
+    holds the pose instead of jumping to an old goal."""
+    from tars3d_mjx.spec import robot_limits
+
+    ticks = []
+    for dxl_id in self.config.ids:
       for _ in range(PING_TRIES):
-        result, error = write(self.port, dxl_id, addr, value)
-        if result == sdk.COMM_SUCCESS and not error:
+        raw, result, error = self.packet.read4ByteTxRx(self.port, dxl_id, dxl.ADDR_PRESENT_POSITION)
+        if result == self.sdk.COMM_SUCCESS:
           break
-      if result != sdk.COMM_SUCCESS or error:
-        raise ConnectionError(
-          f"servo {dxl_id}: setup write to {addr} failed ({self.packet.getTxRxResult(result)}, error {error})"
-        )
+      if result != self.sdk.COMM_SUCCESS:
+        raise ConnectionError(f"pre-flight: servo {dxl_id} position unread ({self.packet.getTxRxResult(result)})")
+      ticks.append(_signed32(raw))
+    pose = self.config.from_ticks(ticks)
+    limits = robot_limits()
+    margin = self.config.preflight_margin * (limits.high - limits.low)
+    outside = (pose < limits.low - margin) | (pose > limits.high + margin)
+    if np.any(outside):
+      i = int(np.argmax(outside))
+      raise ConnectionError(
+        f"pre-flight: {c.ACTUATED_JOINTS[i]} (servo {self.config.ids[i]}) reads {pose[i]:.3f}, outside its range "
+        f"[{limits.low[i]:.3f}, {limits.high[i]:.3f}]: check the robot's pose and robot.json's offsets and directions"
+      )
+    for dxl_id, tick in zip(self.config.ids, ticks):
+      self._write(dxl_id, dxl.ADDR_GOAL_POSITION, 4, tick & 0xFFFFFFFF)
+
+  def arm_watchdog(self) -> None:
+    """Set the servos' Bus Watchdog (cleared first: a fired one reads -1 and ignores goals)."""
+    period = self.config.watchdog_ms // 20
+    for value in (0, period) if period else (0,):
+      for dxl_id in self.config.ids:
+        self._write(dxl_id, dxl.ADDR_BUS_WATCHDOG, 1, value)
+    self._watchdog_armed = True
+
+  def _sync_read(self, addr: int, size: int) -> tuple[list, str]:
+    """(data per servo, fault): one sync read of `size` bytes at `addr` from every servo, tried
+    PING_TRIES times (a low-rate read: a late reply is worth another try, not a fault)."""
+    ids = list(self.config.ids)
+    for _ in range(PING_TRIES):
+      fault, out = "", []
+      result = self.packet.syncReadTx(self.port, addr, size, ids, len(ids), False)
+      if result != self.sdk.COMM_SUCCESS:
+        fault = f"sync read send failed: {self.describe(result)}"
+        continue
+      for dxl_id in ids:
+        data, result, error = self.packet.readRx(self.port, dxl_id, size)
+        if result != self.sdk.COMM_SUCCESS:
+          fault = f"servo {dxl_id}: {self.describe(result)}"
+          break
+        out.append(bytes(data[:size]))
+      if not fault:
+        return out, ""
+      self.port.clearPort()  # a late reply of this try must not be read as the next one's
+    return [], fault
+
+  def health(self) -> str:
+    """'' if every servo is healthy, else the first problem: a hardware error, the input
+    voltage or the temperature outside the configured limits, or an unread servo. Two sync
+    reads (Hardware Error Status; voltage and temperature), a few hundred microseconds each."""
+    cfg = self.config
+    errors, fault = self._sync_read(dxl.ADDR_HARDWARE_ERROR, 1)
+    if fault:
+      return f"health: {fault}"
+    supply, fault = self._sync_read(dxl.ADDR_PRESENT_INPUT_VOLTAGE, 3)
+    if fault:
+      return f"health: {fault}"
+    for dxl_id, error_bits, data in zip(cfg.ids, errors, supply):
+      if error_bits[0]:
+        return f"servo {dxl_id} hardware error status {error_bits[0]:#04x}"
+      volts, celsius = (data[0] | (data[1] << 8)) / 10, data[2]
+      if not cfg.min_voltage_v <= volts <= cfg.max_voltage_v:
+        return f"servo {dxl_id} input {volts:.1f} V outside [{cfg.min_voltage_v:g}, {cfg.max_voltage_v:g}] V"
+      if celsius > cfg.max_temperature_c:
+        return f"servo {dxl_id} at {celsius} deg C, above {cfg.max_temperature_c:g}"
+    return ""
 
   def describe(self, result: int) -> str:
     """The SDK's text for a communication result, naming a corrupted reply as a CRC error."""
@@ -204,6 +325,15 @@ class DynamixelBackend:
 
   def read(self) -> Measurement:
     sdk = self.sdk
+    self._reads += 1
+    if self._reads % self._health_every == 0:
+      problem = self.health()
+      if problem:
+        n = len(self.config.ids)
+        t = time.perf_counter() - self._t0
+        return Measurement(
+          t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=problem
+        )
     t = time.perf_counter() - self._t0
     try:
       quat, gyro, acc, stamp = self.imu.read()
@@ -253,6 +383,8 @@ class DynamixelBackend:
     )
 
   def write(self, targets) -> None:
+    if not self._watchdog_armed:
+      self.arm_watchdog()  # at the first command: the watchdog runs from the loop's start
     self._writer.clearParam()
     for dxl_id, tick in zip(self.config.ids, self.config.to_ticks(targets)):
       self._writer.addParam(dxl_id, list(int(tick).to_bytes(4, "little", signed=True)))

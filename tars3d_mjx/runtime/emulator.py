@@ -7,8 +7,15 @@ Supports ping, read, write, sync read and sync write, status error bits and byte
 sim advances one control period each time goal positions arrive (lockstep with the loop). The
 IMU is a device on the same bus (ID `IMU_ID`, as on a Robotis OpenCR board): quaternion, gyro
 and accelerometer as float32 from `IMU_ADDR`, then a uint32 millisecond stamp.
-Faults: `inject(kind, count)` with kind in FAULTS: a dropped reply, a corrupted CRC, the
-hardware-error alert bit (overload), added latency, or a frozen IMU.
+Faults: `inject(kind, count)` with kind in FAULTS: a dropped reply, a corrupted CRC, a
+hardware error (overload), added latency, a frozen IMU, lost instruction packets, or a
+disconnect (no packet in or out for `count` control periods).
+
+As an XL430 does: a hardware error latches (the alert bit on every reply, Hardware Error Status
+set) and drops that servo's torque until a reboot; a corrupted or lost instruction has no effect;
+the Bus Watchdog (address 98, 20 ms units) stops a torqued servo that hears no instruction for
+that long: it writes -1 there and ignores goal positions until the host clears it. Input voltage
+and temperature are reported at 144 and 146 (`set_health`).
 """
 
 from __future__ import annotations
@@ -23,8 +30,8 @@ import numpy as np
 from tars3d_mjx.runtime import dxl_protocol as dxl
 from tars3d_mjx.runtime.dynamixel import VELOCITY_UNIT_RAD_S, RobotConfig
 
-FAULTS = ("drop", "crc", "hardware_error", "latency", "stale_imu")
-MODEL_NUMBER_XL430 = 1060
+FAULTS = ("drop", "crc", "hardware_error", "latency", "stale_imu", "lose_instruction", "disconnect")
+MODEL_NUMBER_XL430 = dxl.MODEL_NUMBER_XL430
 IMU_ID = 200
 IMU_ADDR = 100
 IMU_BYTES = 44  # 10 float32 + uint32 stamp
@@ -46,6 +53,35 @@ class _Bus:
     self._latency_s = latency_s
     self._t0 = time.perf_counter()
     self._imu_ms = 0
+    self.latched: set[int] = set()  # servos with a latched hardware error
+    self._heard = time.perf_counter()  # when the last instruction arrived
+    self._silent_until = 0.0  # a disconnect: nothing in or out before this time
+    self.set_health(12.0, 35)
+
+  def set_health(self, voltage_v: float, temperature_c: int) -> None:
+    for dxl_id in self.config.ids:
+      t = self.tables[dxl_id]
+      t[dxl.ADDR_PRESENT_INPUT_VOLTAGE : dxl.ADDR_PRESENT_INPUT_VOLTAGE + 2] = int(round(voltage_v * 10)).to_bytes(
+        2, "little"
+      )
+      t[dxl.ADDR_PRESENT_TEMPERATURE] = int(temperature_c)
+
+  def check_watchdog(self) -> None:
+    """Stop every torqued servo whose watchdog is set when no instruction came for that long."""
+    quiet = time.perf_counter() - self._heard
+    for dxl_id in self.config.ids:
+      t = self.tables[dxl_id]
+      period = t[dxl.ADDR_BUS_WATCHDOG]
+      if 0 < period < dxl.WATCHDOG_FIRED and t[dxl.ADDR_TORQUE_ENABLE] and quiet > period * dxl.WATCHDOG_UNIT_S:
+        t[dxl.ADDR_BUS_WATCHDOG] = dxl.WATCHDOG_FIRED
+        self._refresh_present()
+        present = t[dxl.ADDR_PRESENT_POSITION : dxl.ADDR_PRESENT_POSITION + 4]
+        t[dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4] = present  # stop where it is
+        self._stop_in_sim()
+
+  def _stop_in_sim(self) -> None:
+    m = self.sim.read()
+    self.sim.write(m.joint_pos)
 
   def _take(self, kind: str) -> bool:
     if self.faults.get(kind, 0) > 0:
@@ -74,10 +110,12 @@ class _Bus:
   def _reply(self, dxl_id: int, params: bytes = b"") -> None:
     if self._take("drop"):
       return
-    error = 0
     if dxl_id != IMU_ID and self._take("hardware_error"):
-      error = dxl.ERR_ALERT
+      self.latched.add(dxl_id)
       self.tables[dxl_id][dxl.ADDR_HARDWARE_ERROR] = 0x20  # overload
+      self.tables[dxl_id][dxl.ADDR_TORQUE_ENABLE] = 0  # the servo's shutdown: torque off, latched
+      self.sim.torque_off([self._index[dxl_id]])
+    error = dxl.ERR_ALERT if dxl_id in self.latched else 0
     packet = bytearray(dxl.status(dxl_id, error, params))
     if self._take("crc"):
       packet[-1] ^= 0xFF
@@ -90,21 +128,39 @@ class _Bus:
       int.from_bytes(self.tables[i][dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4], "little", signed=True)
       for i in self.config.ids
     ]
-    if any(self.tables[i][dxl.ADDR_TORQUE_ENABLE] == 0 for i in self.config.ids):
-      self.sim.torque_off()
+    limp = [self._index[i] for i in self.config.ids if self.tables[i][dxl.ADDR_TORQUE_ENABLE] == 0]
+    if limp:
+      self.sim.torque_off(limp)
     self.sim.write(self.config.from_ticks(ticks))
     self.sim.advance()
+
+  def _goal_locked(self, dxl_id: int) -> bool:
+    return self.tables[dxl_id][dxl.ADDR_BUS_WATCHDOG] == dxl.WATCHDOG_FIRED
 
   def _handle(self, pkt: dict) -> None:
     if not pkt["crc_ok"]:
       return  # a real servo ignores a corrupted instruction
+    if time.perf_counter() < self._silent_until or self._take("lose_instruction"):
+      return  # disconnected, or the packet never arrived
+    if self._take("disconnect"):
+      self._silent_until = time.perf_counter() + 0.01 * (1 + self.faults.pop("disconnect", 0))
+      return
+    self._heard = time.perf_counter()
     inst, p, dxl_id = pkt["inst"], pkt["params"], pkt["id"]
     ours = dxl_id in self.tables
     if inst == dxl.PING and ours:
       self._reply(dxl_id, self.tables[dxl_id][0:2] + bytes([0x26]))
     elif inst == dxl.WRITE and ours:
       addr = p[0] | (p[1] << 8)
-      self.tables[dxl_id][addr : addr + len(p) - 2] = p[2:]
+      if addr == dxl.ADDR_TORQUE_ENABLE and p[2] and dxl_id in self.latched:
+        pass  # a latched hardware error keeps the torque off until a reboot
+      elif not (addr == dxl.ADDR_GOAL_POSITION and self._goal_locked(dxl_id)):
+        self.tables[dxl_id][addr : addr + len(p) - 2] = p[2:]
+      self._reply(dxl_id)
+    elif inst == dxl.REBOOT and ours:
+      self.latched.discard(dxl_id)
+      self.tables[dxl_id][dxl.ADDR_HARDWARE_ERROR] = 0
+      self.tables[dxl_id][dxl.ADDR_TORQUE_ENABLE] = 0
       self._reply(dxl_id)
     elif inst == dxl.READ and ours:
       addr, size = p[0] | (p[1] << 8), p[2] | (p[3] << 8)
@@ -122,7 +178,7 @@ class _Bus:
       body = p[4:]
       for k in range(0, len(body), size + 1):
         i = body[k]
-        if i in self.tables:
+        if i in self.tables and not (addr == dxl.ADDR_GOAL_POSITION and self._goal_locked(i)):
           self.tables[i][addr : addr + size] = body[k + 1 : k + 1 + size]
       if addr == dxl.ADDR_GOAL_POSITION:
         self._apply_goals()
@@ -139,7 +195,12 @@ class _Bus:
           self.faults[args[0]] = self.faults.get(args[0], 0) + args[1]
         if cmd == "truth":
           commands.send(self.sim.ground_truth())
-      ready, _, _ = select.select([self._master], [], [], 0.01)
+        if cmd == "table":
+          commands.send(bytes(self.tables[args[0]]))
+        if cmd == "health":
+          self.set_health(*args)
+      ready, _, _ = select.select([self._master], [], [], 0.005)
+      self.check_watchdog()
       if not ready:
         continue
       buffer += os.read(self._master, 4096)
@@ -187,6 +248,15 @@ class ServoBusEmulator:
   def ground_truth(self) -> dict:
     self._commands.send(("truth",))
     return self._commands.recv()
+
+  def table(self, dxl_id: int) -> bytes:
+    """A servo's control table as the emulated servo holds it now."""
+    self._commands.send(("table", dxl_id))
+    return self._commands.recv()
+
+  def set_health(self, voltage_v: float, temperature_c: int) -> None:
+    """The input voltage and temperature every emulated servo reports from now on."""
+    self._commands.send(("health", voltage_v, temperature_c))
 
   def close(self) -> None:
     if self._process.is_alive():

@@ -82,10 +82,12 @@ class SimBackend:
     mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.axle_site, v, 0)
     return {"centre": self.data.site_xpos[self.axle_site].copy(), "lin_vel": v[3:].copy()}
 
-  def torque_off(self) -> None:
-    """Servos limp: zero position gains, so the actuators produce no force."""
-    self.model.actuator_gainprm[:, 0] = 0.0
-    self.model.actuator_biasprm[:, :3] = 0.0
+  def torque_off(self, joints=None) -> None:
+    """Servos limp: zero position gains, so the actuators produce no force (`joints`: the
+    actuator indices to disable; all by default)."""
+    index = slice(None) if joints is None else np.asarray(joints, int)
+    self.model.actuator_gainprm[index, 0] = 0.0
+    self.model.actuator_biasprm[index, :3] = 0.0
 
   def close(self) -> None:
     pass

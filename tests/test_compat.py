@@ -1,0 +1,56 @@
+"""The compatibility layer: the jax shim, and JAX's persistent compilation cache."""
+
+import os
+import pathlib
+import subprocess
+import sys
+
+import jax
+
+from tars3d_mjx import compat
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_compat_shim_on_installed_jax(monkeypatch):
+  if compat.has_native_device_put_replicated():
+    native = jax.device_put_replicated
+    assert compat.install() is False and jax.device_put_replicated is native
+  else:
+    assert compat.install() is True
+  x = jax.device_put_replicated({"w": jax.numpy.arange(3.0)}, jax.local_devices())
+  assert x["w"].shape == (jax.local_device_count(), 3)
+  assert jax.pmap(lambda w: w * 2)(x["w"]).tolist()[0] == [0.0, 2.0, 4.0]
+  # Where jax has the function, the shim leaves it alone.
+  sentinel = lambda v, d: "native"
+  monkeypatch.setattr(jax, "device_put_replicated", sentinel, raising=False)
+  assert compat.install() is False and jax.device_put_replicated is sentinel
+
+
+def test_the_cache_holds_the_training_epoch_and_the_evaluation(tiny_roll_run):
+  """The session's tiny run wrote its programs to the cache, the epoch among them: it carries no
+  host callback (whose pointer would make its cache key differ in every process)."""
+  names = {p.name.split("-")[0] for p in pathlib.Path(os.environ[compat.CACHE_ENV]).iterdir()}
+  assert {"jit__fun", "jit_generate_eval_unroll", "jit_reset"} <= names, names
+
+
+def test_the_cache_is_on_by_default_and_off_with_one_flag(tmp_path, tiny_roll_run):
+  code = (
+    "import jax, sys; from tars3d_mjx import training; "
+    "training.train('roll', sys.argv[1], resume=True, progress=False, compile_cache=eval(sys.argv[2])); "
+    "print(jax.config.jax_compilation_cache_dir)"
+  )
+  env = dict(os.environ, PYTHONPATH=str(REPO))
+  env.pop(compat.CACHE_ENV)
+
+  def cache_dir(flag, **extra):
+    out = subprocess.run(
+      [sys.executable, "-c", code, str(tiny_roll_run), flag], env=dict(env, **extra), capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.strip().splitlines()[-1]
+
+  assert cache_dir("True", XDG_CACHE_HOME=str(tmp_path)) == str(tmp_path / "tars3d" / "jax")
+  assert cache_dir("True", **{compat.CACHE_ENV: str(tmp_path / "mine")}) == str(tmp_path / "mine")
+  assert cache_dir("True", **{compat.CACHE_ENV: "off"}) == "None"
+  assert cache_dir("False") == "None"  # tars3d train --no-compile-cache
