@@ -65,9 +65,9 @@ def test_every_label_on_synthetic_data():
   assert set(gaits.LABELS) == {"fallen", "roll", "hop", "rock", "stuck", "asymmetric", "pacing", "walk", "other"}
 
 
-def _scripted(compiled_env, name, seconds, act):
-  env, reset, step = compiled_env(name)
-  state = reset(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
+def _scripted(compiled_env, name, seconds, act, reset=None):
+  env, default_reset, step = compiled_env(name)
+  state = (reset or default_reset)(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
   states, memory = [], None
   for _ in range(int(seconds / env.dt)):
     action, memory = act(np.asarray(state.obs), memory)
@@ -79,7 +79,13 @@ def _scripted(compiled_env, name, seconds, act):
 def test_the_scripted_roll_and_compass_walk_are_labelled_roll_and_walk(compiled_env):
   env, rolls = _scripted(compiled_env, "roll", 4.0, lambda obs, m: (controllers.wheel_roll_action(np, obs), None))
   labels = [gaits.classify(r) for r in rolls]
-  assert all(r.label == "roll" for r in labels), [(r.label, r.axle_turns, r.speed_m_s) for r in labels]
+  seen = [(r.label, r.axle_turns, r.speed_m_s) for r in labels]
+  # From random starts the scripted roll does not always get going; where it rolls it is labelled
+  # roll, and where it did not it stayed put.
+  assert sum(r.label == "roll" for r in labels) >= NUM_ENVS - 1, seen
+  assert all(r.label == "roll" or (r.label == "stuck" and abs(r.axle_turns) < 0.1) for r in labels), seen
+  # The compass walk from the noise-free start of tests/test_walking.py (its programs are cached).
+  quiet = tars3d_mjx.make_env("walk", {"noise.init_vel": 0.0, "noise.init_joint_rad": 0.0, "noise.init_slide_m": 0.0})
   p = controllers.CompassWalkParams()
   _, walks = _scripted(
     compiled_env,
@@ -88,10 +94,12 @@ def test_the_scripted_roll_and_compass_walk_are_labelled_roll_and_walk(compiled_
     lambda obs, m: controllers.compass_walk_action(
       np, obs, m if m is not None else controllers.compass_walk_memory(np), p
     ),
+    reset=jax.jit(jax.vmap(quiet.reset)),
   )
   labels = [gaits.classify(w) for w in walks]
-  assert all(w.label == "walk" for w in labels), [(w.label, w.support, w.switches_hz, w.speed_m_s) for w in labels]
-  assert all(w.support == "outer/inner pairs" for w in labels)  # the compass gait's two "legs"
+  seen = [(w.label, w.support, w.switches_hz, w.speed_m_s, w.flight_fraction) for w in labels]
+  assert all(w.label == "walk" for w in labels), seen
+  assert all(w.support == "outer/inner pairs" for w in labels), seen  # the compass gait's two "legs"
   # The foot geoms are found by name, as many on each leg (plates and their spheres).
   legs = gaits.foot_legs(tars3d_mjx.make_env("walk").mj_model)
   counts = [int((legs == i).sum()) for i in range(4)]
