@@ -280,6 +280,8 @@ class DynamixelBackend:
     ids = list(self.config.ids)
     for _ in range(PING_TRIES):
       fault, out = "", []
+      # Replies carry no address: a late one still in the buffer would be read as this one's.
+      self.port.clearPort()
       result = self.packet.syncReadTx(self.port, addr, size, ids, len(ids), False)
       if result != self.sdk.COMM_SUCCESS:
         fault = f"sync read send failed: {self.describe(result)}"

@@ -200,8 +200,10 @@ class _Bus:
         if cmd == "health":
           self.set_health(*args)
       ready, _, _ = select.select([self._master], [], [], 0.005)
-      self.check_watchdog()
       if not ready:
+        # Silence is judged only with nothing waiting: a busy machine that delays this process
+        # must not fire the watchdog on packets that did arrive in time.
+        self.check_watchdog()
         continue
       buffer += os.read(self._master, 4096)
       while True:
