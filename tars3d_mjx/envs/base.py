@@ -51,7 +51,7 @@ def default_config() -> ml_collections.ConfigDict:
     on that step as in IsaacLab.
   - "Up" is IsaacLab's torso z-projection for Ant. For walk it is the sign-aligned mean leg
     axis (the compass walker's hip bisector); for roll, whose legs turn about the axle by
-    design, it is the axle's horizontality (`Tars3dRoll._up_projection`).
+    design, it is the axle's horizontality (the roll env's up projection).
   - Progress: IsaacLab's potential divided by its physics step (`reward.progress_dt` =
     "physics", (substeps x speed) a step); "control" pays the speed itself, 5x less against
     alive, up and heading.
