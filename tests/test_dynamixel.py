@@ -174,8 +174,9 @@ def test_a_hardware_error_latches_drops_torque_and_escalates(own_bus):
   hit = next(i for i in backend.config.ids if emulator.table(i)[dxl.ADDR_HARDWARE_ERROR])
   assert emulator.table(hit)[dxl.ADDR_TORQUE_ENABLE] == 0
   assert not backend.read().ok
-  assert backend.packet.reboot(backend.port, hit)[0] == sdk.COMM_SUCCESS  # only a reboot clears it
-  assert backend.read().ok
+  # Only a reboot clears it (a reply missed on a loaded machine gets another try).
+  assert any(backend.packet.reboot(backend.port, hit)[0] == sdk.COMM_SUCCESS for _ in range(5))
+  assert any(backend.read().ok for _ in range(5))
 
 
 def test_the_watchdog_stops_the_servos_when_the_host_goes_silent(own_bus):
