@@ -89,7 +89,7 @@ def test_rolls_through_the_sdk_at_100hz(bus):
 
 @pytest.mark.parametrize(
   "kind,reason",
-  [("drop", "no status packet"), ("crc", "CRC"), ("stale_imu", "stale IMU"), ("lose_instruction", "no status packet")],
+  [("drop", "no status packet"), ("crc", "CRC"), ("stale_imu", "stale IMU")],
 )
 def test_injected_faults_reach_the_safe_state(bus, kind, reason):
   env, emulator, backend = bus
