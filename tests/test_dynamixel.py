@@ -38,25 +38,25 @@ def test_ticks_round_trip():
   assert int(RobotConfig().to_ticks(np.zeros(7))[0]) == 2048
 
 
-@pytest.fixture(scope="module")
-def bus():
+def _emulated_bus():
+  """(env, emulator, backend): the roll env's start pose on an emulated bus, closed after use."""
   env = compiled("roll")[0]
   emulator = ServoBusEmulator(initial_joints=np.asarray(env.init_joints))
   backend = DynamixelBackend(emulator.port_name)
   yield env, emulator, backend
   backend.close()
   emulator.close()
+
+
+@pytest.fixture(scope="module")
+def bus():
+  yield from _emulated_bus()
 
 
 @pytest.fixture
 def own_bus():
   """A bus of its own for a test that leaves servos latched, stopped or disconnected."""
-  env = compiled("roll")[0]
-  emulator = ServoBusEmulator(initial_joints=np.asarray(env.init_joints))
-  backend = DynamixelBackend(emulator.port_name)
-  yield env, emulator, backend
-  backend.close()
-  emulator.close()
+  yield from _emulated_bus()
 
 
 def _inject_at(emulator, kind, count, step=20):
