@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import pathlib
 import signal
 import sys
 
@@ -121,6 +122,40 @@ def _cmd_eval(args) -> int:
   except (ValueError, video.RenderUnavailable) as e:
     raise SystemExit(f"tars3d eval: {e}") from None
   print(evaluate.format_metrics(metrics))
+  return 0
+
+
+def _cmd_robustness(args) -> int:
+  from tars3d_mjx import robustness
+
+  try:
+    names = robustness.check_cases(args.cases)
+    for name in args.run_dirs:
+      if not (pathlib.Path(name) / "config.json").is_file():
+        raise ValueError(f"{name} is not a run directory (no config.json)")
+    reports = {}
+    for run_dir in args.run_dirs:
+      rep = robustness.report(
+        run_dir,
+        cases=names,
+        episodes=args.episodes,
+        starts=args.starts,
+        seconds=args.seconds,
+        seed=args.seed,
+        runtime=not args.no_runtime,
+      )
+      reports[f"{run_dir} ({rep['trained_with']})"] = rep
+      print(robustness.markdown(rep))
+  except (ValueError, FileNotFoundError) as e:
+    raise SystemExit(f"tars3d robustness: {e}") from None
+  single = next(iter(reports.values())) if len(reports) == 1 else {"reports": reports}
+  robustness.write(single, args.json, None)
+  if args.markdown:
+    from tars3d_mjx.io import atomic_write_text
+
+    atomic_write_text(args.markdown, "\n".join(robustness.markdown(r) for r in reports.values()))
+  if args.plot:
+    robustness.plot(reports, args.plot)
   return 0
 
 
@@ -338,6 +373,21 @@ def build_parser() -> argparse.ArgumentParser:
     help="also render one deterministic episode (MuJoCo renderer; EGL on a GPU machine)",
   )
   p.set_defaults(fn=_cmd_eval)
+
+  p = sub.add_parser(
+    "robustness", help="a run's policy under named robot-model mismatches, in MJX and the runtime sim backend"
+  )
+  p.add_argument("run_dirs", nargs="+", metavar="RUN", help="one or more runs, reported side by side")
+  p.add_argument("--cases", nargs="*", help="cases to run (default: all; nominal always)")
+  p.add_argument("--episodes", type=int, default=64, help="MJX episodes per case")
+  p.add_argument("--starts", type=int, default=8, help="runtime sim episodes per case")
+  p.add_argument("--seconds", type=float, default=10.0)
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--no-runtime", action="store_true", help="MJX only")
+  p.add_argument("--json", help="write the report(s) here")
+  p.add_argument("--markdown", help="write the tables here")
+  p.add_argument("--plot", metavar="OUT.png", help="bars of speed relative to nominal per case")
+  p.set_defaults(fn=_cmd_robustness)
 
   p = sub.add_parser("analytic", help="the paper's closed-form rolling / walking models")
   p.add_argument("model", choices=("roll", "walk"), nargs="?", default="roll")

@@ -10,7 +10,6 @@ import numpy as np
 
 from tars3d_mjx import compat, rundir
 from tars3d_mjx import constants as c
-from tars3d_mjx.observation import base_pitch
 from tars3d_mjx.ppo_config import make_network_factory
 from tars3d_mjx.rollout import rollout
 
@@ -28,10 +27,13 @@ def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = N
   ppo_cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
   step, tree = rundir.load_checkpoint_tree(run_dir, step)
   normalize = running_statistics.normalize if ppo_cfg.normalize_observations else (lambda x, y: x)
-  network = make_network_factory(ppo_cfg)(env.observation_size, env.action_size, preprocess_observations_fn=normalize)
+  network = make_network_factory(ppo_cfg)(
+    env.policy_observation_size, env.action_size, preprocess_observations_fn=normalize
+  )
   make_policy = ppo_networks.make_inference_fn(network)
-  policy = make_policy(rundir.inference_params(tree), deterministic=True)
-  return env, (lambda obs: policy(obs, jax.random.PRNGKey(0))[0]), step
+  normalizer, policy_params, value_params = rundir.inference_params(tree)
+  policy = make_policy((rundir.policy_normalizer(normalizer), policy_params, value_params), deterministic=True)
+  return env, (lambda obs: policy(env.policy_obs(obs), jax.random.PRNGKey(0))[0]), step
 
 
 def axle_turns(pitch, alive):
@@ -43,13 +45,9 @@ def axle_turns(pitch, alive):
   return (step * alive).sum(0) / (2 * np.pi)
 
 
-def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, memory=None) -> dict:
-  """Run `episodes` parallel deterministic episodes; an episode ends at its first fall.
-
-  `policy(obs) -> action`; with `memory` (a controller's initial state for one episode, e.g. which
-  leg pair stands) it is `policy(obs, memory) -> (action, memory)`, batched over the episodes.
-  """
-  steps = int(round(seconds / env.dt))
+def rollout_arrays(env, policy, episodes: int, steps: int, rng, memory=None):
+  """The traceable part of `rollout_metrics`: (start centre [E, 3], start pitch [E], centre
+  [T, E, 3], done [T, E], mechanical power [T, E], pitch [T, E]) of `episodes` episodes."""
   site = env.axle_site_id
 
   def record(s):
@@ -57,37 +55,37 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
       s.pipeline_state.site_xpos[:, site],
       s.done,
       env.mechanical_power(s.pipeline_state),
-      base_pitch(jnp, s.obs),
+      jax.vmap(env.kinematics)(s.pipeline_state).pitch,
     )  # the IMU leg's turn about the axle
 
-  def run(rng):
-    state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
-    mem0 = (
-      None
-      if memory is None
-      else jax.tree_util.tree_map(lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
-    )
-    _, out = rollout(env, policy, state, steps, record, mem0)
-    return (state.pipeline_state.site_xpos[:, site], base_pitch(jnp, state.obs)) + out
+  state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
+  mem0 = (
+    None if memory is None else jax.tree_util.tree_map(lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
+  )
+  _, out = rollout(env, policy, state, steps, record, mem0)
+  return (state.pipeline_state.site_xpos[:, site], jax.vmap(env.kinematics)(state.pipeline_state).pitch) + out
 
-  start, pitch0, centre, done, power, pitch = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
+
+def metrics_from_arrays(arrays, target_dir, dt: float, mass_kg: float, seconds: float) -> dict:
+  """Speed, falls, drift, CoT and turns from `rollout_arrays` (numpy); an episode ends at its
+  first fall."""
+  start, pitch0, centre, done, power, pitch = map(np.asarray, arrays)
+  steps, episodes = done.shape
   pitch = np.concatenate([pitch0[None], pitch])  # [steps + 1, episodes]
   alive_t = np.cumprod(1.0 - done, axis=0)  # [steps, episodes]: alive after each step
   alive_before = np.concatenate([np.ones((1, episodes)), alive_t[:-1]])
-  work = (alive_before * power * env.dt).sum(0)
+  work = (alive_before * power * dt).sum(0)
   length = alive_t.sum(0)  # control steps survived
   last = np.clip(length.astype(int) - 1, 0, steps - 1)
   end = centre[last, np.arange(episodes)]
-  target_dir = env.task_spec.target_dir
   progress = (end[:, :2] - start[:, :2]) @ target_dir
-  duration = np.maximum(length * env.dt, env.dt)
+  duration = np.maximum(length * dt, dt)
   speed = progress / duration
   travel = end[:, :2] - start[:, :2]
   drift = np.degrees(np.arctan2(travel[:, 1], travel[:, 0]) - np.arctan2(target_dir[1], target_dir[0]))
   drift = (drift + 180) % 360 - 180
-  mass = float(env.mj_model.body_mass.sum())
   distance = np.maximum(np.linalg.norm(travel, axis=1), 1e-6)
-  cot = work / (mass * c.GRAVITY_M_S2 * distance)
+  cot = work / (mass_kg * c.GRAVITY_M_S2 * distance)
   return {
     "episodes": episodes,
     "seconds": seconds,
@@ -97,11 +95,23 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
     "success_rate": float((length >= steps).mean()),
     "heading_drift_deg": float(np.abs(drift).mean()),
     "cost_of_transport": float(np.median(cot)),
-    "episode_length_s": float((length * env.dt).mean()),
+    "episode_length_s": float((length * dt).mean()),
     # Net turns of the body about the axle per episode: ~0 for a walker, many for a roller
     # (a walker that rolls end over end scores a high speed with many turns).
     "axle_turns": float(np.abs(axle_turns(pitch, alive_before)).mean()),
   }
+
+
+def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, memory=None) -> dict:
+  """Run `episodes` parallel deterministic episodes; an episode ends at its first fall.
+
+  `policy(obs) -> action`; with `memory` (a controller's initial state for one episode, e.g. which
+  leg pair stands) it is `policy(obs, memory) -> (action, memory)`, batched over the episodes.
+  """
+  steps = int(round(seconds / env.dt))
+  arrays = jax.jit(lambda rng: rollout_arrays(env, policy, episodes, steps, rng, memory))(jax.random.PRNGKey(seed))
+  mass = float(env.mj_model.body_mass.sum())
+  return metrics_from_arrays(arrays, env.task_spec.target_dir, env.dt, mass, seconds)
 
 
 def evaluate(

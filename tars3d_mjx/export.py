@@ -16,11 +16,12 @@ from tars3d_mjx.runtime.policy import SCHEMA_VERSION
 def export_arrays(env, params, checksum: str) -> dict:
   """The policy file's entries from an env and Brax (normaliser, policy, value) params."""
   normalizer, policy, _ = params
+  normalizer = rundir.policy_normalizer(normalizer)  # the value function's inputs stay behind
   layers = policy["params"]
   names = sorted(layers, key=lambda k: int(k.split("_")[-1]))
   out = {
     "schema_version": np.array(SCHEMA_VERSION),
-    "obs_size": np.array(env.observation_size),
+    "obs_size": np.array(env.policy_observation_size),
     "action_size": np.array(env.action_size),
     "layer_count": np.array(len(names)),
     "activation": np.array("elu"),

@@ -163,7 +163,10 @@ def steps_per_epoch(cfg) -> int:
   return int(math.ceil(cfg.num_timesteps / (epochs * per_step))) * per_step
 
 
-def make_network_factory(cfg):
+def make_network_factory(cfg, privileged_critic: bool = False):
+  """Brax's PPO networks of a PPO config. `privileged_critic`: the env's observations are
+  {"state", "privileged_state"} (an asymmetric actor-critic: the policy reads "state", the
+  value function "privileged_state")."""
   from brax.training.agents.ppo import networks as ppo_networks
   import flax.linen as nn
 
@@ -172,13 +175,27 @@ def make_network_factory(cfg):
     policy_hidden_layer_sizes=tuple(cfg.policy_layers),
     value_hidden_layer_sizes=tuple(cfg.value_layers),
     activation=nn.elu,
+    policy_obs_key="state",
+    value_obs_key="privileged_state" if privileged_critic else "state",
   )
 
 
-def ppo_train_kwargs(cfg) -> dict:
+# Config sizes whose runs train with domain randomization (the env's `randomize` robust profile)
+# unless `randomize.enabled` is set: the full (GPU) config. The small CPU config and the tiny
+# smoke config train the nominal env, where 20 CPU minutes go furthest.
+ROBUST_SIZES = ("full",)
+
+
+def ppo_train_kwargs(cfg, env=None) -> dict:
   """Brax `ppo.train` keyword arguments from a PPO config: everything but the env, the step
-  budget, the callbacks and the seed, which the caller sets."""
+  budget, the callbacks and the seed, which the caller sets. With `env`, also its domain
+  randomization and the critic's observation key."""
+  privileged = bool(env is not None and getattr(env, "privileged_critic", False))
+  extra = {}
+  if env is not None and env.randomization_fn() is not None:
+    extra["randomization_fn"] = env.randomization_fn()
   return dict(
+    **extra,
     episode_length=cfg.episode_length,
     num_envs=cfg.num_envs,
     num_eval_envs=cfg.num_eval_envs,
@@ -197,5 +214,5 @@ def ppo_train_kwargs(cfg) -> dict:
     learning_rate_schedule=cfg.learning_rate_schedule,
     desired_kl=cfg.desired_kl,
     max_devices_per_host=cfg.max_devices_per_host or None,
-    network_factory=make_network_factory(cfg),
+    network_factory=make_network_factory(cfg, privileged),
   )

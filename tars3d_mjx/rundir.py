@@ -204,6 +204,16 @@ def inference_params(tree: dict):
   return normalizer, tree["params"]["policy"], tree["params"]["value"]
 
 
+def policy_normalizer(normalizer):
+  """The policy's observation statistics: those of "state" where the observations were
+  {"state", "privileged_state"} (an asymmetric actor-critic), else the statistics themselves."""
+  if not isinstance(normalizer.mean, dict):
+    return normalizer
+  return normalizer.replace(
+    mean=normalizer.mean["state"], summed_variance=normalizer.summed_variance["state"], std=normalizer.std["state"]
+  )
+
+
 def checkpoint_checksum(run_dir, step: int) -> str:
   """sha256 over a checkpoint's files (names and bytes) but its COMPLETE marker: the content
   hash written at save, and what an exported policy came from."""
@@ -273,7 +283,15 @@ ADDED_ENV_KEYS = {
   # trained on the plane never met one, so on rough ground (eval --terrain-amplitude) it gets
   # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
   "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
+  # Runs before domain randomization trained the nominal robot.
+  "randomize": lambda cfg: _randomize_off(),
 }
+
+
+def _randomize_off():
+  from tars3d_mjx import randomize
+
+  return randomize.default_config(enabled=False)
 
 
 def env_from_run(run: dict, overrides: dict | None = None):
@@ -287,6 +305,7 @@ def env_from_run(run: dict, overrides: dict | None = None):
     for key in parents:
       node = node[key]
     if leaf not in node:
+      # (dict-valued defaults add a whole group, e.g. `randomize`)
       node[leaf] = value(env_cfg) if callable(value) else value
   env_cfg = apply_overrides(env_cfg, overrides, what=f"{run['task']} env config")
   return tars3d_mjx.make_env(run["task"], config=env_cfg)

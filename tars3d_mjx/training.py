@@ -106,11 +106,12 @@ def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict
       )
     ppo_cfg[key] = rundir.tuples(theirs)
   step, tree = rundir.load_checkpoint_tree(source_dir)
-  obs_size = int(np.asarray(tree["normalizer_params"]["mean"]).shape[-1])
-  if obs_size != env.observation_size:
+  mean = tree["normalizer_params"]["mean"]
+  obs_size = int(np.asarray(mean["state"] if isinstance(mean, dict) else mean).shape[-1])
+  if obs_size != env.policy_observation_size:
     raise ValueError(
       f"--init-from {source_dir}: its policy observes {obs_size} values, the {env.__class__.__name__.lower()} "
-      f"env {env.observation_size}"
+      f"env {env.policy_observation_size}"
     )
   policy = tree["params"]["policy"]["params"]
   last = sorted(policy, key=lambda name: int(name.rsplit("_", 1)[-1]))[-1]
@@ -233,7 +234,9 @@ def train(
           )
       else:
         size = size or ppo_lib.default_size(jax.default_backend())
-        env_cfg = apply_overrides(tars3d_mjx.default_config(task), env_overrides, what=f"{task} env config")
+        env_cfg = tars3d_mjx.default_config(task)
+        env_cfg.randomize.enabled = size in ppo_lib.ROBUST_SIZES  # `--set randomize.enabled=...` decides
+        env_cfg = apply_overrides(env_cfg, env_overrides, what=f"{task} env config")
         ppo_cfg = apply_overrides(ppo_lib.ppo_config(task, size), ppo_overrides, what="PPO config")
         if "batch_size" not in (ppo_overrides or {}):
           ppo_lib.fit_batch_to_envs(ppo_cfg)
@@ -277,9 +280,10 @@ def train(
       ppo_lib.check_batch(ppo_cfg, num_devices * jax.process_count())
       device = f"{jax.device_count()} x {jax.devices()[0].device_kind}" if jax.default_backend() != "cpu" else "the CPU"
       layers = "x".join(str(n) for n in ppo_cfg.policy_layers)
+      physics = "domain randomization (randomize.*)" if env.config.randomize.enabled else "the nominal robot"
       say(
         f"{task}, {size} config: {ppo_cfg.num_envs} envs, {total_steps:,} env steps in {total_epochs} epochs, "
-        f"MLP {layers}, on {device}; run directory {run_dir}"
+        f"MLP {layers}, {physics}, on {device}; run directory {run_dir}"
       )
       if resume_tree is not None:
         say(f"resuming from the checkpoint at step {done_steps:,}")
@@ -335,7 +339,7 @@ def train(
             environment=env,
             num_timesteps=remaining_epochs * per_epoch,
             num_evals=remaining_epochs + 1,
-            **ppo_lib.ppo_train_kwargs(ppo_cfg),
+            **ppo_lib.ppo_train_kwargs(ppo_cfg, env),
             seed=ppo_cfg.seed + done_steps // per_epoch,  # fresh randomness after a resume
             progress_fn=progress_fn,
             policy_params_fn=policy_params_fn,

@@ -6,7 +6,6 @@ locked joints, pose), `_up_projection` (what "upright" means) and the scene.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
@@ -26,6 +25,7 @@ from tars3d_mjx import actions as actions_lib  # noqa: E402
 from tars3d_mjx import constants as c  # noqa: E402
 from tars3d_mjx import model as robot_model  # noqa: E402
 from tars3d_mjx import observation as obs_lib  # noqa: E402
+from tars3d_mjx import randomize  # noqa: E402
 from tars3d_mjx import rewards  # noqa: E402
 from tars3d_mjx import spec as spec_lib  # noqa: E402
 from tars3d_mjx.config import apply_overrides  # noqa: E402
@@ -120,6 +120,10 @@ def default_config() -> ml_collections.ConfigDict:
         "init_yaw_rad": 0.0,
       },
       "terrain": {"amplitude_m": 0.01, "seed": 0},
+      # Domain randomization (tars3d_mjx.randomize): off here; the full training config turns the
+      # robust profile on (ppo_config.ROBUST_SIZES). privileged_critic: the value function also
+      # sees the clean observation and the drawn physics.
+      "randomize": randomize.default_config(enabled=False),
     }
   )
 
@@ -164,12 +168,19 @@ class Tars3dEnv(Env):
     # MJX's default device is jax.devices()[0], the first device of the whole job: in a multi-host
     # run that is process 0's, which other processes cannot use. Each process takes its own.
     self._mjx_model = mjx.put_model(self._mj_model, impl="jax", device=jax.local_devices()[0])
+    # `sys`: the model the env steps, read when the env is traced. Brax's domain-randomization
+    # wrapper swaps it for each env's drawn model inside its vmap; nothing else changes it.
+    self.sys = self._mjx_model
     # MuJoCo's step and forward as jitted functions of one identity: JAX traces each once per
     # argument shape and reuses the jaxpr in every program that calls it (training epoch, env
     # reset, evaluation), where a fresh closure per call would be traced again in each (seconds
     # of Python a trace on start-up).
-    self._mjx_step = jax.jit(functools.partial(mjx.step, self._mjx_model))
-    self._mjx_forward = jax.jit(functools.partial(mjx.forward, self._mjx_model))
+    self._mjx_step = jax.jit(mjx.step)
+    self._mjx_forward = jax.jit(mjx.forward)
+    self._randomized = bool(cfg.randomize.enabled)
+    randomize.check_config(cfg.randomize)
+    # The env's own draw ranges, also read when traced (a robustness case swaps them).
+    self.draws = randomize.env_draws(cfg.randomize, c.CONTROL_DT_S)
     self._n_substeps = c.N_SUBSTEPS
     self._dt = c.CONTROL_DT_S
     robot_model.check_choice("reward.progress_dt", cfg.reward.progress_dt, rewards.PROGRESS_DT)
@@ -220,6 +231,7 @@ class Tars3dEnv(Env):
 
   @property
   def mjx_model(self):
+    """The nominal MJX model (`sys` is the one being stepped)."""
     return self._mjx_model
 
   @property
@@ -231,8 +243,30 @@ class Tars3dEnv(Env):
     return self._n_substeps
 
   @property
-  def observation_size(self) -> int:
+  def privileged_critic(self) -> bool:
+    """Whether observations are {"state": what the robot measures, "privileged_state": that
+    without noise plus the drawn physics} for an asymmetric actor-critic."""
+    return self._randomized and bool(self._config.randomize.privileged_critic)
+
+  @property
+  def observation_size(self):
+    if self.privileged_critic:
+      return {"state": (obs_lib.OBS_SIZE,), "privileged_state": (obs_lib.OBS_SIZE + randomize.PRIVILEGED_SIZE,)}
     return obs_lib.OBS_SIZE
+
+  @property
+  def policy_observation_size(self) -> int:
+    """The size of what the policy sees (the robot's measurements), whatever the critic sees."""
+    return obs_lib.OBS_SIZE
+
+  @staticmethod
+  def policy_obs(obs):
+    """The policy's part of an observation: `obs["state"]` of a privileged one, else `obs`."""
+    return obs["state"] if isinstance(obs, dict) else obs
+
+  def randomization_fn(self):
+    """Brax `ppo.train`'s `randomization_fn` for this env's `randomize` config, or None."""
+    return randomize.model_fn(self._config.randomize, self._mj_model) if self._randomized else None
 
   @property
   def action_size(self) -> int:
@@ -371,7 +405,7 @@ class Tars3dEnv(Env):
     qpos = self._init_qpos.at[0:3].set(root).at[3:7].set(quat).at[self._qpos_idx].set(joints)
     qvel = jax.random.uniform(k_v, (self._mj_model.nv,), minval=-1.0, maxval=1.0) * cfg.noise.init_vel
     data = mjx.make_data(self._mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=joints)
-    data = self._mjx_forward(data)
+    data = self._mjx_forward(self.sys, data)
     target_xy = spawn + cfg.task.target_distance_m * self._target_dir
     kin = self._kinematics(data)
     info = {
@@ -381,6 +415,11 @@ class Tars3dEnv(Env):
       "potential": self._potential(kin, target_xy),
       "start_xy": kin.centre[:2],
     }
+    if self._randomized:
+      # A key of its own (folded, not split from `rng`): the nominal draws above stay the same.
+      k_episode, info["draw_rng"], info["obs_rng"] = jax.random.split(jax.random.fold_in(rng, 1), 3)
+      info["latency"], info["imu_bias"] = randomize.draw_episode(self.draws, k_episode)
+      info["action_queue"] = jnp.zeros((self._config.randomize.latency_steps + 1, self.action_size))
     obs = self._observation(data, kin, info, self._projections(data, kin, info))
     metrics = {f"reward/{name}": jnp.zeros(()) for name in rewards.TERM_NAMES}
     metrics.update({"forward_speed": jnp.zeros(()), "nonfinite": jnp.zeros(()), "distance": jnp.zeros(())})
@@ -391,13 +430,23 @@ class Tars3dEnv(Env):
 
   def _physics(self, data, target):
     data = data.replace(ctrl=target)
-    return jax.lax.fori_loop(0, self._n_substeps, lambda _, d: self._mjx_step(d), data)
+    return jax.lax.fori_loop(0, self._n_substeps, lambda _, d: self._mjx_step(self.sys, d), data)
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg = self._config
     action = jnp.clip(action, -1.0, 1.0)
-    target = self.action_to_target(action, state.info["joint_target"])
-    data = self._physics(state.pipeline_state, target)
+    info = dict(state.info)
+    start = state.pipeline_state
+    applied = action
+    if self._randomized:
+      # Latency: the servos act on the action of `latency` control periods ago.
+      queue = jnp.concatenate([action[None], state.info["action_queue"][:-1]])
+      applied = queue[info["latency"]]
+      info["action_queue"] = queue
+      info["draw_rng"], k_push, info["obs_rng"] = jax.random.split(state.info["draw_rng"], 3)
+      start = start.replace(qvel=start.qvel.at[0:2].add(randomize.push_velocity(self.draws, k_push)))
+    target = self.action_to_target(applied, state.info["joint_target"])
+    data = self._physics(start, target)
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     # A blown-up state never leaves the env: keep the last good one and end the episode. Only
     # the fields that carry state into the next mjx.step (which recomputes all the rest), and
@@ -406,7 +455,6 @@ class Tars3dEnv(Env):
     keep = lambda name: jnp.where(finite, getattr(data, name), getattr(old, name))
     data = data.replace(**{name: keep(name) for name in _STATE_FIELDS})
     kin = self._kinematics(data)
-    info = dict(state.info)
     info["joint_target"] = jnp.where(finite, target, state.info["joint_target"])
     info["last_action"] = action
     info["potential"] = self._potential(kin, info["target_xy"])
@@ -470,4 +518,12 @@ class Tars3dEnv(Env):
       last_action=info["last_action"],
     )
     cfg = self._config
-    return obs_lib.build_observation(jnp, inputs, cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)
+    build = lambda x: obs_lib.build_observation(jnp, x, cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)
+    if not self._randomized:
+      return build(inputs)
+    noisy = randomize.noisy_inputs(inputs, self.draws, info["imu_bias"], self._upper - self._lower, info["obs_rng"])
+    measured = build(noisy)
+    if not cfg.randomize.privileged_critic:
+      return measured
+    privileged = randomize.privileged_values(self.sys, info["latency"], info["imu_bias"])
+    return {"state": measured, "privileged_state": jnp.concatenate([build(inputs), privileged])}

@@ -1,0 +1,389 @@
+"""`tars3d robustness`: a policy under named mismatches between the robot and its model.
+
+Each case (`CASES`, defined here only) puts one factor of the `randomize` robust profile at the
+edge of its range (friction at 1 - spread, latency at its largest, ...), or several at once
+(`combined`). Every case is evaluated twice:
+
+- in MJX, `episodes` parallel episodes from the env's reset noise: the env of the run with the
+  case's physics factors and draws swapped in (`Tars3dEnv.sys` and `.draws`), one compiled
+  program for all cases;
+- through the robot runtime's `sim` backend (C MuJoCo, the physics the run trained with, the
+  runtime's estimator and numpy policy), `starts` episodes from starts drawn like the reset's.
+
+Both report forward speed, falls, heading drift and cost of transport, each also relative to
+the nominal case.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from tars3d_mjx import constants as c
+from tars3d_mjx import randomize
+
+R = randomize.RANGES
+# name -> (what changes, in the robust profile's terms): physics factors, latency, noise, pushes.
+CASES = {
+  "nominal": {},
+  "friction_low": {"friction": 1 - R["friction"]},
+  "friction_high": {"friction": 1 + R["friction"]},
+  "mass_high": {"mass": 1 + R["mass"]},
+  "com_forward": {"com_offset_m": R["com_offset_m"]},
+  "hip_kp_low": {"hip_kp": 1 - R["hip_kp"]},
+  "hip_torque_low": {"hip_torque": 1 - R["hip_torque_sag"]},
+  "slide_weak": {"slide_kp": 1 - R["slide_kp"], "slide_force": 1 - R["slide_force_sag"]},
+  "armature_high": {"armature": 1 + R["armature"]},
+  "damping_high": {"damping": 1 + R["damping"]},
+  "latency": {"latency_steps": R["latency_steps"]},
+  "sensor_noise": {"noise": 1.0, "imu_bias": 1.0},
+  "pushes": {"pushes": 1.0},
+  "combined": {
+    "friction": 1 - R["friction"],
+    "mass": 1 + R["mass"],
+    "hip_torque": 1 - R["hip_torque_sag"],
+    "latency_steps": R["latency_steps"],
+    "noise": 1.0,
+    "imu_bias": 1.0,
+  },
+}
+CASE_KEYS = (
+  "friction",
+  "mass",
+  "com_offset_m",
+  "hip_kp",
+  "hip_torque",
+  "slide_kp",
+  "slide_force",
+  "armature",
+  "damping",
+  "latency_steps",
+  "noise",
+  "imu_bias",
+  "pushes",
+)
+
+
+def check_cases(names) -> list[str]:
+  names = list(names) if names else list(CASES)
+  bad = [n for n in names if n not in CASES]
+  if bad:
+    raise ValueError(f"unknown robustness case(s) {', '.join(bad)}; valid: {', '.join(CASES)}")
+  if "nominal" not in names:
+    names = ["nominal"] + names  # every figure is also given relative to nominal
+  return names
+
+
+def case_factors(case: dict) -> randomize.Factors:
+  """The physics factors of a case (numpy)."""
+  f = randomize.nominal_factors(np)
+  n_hips = len(c.HIP_JOINTS)
+  kp, force = f.kp.copy(), f.force.copy()
+  kp[:n_hips] = case.get("hip_kp", 1.0)
+  kp[n_hips:] = case.get("slide_kp", 1.0)
+  force[:n_hips] = case.get("hip_torque", 1.0)
+  force[n_hips:] = case.get("slide_force", 1.0)
+  com = f.com_offset.copy()
+  com[:, 0] = case.get("com_offset_m", 0.0)  # along each leg's x axis
+  return f._replace(
+    friction=np.asarray(case.get("friction", 1.0)),
+    mass=f.mass * case.get("mass", 1.0),
+    com_offset=com,
+    kp=kp,
+    force=force,
+    armature=f.armature * case.get("armature", 1.0),
+    damping=f.damping * case.get("damping", 1.0),
+  )
+
+
+def case_randomize_config(case: dict):
+  """The `randomize` group whose env-side draws are the case's (physics ranges all 0)."""
+  cfg = randomize.default_config(enabled=True)
+  for key, value in randomize.zero_ranges().items():
+    cfg[key.split(".", 1)[1]] = value
+  latency = int(case.get("latency_steps", 0))
+  cfg.latency_min_steps = cfg.latency_steps = latency
+  if case.get("noise"):
+    for key in R:
+      if key.startswith("noise_"):
+        cfg[key] = R[key] * case["noise"]
+  if case.get("imu_bias"):
+    cfg.imu_gyro_bias_rad_s = R["imu_gyro_bias_rad_s"] * case["imu_bias"]
+    cfg.imu_tilt_bias_rad = R["imu_tilt_bias_rad"] * case["imu_bias"]
+  if case.get("pushes"):
+    cfg.push_m_s = R["push_m_s"] * case["pushes"]
+  return cfg
+
+
+def case_mismatch(case: dict, seed: int):
+  """The runtime `sim` backend's `Mismatch` of a case (the IMU bias drawn with `seed`)."""
+  from tars3d_mjx.runtime.sim import Mismatch
+
+  cfg = case_randomize_config(case)
+  rng = np.random.default_rng(seed)
+  bias = np.concatenate(
+    [cfg.imu_gyro_bias_rad_s * rng.uniform(-1, 1, 3), cfg.imu_tilt_bias_rad * rng.uniform(-1, 1, 2)]
+  )
+  return Mismatch(
+    factors=case_factors(case),
+    latency_steps=cfg.latency_steps,
+    noise_gyro_rad_s=cfg.noise_gyro_rad_s,
+    noise_orientation_rad=cfg.noise_orientation_rad,
+    noise_joint_pos=cfg.noise_joint_pos,
+    noise_joint_vel=cfg.noise_joint_vel,
+    imu_bias=tuple(bias),
+    push_m_s=cfg.push_m_s,
+    push_probability=min(c.CONTROL_DT_S / cfg.push_interval_s, 1.0),
+  )
+
+
+# ---------------------------------------------------------------------------------- MJX
+def robustness_env(run: dict):
+  """The run's env with the randomization machinery on and every range at 0 (the nominal env,
+  bit for bit), its action queue long enough for every case's latency."""
+  from tars3d_mjx import rundir
+
+  longest = max(int(case.get("latency_steps", 0)) for case in CASES.values())
+  overrides = {
+    "randomize.enabled": True,
+    "randomize.privileged_critic": False,
+    **randomize.zero_ranges(),
+    "randomize.latency_steps": longest,
+  }
+  return rundir.env_from_run(run, overrides)
+
+
+def mjx_cases(env, policy, names, episodes: int, seconds: float, seed: int = 0, progress=None) -> dict:
+  """{case: metrics} in MJX; one compiled program, the case's model and draws its arguments."""
+  import jax
+  import jax.numpy as jnp
+
+  from tars3d_mjx import evaluate
+
+  steps = int(round(seconds / env.dt))
+  idx = randomize.Indices(env.mj_model)
+  nominal_model, nominal_draws = env.sys, env.draws
+
+  def run(factors, draws, rng):
+    env.sys = env.mjx_model.tree_replace(randomize.apply_factors(jnp, env.mjx_model, idx, factors))
+    env.draws = draws
+    try:
+      return evaluate.rollout_arrays(env, policy, episodes, steps, rng)
+    finally:
+      env.sys, env.draws = nominal_model, nominal_draws
+
+  compiled = jax.jit(run)
+  out = {}
+  for name in names:
+    case = CASES[name]
+    factors = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), case_factors(case))
+    draws = randomize.env_draws(case_randomize_config(case), env.dt)
+    arrays = compiled(factors, draws, jax.random.PRNGKey(seed))
+    mass = float(env.mj_model.body_mass.sum()) * float(case.get("mass", 1.0))
+    out[name] = evaluate.metrics_from_arrays(arrays, env.task_spec.target_dir, env.dt, mass, seconds)
+    if progress:
+      progress(name)
+  return out
+
+
+# ---------------------------------------------------------------------------------- runtime
+def runtime_episode(policy, spec, env_cfg, initial, case: dict, seconds: float, seed: int) -> dict:
+  """One episode of the exported `policy` through the runtime loop and the `sim` backend under
+  `case`, from a start drawn like the env's reset: speed, fall, drift, work."""
+  import mujoco
+
+  from tars3d_mjx.runtime import loop
+  from tars3d_mjx.runtime.sim import SimBackend
+
+  rng = np.random.default_rng(seed)
+  noise = env_cfg.noise
+  span = np.array([noise.init_joint_rad] * len(c.HIP_JOINTS) + [noise.init_slide_m] * len(c.SLIDE_JOINTS))
+  joints = np.where(spec.locked_mask, spec.locked_value, initial + rng.uniform(-span, span))
+  physics = {k: env_cfg.physics[k] for k in ("integrator", "solver_iterations", "max_contact_points")}
+  backend = SimBackend(initial_joints=joints, physics=physics, mismatch=case_mismatch(case, seed), seed=seed)
+  backend.data.qvel[:] = rng.uniform(-1, 1, backend.model.nv) * noise.init_vel
+  mujoco.mj_forward(backend.model, backend.data)
+  backend.history = []
+  start = backend.ground_truth()["centre"]
+  loop.run(policy.action, backend, spec, seconds)
+  return episode_outcome(backend.history, start, spec, env_cfg, float(backend.model.body_mass.sum()))
+
+
+def episode_outcome(history, start, spec, env_cfg, mass_kg: float) -> dict:
+  """Speed until the first fall, whether it fell, heading drift and CoT from a `SimBackend`
+  history; the falls are the env's termination rules."""
+  from tars3d_mjx import observation as obs_lib
+
+  t = env_cfg.termination
+  alive = len(history)
+  for k, (centre, axle, legs, _) in enumerate(history):
+    roll = math.atan2(axle[2], float(np.linalg.norm(axle[:2])))
+    up = obs_lib.up_projection_axle(np, axle) if spec.up_kind == "axle" else obs_lib.up_projection_legs(np, legs)
+    if centre[2] < t.min_axle_height_m or abs(roll) > math.radians(t.max_axle_tilt_deg) or up < t.min_up_proj:
+      alive = k + 1
+      break
+  end = history[alive - 1][0]
+  travel = end[:2] - start[:2]
+  duration = max(alive * c.CONTROL_DT_S, c.CONTROL_DT_S)
+  work = sum(h[3] for h in history[:alive]) * c.CONTROL_DT_S
+  distance = max(float(np.linalg.norm(travel)), 1e-6)
+  drift = math.degrees(math.atan2(travel[1], travel[0]) - math.atan2(spec.target_dir[1], spec.target_dir[0]))
+  return {
+    "speed": float(travel @ spec.target_dir / duration),
+    "fell": alive < len(history),
+    "drift_deg": abs((drift + 180) % 360 - 180),
+    "cot": work / (mass_kg * c.GRAVITY_M_S2 * distance),
+  }
+
+
+def runtime_cases(policy, spec, env_cfg, initial, names, starts: int, seconds: float, seed=0, progress=None) -> dict:
+  out = {}
+  for name in names:
+    runs = [runtime_episode(policy, spec, env_cfg, initial, CASES[name], seconds, seed + i) for i in range(starts)]
+    out[name] = {
+      "episodes": starts,
+      "seconds": seconds,
+      "forward_speed_m_s": float(np.mean([r["speed"] for r in runs])),
+      "forward_speed_std": float(np.std([r["speed"] for r in runs])),
+      "fall_rate": float(np.mean([r["fell"] for r in runs])),
+      "heading_drift_deg": float(np.mean([r["drift_deg"] for r in runs])),
+      "cost_of_transport": float(np.median([r["cot"] for r in runs])),
+    }
+    if progress:
+      progress(name)
+  return out
+
+
+# ---------------------------------------------------------------------------------- the report
+def relative(results: dict) -> None:
+  """Add `speed_vs_nominal` to every case of a {case: metrics} table, in place."""
+  base = results["nominal"]["forward_speed_m_s"]
+  for metrics in results.values():
+    metrics["speed_vs_nominal"] = metrics["forward_speed_m_s"] / base if abs(base) > 1e-9 else float("nan")
+
+
+def report(
+  run_dir,
+  policy_path=None,
+  cases=None,
+  episodes: int = 64,
+  starts: int = 8,
+  seconds: float = 10.0,
+  seed: int = 0,
+  runtime: bool = True,
+  progress: bool = True,
+) -> dict:
+  """The robustness report of a run's latest checkpoint (MJX) and of its exported policy
+  (`policy_path`, or exported here) through the runtime `sim` backend."""
+  import tempfile
+
+  from tqdm.auto import tqdm
+
+  from tars3d_mjx import evaluate, export, rundir
+  from tars3d_mjx.runtime.policy import Policy
+
+  names = check_cases(cases)
+  run = rundir.read_run_config(run_dir)
+  env = robustness_env(run)
+  _, policy, step = evaluate.load_policy(run_dir)
+  bar = tqdm(total=len(names) * (2 if runtime else 1), desc="robustness cases", disable=not progress)
+  tick = lambda name: (bar.set_postfix_str(name), bar.update())
+  out = {
+    "run": str(run_dir),
+    "task": run["task"],
+    "step": step,
+    "trained_with": "domain randomization" if env_from_run_randomized(run) else "nominal",
+    "physics": {k: env.config.physics[k] for k in ("integrator", "solver_iterations", "max_contact_points")},
+    "cases": {name: CASES[name] for name in names},
+    "mjx": mjx_cases(env, policy, names, episodes, seconds, seed, tick),
+  }
+  relative(out["mjx"])
+  if runtime:
+    with tempfile.TemporaryDirectory() as tmp:
+      path = policy_path or export.export(run_dir, f"{tmp}/policy.npz")
+      numpy_policy = Policy.load(path)
+      out["runtime"] = runtime_cases(
+        numpy_policy, numpy_policy.spec, env.config, env.init_joints, names, starts, seconds, seed, tick
+      )
+    relative(out["runtime"])
+  bar.close()
+  return out
+
+
+def env_from_run_randomized(run: dict) -> bool:
+  return bool(run["env_config"].get("randomize", {}).get("enabled", False))
+
+
+def passes(results: dict, keep: float = 0.8, max_falls: float = 0.05) -> dict:
+  """{case: whether it keeps >= `keep` of nominal speed with < `max_falls` falls}."""
+  return {
+    name: bool(m["speed_vs_nominal"] >= keep and m["fall_rate"] < max_falls)
+    for name, m in results.items()
+    if name != "nominal"
+  }
+
+
+def markdown(report_: dict) -> str:
+  """The report as a markdown table: one row per case, MJX and runtime side by side."""
+  lines = [
+    f"Robustness of `{report_['run']}` ({report_['task']}, step {report_['step']:,}, trained on "
+    f"{report_['trained_with']}); physics {report_['physics']}.",
+    "",
+    "| case | MJX speed (m/s) | vs nominal | falls | drift (deg) | CoT | runtime speed | vs nominal | falls |",
+    "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+  ]
+  runtime = report_.get("runtime", {})
+  for name, m in report_["mjx"].items():
+    r = runtime.get(name)
+    rt = (
+      f"{r['forward_speed_m_s']:.3f} | {r['speed_vs_nominal']:.2f} | {r['fall_rate']:.2f}" if r else "not run | | "
+    )
+    lines.append(
+      f"| {name} | {m['forward_speed_m_s']:.3f} | {m['speed_vs_nominal']:.2f} | {m['fall_rate']:.2f} | "
+      f"{m['heading_drift_deg']:.1f} | {m['cost_of_transport']:.2f} | {rt} |"
+    )
+  return "\n".join(lines) + "\n"
+
+
+def plot(reports: dict, path) -> None:
+  """Bars of speed relative to nominal per case, one bar per report ({label: report}), MJX and
+  runtime panels."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  from tars3d_mjx.io import atomic_write_bytes
+
+  first = next(iter(reports.values()))
+  names = [n for n in first["mjx"] if n != "nominal"]
+  panels = [k for k in ("mjx", "runtime") if all(k in r for r in reports.values())]
+  fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.2 * len(panels)), squeeze=False)
+  width = 0.8 / len(reports)
+  for ax, panel in zip(axes[:, 0], panels):
+    for i, (label, rep) in enumerate(reports.items()):
+      values = [rep[panel][n]["speed_vs_nominal"] for n in names]
+      ax.bar(np.arange(len(names)) + i * width, values, width, label=label)
+    ax.axhline(0.8, color="k", lw=0.8, ls="--")
+    ax.set_xticks(np.arange(len(names)) + width * (len(reports) - 1) / 2, names, rotation=30, ha="right")
+    ax.set_ylabel("speed / nominal")
+    ax.set_title("MJX" if panel == "mjx" else "runtime sim backend")
+    ax.legend(fontsize=8)
+  fig.tight_layout()
+  import io
+
+  buf = io.BytesIO()
+  fig.savefig(buf, format="png", dpi=120)
+  plt.close(fig)
+  atomic_write_bytes(path, buf.getvalue())
+
+
+def write(report_: dict, json_path=None, markdown_path=None) -> None:
+  from tars3d_mjx.io import atomic_write_text
+
+  if json_path:
+    atomic_write_text(json_path, json.dumps(report_, indent=2))
+  if markdown_path:
+    atomic_write_text(markdown_path, markdown(report_))
