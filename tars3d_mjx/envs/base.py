@@ -25,8 +25,7 @@ from tars3d_mjx import actions as actions_lib  # noqa: E402
 from tars3d_mjx import constants as c  # noqa: E402
 from tars3d_mjx import model as robot_model  # noqa: E402
 from tars3d_mjx import observation as obs_lib  # noqa: E402
-from tars3d_mjx import randomize  # noqa: E402
-from tars3d_mjx import rewards  # noqa: E402
+from tars3d_mjx import randomize, rewards  # noqa: E402
 from tars3d_mjx import spec as spec_lib  # noqa: E402
 from tars3d_mjx.config import apply_overrides  # noqa: E402
 
