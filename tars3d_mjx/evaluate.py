@@ -60,7 +60,9 @@ def rollout_arrays(env, policy, episodes: int, steps: int, rng, memory=None):
 
   state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
   mem0 = (
-    None if memory is None else jax.tree_util.tree_map(lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
+    None
+    if memory is None
+    else jax.tree_util.tree_map(lambda m: jnp.broadcast_to(m, (episodes,) + jnp.shape(m)), memory)
   )
   _, out = rollout(env, policy, state, steps, record, mem0)
   return (state.pipeline_state.site_xpos[:, site], jax.vmap(env.kinematics)(state.pipeline_state).pitch) + out

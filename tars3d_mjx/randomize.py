@@ -96,9 +96,7 @@ NOISE_FIELDS = {  # observation input -> its noise key
 
 def default_config(enabled: bool = False) -> ml_collections.ConfigDict:
   """The `randomize` group of an env config: the robust profile's ranges, on or off."""
-  return ml_collections.ConfigDict(
-    {"enabled": enabled, "privileged_critic": True, **{k: v for k, v in RANGES.items()}}
-  )
+  return ml_collections.ConfigDict({"enabled": enabled, "privileged_critic": True, **{k: v for k, v in RANGES.items()}})
 
 
 def zero_ranges() -> dict:
@@ -187,7 +185,9 @@ def draw_factors(cfg, rng) -> Factors:
   return Factors(
     friction=spread((), cfg.friction),
     mass=spread((len(c.LEG_BODIES) * 2,), cfg.mass),
-    com_offset=jax.random.uniform(next(keys), (len(c.LEG_BODIES), 3), minval=-cfg.com_offset_m, maxval=cfg.com_offset_m),
+    com_offset=jax.random.uniform(
+      next(keys), (len(c.LEG_BODIES), 3), minval=-cfg.com_offset_m, maxval=cfg.com_offset_m
+    ),
     kp=per_kind(cfg.hip_kp, cfg.slide_kp, spread),
     force=per_kind(cfg.hip_torque_sag, cfg.slide_force_sag, sag),
     armature=spread((n,), cfg.armature),

@@ -337,9 +337,7 @@ def markdown(report_: dict) -> str:
   runtime = report_.get("runtime", {})
   for name, m in report_["mjx"].items():
     r = runtime.get(name)
-    rt = (
-      f"{r['forward_speed_m_s']:.3f} | {r['speed_vs_nominal']:.2f} | {r['fall_rate']:.2f}" if r else "not run | | "
-    )
+    rt = f"{r['forward_speed_m_s']:.3f} | {r['speed_vs_nominal']:.2f} | {r['fall_rate']:.2f}" if r else "not run | | "
     lines.append(
       f"| {name} | {m['forward_speed_m_s']:.3f} | {m['speed_vs_nominal']:.2f} | {m['fall_rate']:.2f} | "
       f"{m['heading_drift_deg']:.1f} | {m['cost_of_transport']:.2f} | {rt} |"
