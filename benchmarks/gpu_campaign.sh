@@ -9,12 +9,18 @@
 #             the card, each with an empty compilation cache; then seed 0 again with the cache warm
 #   walk      the default `tars3d train --task walk`, seed 0, alone on the card
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
-# Env: OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
+#   robust_roll, robust_walk
+#             the default `tars3d train` (the full config: domain randomization) and the same with
+#             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
+#             and its exported policy under $OUT/runs (for `tars3d robustness`)
+# Env: EXTRA (more `tars3d train` arguments of the robust stages, e.g. "--size tiny" for a smoke run),
+#      OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
 #      EVALS (evaluations of the full-size runs, default 11: one every 5M steps of roll),
 #      WARM (default 1: the roll stage ends with a run on the warm cache).
 set -u
 OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
 ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
+ROBUST_S=${ROBUST_S:-300}; NOMINAL_S=${NOMINAL_S:-240}
 mkdir -p "$OUT" runs
 unset MUJOCO_GL
 train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
@@ -22,6 +28,23 @@ train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
   rm -rf "runs/$name"
   timeout "$seconds" python3 -m tars3d_mjx.cli train --out "runs/$name" "$@" > "runs/$name.log" 2>&1
   echo "$name: train exit $?" >&2
+}
+keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exported policy -> $OUT/runs
+  for run in "$@"; do
+    local name; name=$(basename "$run"); mkdir -p "$OUT/runs/$name/checkpoints"
+    cp "$run"/*.json "$run"/*.jsonl "$OUT/runs/$name/" 2>/dev/null
+    last=$(ls -d "$run"/checkpoints/[0-9]* 2>/dev/null | sort -t/ -k3 -n | tail -1)
+    [ -n "$last" ] && cp -r "$last" "$OUT/runs/$name/checkpoints/"
+    python3 -m tars3d_mjx.cli export "$run" -o "$OUT/runs/$name/policy.npz" > /dev/null 2>&1 || echo "$name: no checkpoint to export" >&2
+  done
+}
+robust() {  # TASK: the default (randomized) and the nominal run of TASK, seed 0
+  local task=$1
+  TARS3D_COMPILE_CACHE=/tmp/cache_robust train "${task}_robust_s0" "$ROBUST_S" --task "$task" --seed 0 ${EXTRA:-}
+  TARS3D_COMPILE_CACHE=/tmp/cache_nominal train "${task}_nominal_s0" "$NOMINAL_S" --task "$task" --seed 0 \
+    --set randomize.enabled=false ${EXTRA:-}
+  summarise "robust_$task" "runs/${task}_robust_s0" "runs/${task}_nominal_s0"
+  keep "runs/${task}_robust_s0" "runs/${task}_nominal_s0"
 }
 summarise() {  # STAGE RUN...: eval rows of each run's metrics.jsonl -> $OUT/STAGE.json, logs -> $OUT/STAGE.logs.txt
   local stage=$1 speed=0.5; shift
@@ -62,7 +85,9 @@ for stage in ${STAGES:-small roll walk ppo}; do
     ppo)
       timeout 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
-    *) echo "unknown stage $stage (stages: small roll walk ppo)" >&2; exit 2 ;;
+    robust_roll) robust roll ;;
+    robust_walk) robust walk ;;
+    *) echo "unknown stage $stage (stages: small roll walk ppo robust_roll robust_walk)" >&2; exit 2 ;;
   esac
 done
 tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null
