@@ -1,0 +1,212 @@
+"""Domain randomization: the draws, the nominal limit, latency, noise, pushes and the critic's inputs."""
+
+import functools
+
+from conftest import NUM_ENVS
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tars3d_mjx
+from tars3d_mjx import constants as c
+from tars3d_mjx import observation as obs_lib
+from tars3d_mjx import randomize
+
+STEPS = 3
+
+
+def test_draws_stay_inside_their_ranges_and_differ_between_envs():
+  cfg = randomize.default_config(enabled=True)
+  f = jax.vmap(lambda k: randomize.draw_factors(cfg, k))(jax.random.split(jax.random.PRNGKey(0), 256))
+  f = jax.tree_util.tree_map(np.asarray, f)
+  n_hips = len(c.HIP_JOINTS)
+  within = lambda x, lo, hi: bool(np.all((x >= lo - 1e-6) & (x <= hi + 1e-6)))
+  assert within(f.friction, 1 - cfg.friction, 1 + cfg.friction)
+  assert within(f.mass, 1 - cfg.mass, 1 + cfg.mass)
+  assert within(f.com_offset, -cfg.com_offset_m, cfg.com_offset_m)
+  assert within(f.kp[:, :n_hips], 1 - cfg.hip_kp, 1 + cfg.hip_kp)
+  assert within(f.kp[:, n_hips:], 1 - cfg.slide_kp, 1 + cfg.slide_kp)
+  assert within(f.force[:, :n_hips], 1 - cfg.hip_torque_sag, 1.0)
+  assert within(f.force[:, n_hips:], 1 - cfg.slide_force_sag, 1.0)
+  assert within(f.armature, 1 - cfg.armature, 1 + cfg.armature)
+  assert within(f.damping, 1 - cfg.damping, 1 + cfg.damping)
+  for leaf in jax.tree_util.tree_leaves(f):  # every field varies between envs, and spans its range
+    assert np.all(leaf.std(axis=0) > 0)
+  assert f.friction.max() - f.friction.min() > cfg.friction  # 256 draws cover most of +- spread
+
+
+def test_model_fn_batches_only_the_drawn_fields():
+  env = tars3d_mjx.make_env("roll", overrides={"randomize.enabled": True})
+  sys_v, in_axes = env.randomization_fn()(env.sys, jax.random.split(jax.random.PRNGKey(1), 5))
+  assert sys_v.geom_friction.shape == (5,) + env.sys.geom_friction.shape
+  assert in_axes.geom_friction == 0 and in_axes.body_mass == 0
+  assert jax.tree_util.tree_leaves(in_axes) == [0] * 9  # every other field is shared (None)
+  assert sys_v.body_mass.shape == (5, env.mj_model.nbody)
+  nominal = np.asarray(env.sys.body_mass)
+  ratio = np.asarray(sys_v.body_mass)[:, 1:] / nominal[1:]  # the world body has no mass
+  assert np.all(np.abs(ratio - 1) <= env.config.randomize.mass + 1e-6) and ratio.std() > 0
+  # Gain and bias of each position actuator scale together: still a servo toward its target.
+  gain, bias = np.asarray(sys_v.actuator_gainprm[..., 0]), np.asarray(sys_v.actuator_biasprm[..., 1])
+  np.testing.assert_allclose(gain, -bias, rtol=1e-6)
+
+
+def test_bad_ranges_name_the_key():
+  with pytest.raises(ValueError, match="randomize.friction"):
+    tars3d_mjx.make_env("roll", overrides={"randomize.friction": 1.5})
+  with pytest.raises(ValueError, match="randomize.latency_min_steps"):
+    tars3d_mjx.make_env("roll", overrides={"randomize.latency_min_steps": 3, "randomize.latency_steps": 1})
+  with pytest.raises(ValueError, match="randomize.mass"):
+    tars3d_mjx.make_env("roll", overrides={"randomize.mass": -0.1})
+
+
+@functools.lru_cache(maxsize=None)
+def _randomized():
+  """The roll env with the randomization machinery on and every range 0, reset and stepped
+  through Brax's domain-randomization wrapper; the env's draws an argument (one compile)."""
+  from brax.envs.wrappers import training as brax_training
+
+  env = tars3d_mjx.make_env(
+    "roll", overrides={"randomize.enabled": True, **randomize.zero_ranges(), "randomize.latency_steps": 1}
+  )
+  keys = jax.random.split(jax.random.PRNGKey(7), NUM_ENVS)
+  wrapped = brax_training.DomainRandomizationVmapWrapper(env, functools.partial(env.randomization_fn(), rng=keys))
+
+  nominal_draws = env.draws
+
+  @jax.jit
+  def run(draws, rng, actions):
+    env.draws = draws
+    try:
+      state = wrapped.reset(jax.random.split(rng, NUM_ENVS))
+
+      def body(s, a):
+        s = wrapped.step(s, a)
+        return s, (s.pipeline_state.qpos, s.pipeline_state.qvel, s.obs, s.reward, s.info["joint_target"])
+
+      return state.obs, jax.lax.scan(body, state, actions)[1]
+    finally:
+      env.draws = nominal_draws
+
+  return env, run
+
+
+def _draws(**changes):
+  env, _ = _randomized()
+  return env.draws._replace(**{k: jnp.asarray(v, getattr(env.draws, k).dtype) for k, v in changes.items()})
+
+
+def _actions():
+  return jax.random.uniform(jax.random.PRNGKey(3), (STEPS, NUM_ENVS, 7), minval=-1.0, maxval=1.0)
+
+
+def _nominal(compiled_env, actions):
+  _, reset, step = compiled_env("roll")
+  state = reset(jax.random.split(jax.random.PRNGKey(11), NUM_ENVS))
+  out = []
+  for a in actions:
+    state = step(state, a)
+    out.append((state.pipeline_state.qpos, state.obs, state.reward, state.info["joint_target"]))
+  return out
+
+
+def test_with_every_range_at_zero_the_env_is_the_nominal_env_bit_for_bit(compiled_env):
+  env, run = _randomized()
+  actions = _actions()
+  obs0, (qpos, _, obs, reward, _) = run(_draws(latency_max=0), jax.random.PRNGKey(11), actions)
+  assert set(obs) == {"state", "privileged_state"}
+  nominal = _nominal(compiled_env, actions)
+  for t, (q, o, r, _) in enumerate(nominal):
+    np.testing.assert_array_equal(np.asarray(qpos[t]), np.asarray(q))
+    np.testing.assert_array_equal(np.asarray(obs["state"][t]), np.asarray(o))
+    np.testing.assert_array_equal(np.asarray(reward[t]), np.asarray(r))
+  # The critic sees the clean observation, then the drawn physics: here the nominal one.
+  np.testing.assert_array_equal(
+    np.asarray(obs["privileged_state"][-1][:, : obs_lib.OBS_SIZE]), np.asarray(nominal[-1][1])
+  )
+  privileged = np.asarray(obs["privileged_state"][-1][:, obs_lib.OBS_SIZE :])
+  assert privileged.shape == (NUM_ENVS, randomize.PRIVILEGED_SIZE)
+  np.testing.assert_allclose(privileged[:, 0], env.mj_model.geom_friction[0, 0])
+  np.testing.assert_allclose(privileged[:, 1], env.mj_model.body_mass.sum(), rtol=1e-6)
+
+
+def test_latency_delays_the_action_by_whole_control_periods():
+  _, run = _randomized()
+  actions = _actions()
+  _, (qpos, _, obs, _, target) = run(_draws(latency_min=1, latency_max=1), jax.random.PRNGKey(11), actions)
+  # One period late is the same as no latency with every action one period later (the queue
+  # starts with a zero action).
+  shifted = jnp.concatenate([jnp.zeros_like(actions[:1]), actions[:-1]])
+  _, (qpos0, _, obs0, _, target0) = run(_draws(latency_max=0), jax.random.PRNGKey(11), shifted)
+  np.testing.assert_array_equal(np.asarray(target), np.asarray(target0))
+  np.testing.assert_array_equal(np.asarray(qpos), np.asarray(qpos0))
+  # What the policy knows of its own last action is not delayed.
+  last = obs_lib.OBS_SLICES["last_action"]
+  np.testing.assert_array_equal(np.asarray(obs["state"][:, :, last]), np.asarray(actions))
+
+
+def test_observation_noise_and_imu_bias_touch_only_what_the_policy_sees():
+  env, run = _randomized()
+  actions = _actions()
+  noise = jnp.asarray([0.005, 0.05, 0.1, 0.02, 0.02, 0.02, 0.005, 0.1])
+  noisy = _draws(latency_max=0, noise=noise, gyro_bias=0.03, tilt_bias=0.02)
+  _, (qpos, _, obs, reward, _) = run(noisy, jax.random.PRNGKey(11), actions)
+  _, (qpos0, _, obs0, reward0, _) = run(_draws(latency_max=0), jax.random.PRNGKey(11), actions)
+  np.testing.assert_array_equal(np.asarray(qpos), np.asarray(qpos0))  # the physics is not measured
+  np.testing.assert_array_equal(np.asarray(reward), np.asarray(reward0))
+  clean = np.asarray(obs0["state"])
+  diff = np.abs(np.asarray(obs["state"]) - clean)
+  s = obs_lib.OBS_SLICES
+  assert np.all(diff[..., s["base_height"]] <= 0.005 + 1e-6) and diff[..., s["base_height"]].max() > 0
+  assert np.all(diff[..., s["lin_vel"]] <= 0.05 + 1e-6)
+  gyro = (0.1 + 0.03) * env.config.obs.angular_velocity_scale
+  assert np.all(diff[..., s["ang_vel"]] <= gyro + 1e-6) and diff[..., s["ang_vel"]].max() > 0
+  assert np.all(diff[..., s["last_action"]] == 0)
+  # The critic's copy of the observation stays clean.
+  np.testing.assert_array_equal(
+    np.asarray(obs["privileged_state"][..., : obs_lib.OBS_SIZE]),
+    np.asarray(obs0["privileged_state"][..., : obs_lib.OBS_SIZE]),
+  )
+
+
+def test_pushes_kick_the_base_horizontally():
+  _, run = _randomized()
+  actions = _actions()
+  pushed = _draws(latency_max=0, push_m_s=0.5, push_probability=1.0)
+  _, (_, qvel, *_rest) = run(pushed, jax.random.PRNGKey(11), actions)
+  _, (_, qvel0, *_rest0) = run(_draws(latency_max=0), jax.random.PRNGKey(11), actions)
+  kick = np.linalg.norm(np.asarray(qvel[0, :, :2] - qvel0[0, :, :2]), axis=-1)
+  assert np.all(kick > 0) and np.all(kick < 0.5 + 0.1)  # at most 0.5 m/s, less what the step takes off
+
+
+def test_the_policy_reads_the_measurements_and_the_value_the_privileged_state():
+  from brax.training.acme import running_statistics
+
+  from tars3d_mjx import ppo_config
+
+  env = tars3d_mjx.make_env("roll", overrides={"randomize.enabled": True})
+  cfg = ppo_config.ppo_config("roll", "tiny")
+  kwargs = ppo_config.ppo_train_kwargs(cfg, env)
+  assert kwargs["randomization_fn"] is not None
+  net = kwargs["network_factory"](
+    env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
+  )
+  policy = net.policy_network.init(jax.random.PRNGKey(0))
+  value = net.value_network.init(jax.random.PRNGKey(0))
+  first = lambda p: p["params"]["hidden_0"]["kernel"].shape[0]
+  assert first(policy) == obs_lib.OBS_SIZE
+  assert first(value) == obs_lib.OBS_SIZE + randomize.PRIVILEGED_SIZE
+  nominal = tars3d_mjx.make_env("roll")
+  assert "randomization_fn" not in ppo_config.ppo_train_kwargs(cfg, nominal)
+  assert nominal.observation_size == obs_lib.OBS_SIZE
+
+
+def test_the_full_config_trains_randomized_and_old_runs_keep_the_nominal_robot(tmp_path):
+  from tars3d_mjx import ppo_config, rundir
+
+  assert "full" in ppo_config.ROBUST_SIZES and "tiny" not in ppo_config.ROBUST_SIZES
+  assert "small" not in ppo_config.ROBUST_SIZES
+  cfg = tars3d_mjx.default_config("roll").to_dict()
+  del cfg["randomize"]  # a run saved before the key existed
+  env = rundir.env_from_run({"task": "roll", "env_config": cfg})
+  assert env.config.randomize.enabled is False and not env.privileged_critic
