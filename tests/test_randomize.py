@@ -210,3 +210,83 @@ def test_the_full_config_trains_randomized_and_old_runs_keep_the_nominal_robot(t
   del cfg["randomize"]  # a run saved before the key existed
   env = rundir.env_from_run({"task": "roll", "env_config": cfg})
   assert env.config.randomize.enabled is False and not env.privileged_critic
+
+
+def test_the_sim_backend_steps_the_training_physics_and_the_case_mismatch():
+  from tars3d_mjx import robustness
+  from tars3d_mjx.runtime.sim import Mismatch, SimBackend
+
+  env = tars3d_mjx.make_env("roll")
+  physics = {k: env.config.physics[k] for k in ("integrator", "solver_iterations", "max_contact_points")}
+  nominal = SimBackend(initial_joints=env.init_joints)
+  trained = SimBackend(initial_joints=env.init_joints, physics=physics)
+  assert trained.model.opt.integrator == mujoco_integrator(physics["integrator"])
+  assert trained.model.opt.iterations == physics["solver_iterations"] != nominal.model.opt.iterations
+  case = robustness.CASES["combined"]
+  weak = SimBackend(initial_joints=env.init_joints, mismatch=robustness.case_mismatch(case, seed=0))
+  np.testing.assert_allclose(weak.model.geom_friction[:, 0], nominal.model.geom_friction[:, 0] * case["friction"])
+  robot = slice(1, None)
+  np.testing.assert_allclose(weak.model.body_mass[robot], nominal.model.body_mass[robot] * case["mass"])
+  hips = slice(0, len(c.HIP_JOINTS))
+  np.testing.assert_allclose(weak.model.actuator_forcerange[hips], nominal.model.actuator_forcerange[hips] * 0.8)
+  # Latency: a target reaches the servos `latency_steps` periods after it was written.
+  late = SimBackend(initial_joints=env.init_joints, mismatch=Mismatch(latency_steps=2))
+  written = [env.init_joints + 0.01 * k for k in range(1, 5)]
+  applied = []
+  for target in written:
+    late.write(target)
+    applied.append(late.data.ctrl.copy())
+    late.advance()
+  np.testing.assert_allclose(applied[2], written[0])
+  np.testing.assert_allclose(applied[3], written[1])
+  # Noise and IMU bias reach the measurement, not the state.
+  noisy = SimBackend(
+    initial_joints=env.init_joints, mismatch=Mismatch(noise_joint_pos=0.01, imu_bias=(0.05, 0, 0, 0, 0))
+  )
+  m = noisy.read()
+  assert 0 < np.abs(m.joint_pos - noisy.data.qpos[nominal._qpos]).max() <= 0.01
+  np.testing.assert_allclose(m.imu_gyro[0] - noisy.data.qvel[3], 0.05)
+
+
+def mujoco_integrator(name):
+  from tars3d_mjx.envs.base import INTEGRATORS
+
+  return INTEGRATORS[name]
+
+
+def test_cases_are_defined_once_and_unknown_ones_are_named():
+  from tars3d_mjx import robustness
+
+  assert robustness.check_cases(["latency"]) == ["nominal", "latency"]
+  with pytest.raises(ValueError, match="unknown robustness case.*valid: nominal"):
+    robustness.check_cases(["icy"])
+  for name, case in robustness.CASES.items():
+    assert set(case) <= set(robustness.CASE_KEYS), name
+  # The edges come from the robust profile's ranges.
+  assert robustness.CASES["friction_low"]["friction"] == pytest.approx(1 - randomize.RANGES["friction"])
+  cfg = robustness.case_randomize_config(robustness.CASES["latency"])
+  assert cfg.latency_min_steps == cfg.latency_steps == randomize.RANGES["latency_steps"]
+
+
+def test_the_robustness_report_of_a_tiny_policy(tiny_roll_run, tmp_path):
+  from tars3d_mjx import robustness
+
+  rep = robustness.report(
+    tiny_roll_run, cases=["latency", "combined"], episodes=2, starts=1, seconds=0.3, progress=False
+  )
+  assert list(rep["mjx"]) == ["nominal", "latency", "combined"] == list(rep["runtime"])
+  assert rep["trained_with"] == "nominal" and rep["physics"]["integrator"] == "euler"
+  for table in (rep["mjx"], rep["runtime"]):
+    assert table["nominal"]["speed_vs_nominal"] == pytest.approx(1.0)
+    for metrics in table.values():
+      assert np.isfinite(metrics["forward_speed_m_s"]) and 0 <= metrics["fall_rate"] <= 1
+  assert rep["mjx"]["nominal"]["episodes"] == 2 and rep["runtime"]["nominal"]["episodes"] == 1
+  # The nominal case in the randomized env equals a plain evaluation of the run.
+  from tars3d_mjx import evaluate
+
+  plain = evaluate.evaluate(tiny_roll_run, episodes=2, seconds=0.3)
+  assert rep["mjx"]["nominal"]["forward_speed_m_s"] == pytest.approx(plain["forward_speed_m_s"], abs=1e-6)
+  robustness.write(rep, tmp_path / "r.json", tmp_path / "r.md")
+  assert "| latency |" in (tmp_path / "r.md").read_text()
+  robustness.plot({"tiny": rep}, tmp_path / "r.png")
+  assert (tmp_path / "r.png").read_bytes()[:4] == b"\x89PNG"
