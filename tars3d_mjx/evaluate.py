@@ -16,14 +16,15 @@ from tars3d_mjx.rollout import rollout
 
 def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = None):
   """(env, deterministic policy fn obs -> action, step) from a run directory alone; the env is the
-  run's, with `env_overrides` on top."""
+  run's on the nominal robot (a run trained with domain randomization is scored without it:
+  `tars3d robustness` measures the mismatches), with `env_overrides` on top."""
   compat.import_mjx()
   from brax.training.acme import running_statistics
   from brax.training.agents.ppo import networks as ppo_networks
   import ml_collections
 
   run = rundir.read_run_config(run_dir)
-  env = rundir.env_from_run(run, env_overrides)
+  env = rundir.env_from_run(run, {"randomize.enabled": False, **(env_overrides or {})})
   ppo_cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
   step, tree = rundir.load_checkpoint_tree(run_dir, step)
   normalize = running_statistics.normalize if ppo_cfg.normalize_observations else (lambda x, y: x)
