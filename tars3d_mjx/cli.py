@@ -293,6 +293,52 @@ def _cmd_run(args) -> int:
   return 0
 
 
+def calibration_pose(text: str):
+  """--pose: zero (every joint 0), stand or roll (the tasks' starting poses), or 7 numbers."""
+  import numpy as np
+
+  from tars3d_mjx.config import parse_value
+
+  if text == "zero":
+    return np.zeros(len(c.ACTUATED_JOINTS))
+  if text in ("stand", "roll"):
+    hips = c.STAND_HIPS_RAD if text == "stand" else c.ROLL_HIPS_RAD
+    return np.concatenate([np.asarray(hips, float), np.zeros(len(c.SLIDE_JOINTS))])
+  values = parse_value(text)
+  if not isinstance(values, tuple) or len(values) != len(c.ACTUATED_JOINTS):
+    raise SystemExit(
+      f"tars3d robot calibrate: --pose {text!r}; valid: zero, stand, roll or {len(c.ACTUATED_JOINTS)} comma-separated "
+      f"joint values ({', '.join(c.ACTUATED_JOINTS)})"
+    )
+  return np.asarray(values, float)
+
+
+def _cmd_robot(args) -> int:
+  import json
+
+  from tars3d_mjx.runtime import bringup
+  from tars3d_mjx.runtime.dynamixel import RobotConfig
+
+  try:
+    config = RobotConfig.load(args.robot_config) if args.robot_config else RobotConfig()
+    if args.action == "check":
+      report = bringup.check(args.port, config)
+      print(bringup.format_check(report))
+      if args.json:
+        from tars3d_mjx.io import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(report, indent=2))
+      return 0 if report["ok"] else 1
+    pose = calibration_pose(args.pose)
+    calibrated = bringup.calibrate(args.port, config, pose)
+    out = args.out or args.robot_config or "robot.json"
+    bringup.save_config(calibrated, out)
+    print(f"zero offsets (ticks) {list(calibrated.offsets)} for pose {args.pose}; wrote {out}")
+    return 0
+  except (ValueError, ConnectionError) as e:
+    raise SystemExit(f"tars3d robot {args.action}: {e}") from None
+
+
 def _cmd_assets(args) -> int:
   from tars3d_mjx import model
 
@@ -431,6 +477,21 @@ def build_parser() -> argparse.ArgumentParser:
   )
   p.add_argument("--log", help="write observations, actions, targets and faults here (JSON lines)")
   p.set_defaults(fn=_cmd_run)
+
+  p = sub.add_parser("robot", help="bring-up: check the servos and IMU, or calibrate the zero offsets (torque off)")
+  p.add_argument("action", choices=("check", "calibrate"))
+  p.add_argument("--port", default="/dev/ttyUSB0")
+  p.add_argument(
+    "--robot-config", help="robot.json to check or to start the calibration from (example: examples/robot.json)"
+  )
+  p.add_argument("--json", help="check: write the report here")
+  p.add_argument(
+    "--pose",
+    default="zero",
+    help="calibrate: the pose the robot is held in: zero (every joint 0), stand, roll, or 7 comma-separated values",
+  )
+  p.add_argument("-o", "--out", help="calibrate: where to write the config (default: --robot-config, else robot.json)")
+  p.set_defaults(fn=_cmd_robot)
 
   p = sub.add_parser("assets", help="regenerate assets/*.xml from tars3d_mjx/constants.py")
   p.set_defaults(fn=_cmd_assets)

@@ -20,6 +20,7 @@ import math
 import pathlib
 import time
 
+import mujoco
 import numpy as np
 
 from tars3d_mjx import constants as c
@@ -30,6 +31,7 @@ TICKS_PER_REV = 4096
 CENTER_TICK = 2048
 VELOCITY_UNIT_RAD_S = 0.229 * 2 * math.pi / 60
 MAX_SERVO_ID = 252  # 253 is reserved, 254 the broadcast ID
+IMU_KINDS = ("bus", "bno055")
 BAUDRATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)  # the XL430's
 
 
@@ -59,6 +61,16 @@ class RobotConfig:
   # Pre-flight: how far outside the robot's joint ranges, as a fraction of each range, the pose
   # read before torque-on may be (encoder noise at the end stops) before the start is refused.
   preflight_margin: float = 0.05
+  # The IMU: "bus", a device on the servo bus (imu_id, imu_address; as on a Robotis OpenCR), or
+  # "bno055", a Bosch BNO055 on its own serial port (imu_port) in UART mode.
+  imu: str = "bus"
+  imu_id: int = 200
+  imu_address: int = 100
+  imu_port: str = ""
+  # The IMU's mounting on L1: body axis i is imu_signs[i] x IMU axis imu_axes[i] (a rotation:
+  # a permutation with signs of determinant +1). The default: the IMU's axes are L1's.
+  imu_axes: tuple = (0, 1, 2)
+  imu_signs: tuple = (1, 1, 1)
 
   def __post_init__(self):
     """Every field checked: one line naming the field, the bad value and what is valid."""
@@ -99,6 +111,22 @@ class RobotConfig:
       value = getattr(self, name)
       if not number(value) or not low <= value <= high:
         raise ValueError(f"robot config {name} = {value!r}: a number in [{low:g}, {high:g}]")
+    if self.imu not in IMU_KINDS:
+      raise ValueError(f"robot config imu = {self.imu!r}; valid: {', '.join(IMU_KINDS)}")
+    if not is_int(self.imu_id) or not 0 <= self.imu_id <= MAX_SERVO_ID or self.imu_id in self.ids:
+      raise ValueError(f"robot config imu_id = {self.imu_id!r}: a bus ID 0-{MAX_SERVO_ID} that no servo uses")
+    if self.imu == "bno055" and not (isinstance(self.imu_port, str) and self.imu_port):
+      raise ValueError("robot config imu = 'bno055' needs imu_port, the IMU's serial device (e.g. /dev/ttyUSB1)")
+    axes, signs = tuple(self.imu_axes), tuple(self.imu_signs)
+    if sorted(axes) != [0, 1, 2] or any(s not in (1, -1) for s in signs) or len(signs) != 3:
+      raise ValueError(
+        f"robot config imu_axes = {list(axes)}, imu_signs = {list(signs)}: a permutation of 0, 1, 2 and three signs +-1"
+      )
+    if round(np.linalg.det(self.imu_rotation())) != 1:
+      raise ValueError(
+        f"robot config imu_axes = {list(axes)}, imu_signs = {list(signs)} mirror the axes (determinant -1); "
+        "flip one sign to make it a rotation"
+      )
     if self.min_voltage_v >= self.max_voltage_v:
       raise ValueError(
         f"robot config min_voltage_v {self.min_voltage_v} must be below max_voltage_v {self.max_voltage_v}"
@@ -113,10 +141,18 @@ class RobotConfig:
     if not isinstance(data, dict):
       raise ValueError(f"{path}: a robot config is a JSON object of {sorted(cls.__dataclass_fields__)}")
     valid = set(cls.__dataclass_fields__)
+    data = {k: v for k, v in data.items() if not k.startswith("_")}  # "_..." keys are comments
     bad = set(data) - valid
     if bad:
       raise ValueError(f"unknown robot config keys {sorted(bad)}; valid keys: {sorted(valid)}")
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+  def imu_rotation(self) -> np.ndarray:
+    """R [3, 3] with v_L1 = R v_imu (the IMU's mounting)."""
+    rot = np.zeros((3, 3))
+    for i, (axis, sign) in enumerate(zip(self.imu_axes, self.imu_signs)):
+      rot[i, axis] = sign
+    return rot
 
   def scale(self):
     """Joint units per servo radian: 1 on the hips, the pinion radius (m/rad) on the slides."""
@@ -164,6 +200,15 @@ class BusImu:
 PING_TRIES = 3
 
 
+def make_imu(config: RobotConfig):
+  """The IMU driver a robot config names."""
+  if config.imu == "bno055":
+    from tars3d_mjx.runtime.bno055 import Bno055Imu
+
+    return Bno055Imu(config.imu_port)
+  return BusImu(config.imu_id, config.imu_address)
+
+
 @dataclass
 class DynamixelBackend:
   port_name: str
@@ -198,8 +243,11 @@ class DynamixelBackend:
     self._reads = 0
     self._watchdog_armed = False
     self._writer = sdk.GroupSyncWrite(self.port, self.packet, dxl.ADDR_GOAL_POSITION, 4)
+    self._mount = self.config.imu_rotation()
+    self._mount_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(self._mount_quat, self._mount.T.reshape(-1))  # imu_R_body
     if self.imu is None:
-      self.imu = BusImu()
+      self.imu = make_imu(self.config)
     if hasattr(self.imu, "backend"):
       self.imu.backend = self
     _, _, _, stamp = self.imu.read()
@@ -345,6 +393,7 @@ class DynamixelBackend:
         t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=str(e)
       )
     stamp = stamp - self._imu_t0  # seconds since start, on the IMU's clock
+    quat, gyro, acc = self._imu_to_body(quat, gyro, acc)
     ids = self.config.ids
     params = list(ids)
     fault, vel, pos = "", [], []
@@ -383,6 +432,14 @@ class DynamixelBackend:
       np.asarray(acc),
       imu_stamp_s=stamp,
     )
+
+  def _imu_to_body(self, quat, gyro, acc):
+    """IMU readings in L1's frame: vectors turned by the mounting, the orientation composed with it."""
+    if np.array_equal(self._mount, np.eye(3)):
+      return quat, gyro, acc
+    body_quat = np.zeros(4)
+    mujoco.mju_mulQuat(body_quat, np.asarray(quat, float), self._mount_quat)
+    return body_quat, self._mount @ np.asarray(gyro, float), self._mount @ np.asarray(acc, float)
 
   def write(self, targets) -> None:
     if not self._watchdog_armed:

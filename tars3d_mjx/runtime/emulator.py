@@ -32,6 +32,7 @@ from tars3d_mjx.runtime.dynamixel import VELOCITY_UNIT_RAD_S, RobotConfig
 
 FAULTS = ("drop", "crc", "hardware_error", "latency", "stale_imu", "lose_instruction", "disconnect")
 MODEL_NUMBER_XL430 = dxl.MODEL_NUMBER_XL430
+FIRMWARE_ADDR, FIRMWARE_VERSION = 6, 46  # an XL430's firmware version register
 IMU_ID = 200
 IMU_ADDR = 100
 IMU_BYTES = 44  # 10 float32 + uint32 stamp
@@ -46,6 +47,7 @@ class _Bus:
     self.tables = {i: bytearray(256) for i in self.config.ids}
     for table in self.tables.values():
       table[0:2] = MODEL_NUMBER_XL430.to_bytes(2, "little")
+      table[FIRMWARE_ADDR] = FIRMWARE_VERSION
     self.tables[IMU_ID] = bytearray(256)
     self._index = {dxl_id: k for k, dxl_id in enumerate(self.config.ids)}
     self._master = master
