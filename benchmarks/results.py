@@ -328,6 +328,33 @@ def fault_matrix_section() -> str:
   )
 
 
+def robustness_section() -> str:
+  """Each `robustness_*.json` report (`tars3d robustness --json`), and what is still to measure."""
+  from tars3d_mjx import robustness
+
+  parts = [
+    "## Robustness (`tars3d robustness`)",
+    "",
+    "Each case puts one factor of the `randomize` robust profile at the edge of its range, or several at once "
+    "(`combined`: floor friction x0.5, masses x1.1, hip torque x0.8, 20 ms latency, sensor noise and IMU bias); "
+    "`tars3d_mjx/robustness.py` defines them. MJX: 64 episodes per case from the reset noise; runtime: the "
+    "exported policy through the runtime loop, its estimator and the `sim` backend stepping the physics the run "
+    "trained with, 8 starts per case. Speeds are relative to the same policy's nominal case.",
+    "",
+  ]
+  for path in sorted(RESULTS_DIR.glob("robustness_*.json")):
+    r = _load(path)
+    table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")
+    parts += [table, _source(r["card"], r["date"], r["command"], path), ""]
+  parts += [
+    "Not measured yet: the randomization-trained roll and walk policies (the full config's default) and their "
+    "nominal-trained twins, trained and reported on one GPU by "
+    '`STAGES="robust_roll robust_walk" bash benchmarks/gpu_campaign.sh`, then '
+    "`tars3d robustness runs/roll_robust_s0 runs/roll_nominal_s0 --json r.json --plot r.png` (likewise walk).",
+  ]
+  return "\n".join(parts)
+
+
 # ---------------------------------------------------------------------------- pages
 def results_page() -> str:
   cards = policies()
@@ -387,6 +414,7 @@ def results_page() -> str:
   parts += [bench_section(), "", ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
+  parts += [robustness_section(), ""]
   return "\n".join(parts)
 
 

@@ -144,6 +144,7 @@ def _cmd_robustness(args) -> int:
         seed=args.seed,
         runtime=not args.no_runtime,
       )
+      rep["command"] = "tars3d " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["robustness"] else "tars3d robustness"
       reports[f"{run_dir} ({rep['trained_with']})"] = rep
       print(robustness.markdown(rep))
   except (ValueError, FileNotFoundError) as e:

@@ -290,8 +290,17 @@ def report(
   _, policy, step = evaluate.load_policy(run_dir)
   bar = tqdm(total=len(names) * (2 if runtime else 1), desc="robustness cases", disable=not progress)
   tick = lambda name: (bar.set_postfix_str(name), bar.update())
+  import datetime
+  import os
+
+  import jax
+
+  device = jax.devices()[0]
+  card = device.device_kind if device.platform != "cpu" else f"{os.cpu_count()}-core CPU, jax {jax.__version__}"
   out = {
     "run": str(run_dir),
+    "date": datetime.date.today().isoformat(),
+    "card": f"{card} (MJX); the runtime on the host CPU",
     "task": run["task"],
     "step": step,
     "trained_with": "domain randomization" if env_from_run_randomized(run) else "nominal",
