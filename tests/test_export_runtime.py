@@ -117,3 +117,38 @@ def test_cli_run_sim_backend(random_policy, tmp_path, capsys):
   assert np.all(np.abs(np.diff(t, axis=0)) <= STEP + 1e-9)
   with pytest.raises(ConnectionError, match="cannot open /dev/nonexistent"):
     cli.main(["run", "--policy", str(path), "--backend", "dynamixel", "--port", "/dev/nonexistent"])
+
+
+def test_an_asymmetric_actor_critic_exports_the_policy_and_its_inputs_only(tmp_path):
+  """Trained with a privileged critic, the checkpoint's normaliser holds {"state",
+  "privileged_state"}: the policy file keeps the policy's statistics and layers, nothing of the value."""
+  from brax.training.acme import running_statistics
+  from brax.training.agents.ppo import networks as ppo_networks
+
+  import tars3d_mjx
+  from tars3d_mjx import randomize
+
+  env = tars3d_mjx.make_env("roll", overrides={"randomize.enabled": True})
+  assert env.privileged_critic
+  cfg = ppo_config.ppo_config("roll", "tiny")
+  network = ppo_config.make_network_factory(cfg, privileged_critic=True)(
+    env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
+  )
+  key = jax.random.PRNGKey(5)
+  shapes = {k: jax.ShapeDtypeStruct(v, np.float32) for k, v in env.observation_size.items()}
+  rng = np.random.default_rng(2)
+  batch = {k: rng.normal(1.0, 2.0, (64,) + v).astype(np.float32) for k, v in env.observation_size.items()}
+  stats = running_statistics.update(running_statistics.init_state(shapes), batch)
+  params = (stats, network.policy_network.init(key), network.value_network.init(key))
+  path = tmp_path / "policy.npz"
+  np.savez(path, **export.export_arrays(env, params, checksum="test"))
+  data = dict(np.load(path))
+  assert data["obs_size"] == env.policy_observation_size and data["obs_mean"].shape == (env.policy_observation_size,)
+  assert not any(k.startswith("value") for k in data)
+  assert data["layer_count"] == len(cfg.policy_layers) + 1
+  policy = Policy.load(path)
+  make = ppo_networks.make_inference_fn(network)
+  obs = rng.normal(1.0, 2.0, (16, env.policy_observation_size)).astype(np.float32)
+  privileged = rng.normal(size=(16, env.policy_observation_size + randomize.PRIVILEGED_SIZE)).astype(np.float32)
+  theirs = make(params, deterministic=True)({"state": obs, "privileged_state": privileged}, key)[0]
+  np.testing.assert_allclose(policy.action(obs), np.asarray(theirs), atol=1e-5)
