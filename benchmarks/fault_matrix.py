@@ -87,8 +87,25 @@ ROWS = [
   (
     10,
     "emulated servo: latched hardware error, lost instruction packets, disconnects, bus watchdog",
-    "still accepted",
-    [],
+    "survived",
+    [
+      "test_dynamixel.py::test_a_hardware_error_latches",
+      "test_dynamixel.py::test_the_watchdog_stops",
+      "test_dynamixel.py::test_a_disconnect_ends",
+      "test_dynamixel.py::test_low_voltage_and_heat",
+    ],
+  ),
+  (
+    11,
+    "robot.json IMU settings: a mirrored mounting, a BNO055 without a port, an unknown IMU, a servo's ID",
+    "refused",
+    ["test_bringup.py::test_imu_settings_are_checked"],
+  ),
+  (
+    11,
+    "a BNO055 that is not one, that does not answer, or that drops a request",
+    "refused",
+    ["test_bringup.py::test_the_bno055"],
   ),
 ]
 

@@ -160,6 +160,41 @@ def _cmd_robustness(args) -> int:
   return 0
 
 
+def _cmd_sweep(args) -> int:
+  from tars3d_mjx import sweep
+  from tars3d_mjx.config import parse_assignments
+
+  try:
+    points = sweep.grid(args.grid) if args.grid else []
+    if args.random:
+      if not args.range:
+        raise ValueError("--random N needs --range KEY=LOW:HIGH axes to draw from")
+      drawn = sweep.random_points(args.range, args.random, args.random_seed)
+      points = [{**g, **d} for g in (points or [{}]) for d in drawn]
+    ppo = parse_assignments(args.ppo)
+    if args.num_envs:
+      ppo["num_envs"] = args.num_envs
+    if args.timesteps:
+      ppo["num_timesteps"] = args.timesteps
+    size = None if args.size == "auto" else args.size
+    rows = sweep.run_sweep(
+      args.task,
+      args.out,
+      points,
+      seeds=args.seeds,
+      ppo=ppo,
+      size=size,
+      parallel=args.parallel,
+      episodes=args.episodes,
+      seconds=args.seconds,
+    )
+  except (ValueError, RuntimeError) as e:
+    raise SystemExit(f"tars3d sweep: {e}") from None
+  print((pathlib.Path(args.out) / "results.md").read_text())
+  print(f"{len(rows)} points; table {args.out}/results.csv, plot {args.out}/results.png")
+  return 0
+
+
 def _cmd_analytic(args) -> int:
   import dataclasses
   import json
@@ -435,6 +470,23 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--markdown", help="write the tables here")
   p.add_argument("--plot", metavar="OUT.png", help="bars of speed relative to nominal per case")
   p.set_defaults(fn=_cmd_robustness)
+
+  p = sub.add_parser("sweep", help="training runs over a grid of env settings, evaluated and gait-labelled, as a table")
+  p.add_argument("--task", choices=TASKS, default="roll")
+  p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2", help="an axis (repeat for more)")
+  p.add_argument("--random", type=int, metavar="N", help="also draw N points uniformly from the --range axes")
+  p.add_argument("--range", action="append", default=[], metavar="KEY=LOW:HIGH")
+  p.add_argument("--random-seed", type=int, default=0)
+  p.add_argument("--seeds", type=int, default=1, help="training seeds per point")
+  p.add_argument("--ppo", nargs="*", metavar="KEY=VALUE", help="PPO settings of every point")
+  p.add_argument("--num-envs", type=int)
+  p.add_argument("--timesteps", type=int)
+  p.add_argument("--size", choices=("auto", "full", "small", "tiny"), default="auto")
+  p.add_argument("--parallel", type=int, default=1, help="points trained at once (processes sharing the device)")
+  p.add_argument("--episodes", type=int, default=16, help="evaluation episodes per point")
+  p.add_argument("--seconds", type=float, default=10.0)
+  p.add_argument("--out", required=True, help="the sweep's folder (rerun the command there to resume)")
+  p.set_defaults(fn=_cmd_sweep)
 
   p = sub.add_parser("analytic", help="the paper's closed-form rolling / walking models")
   p.add_argument("model", choices=("roll", "walk"), nargs="?", default="roll")

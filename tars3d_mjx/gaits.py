@@ -176,8 +176,16 @@ def trajectories_from_mjx(env, states: list) -> list[Trajectory]:
   import jax
 
   data = jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *[s.pipeline_state for s in states])
+  return trajectories_from_data(env, data, np.stack([np.asarray(s.done) for s in states]) > 0)
+
+
+def trajectories_from_data(env, data, fallen) -> list[Trajectory]:
+  """One Trajectory per env from MJX data stacked over steps and envs [T, E, ...] and the
+  fallen flags [T, E]."""
+  import jax
+
   kin = jax.vmap(jax.vmap(env.kinematics))(data)
-  fallen = np.stack([np.asarray(s.done) for s in states]) > 0
+  fallen = np.asarray(fallen, bool)
   legs = foot_legs(env.mj_model)
   contacts = leg_contacts(np.asarray(data.contact.geom), np.asarray(data.contact.dist), legs)
   hips = np.asarray(data.qpos)[..., np.asarray(env.qpos_index)[:3]]

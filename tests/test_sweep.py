@@ -1,25 +1,85 @@
-"""The reward-weight sweep's grid and its up-front validation (no training here)."""
+"""`tars3d sweep`: the grid, names and plan, and a 2-point sweep interrupted and resumed.
 
-import importlib.util
-import pathlib
+The points are the tiny roll config of the session's tiny run (conftest), so their programs
+come from the session's compilation cache."""
 
+import json
+
+from conftest import TINY_RUN_PPO
 import pytest
 
-spec = importlib.util.spec_from_file_location("sweep", pathlib.Path(__file__).parents[1] / "train" / "sweep.py")
-sweep = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(sweep)
+from tars3d_mjx import rundir, sweep
 
 
-def test_grid_and_names():
-  runs = sweep.grid(["reward.scales.spin=0.0,0.3", "reward.scales.heading=1"])
-  assert runs == [
+def test_grid_random_and_collision_free_names():
+  points = sweep.grid(["reward.scales.spin=0.0,0.3", "reward.scales.heading=1"])
+  assert points == [
     {"reward.scales.spin": 0.0, "reward.scales.heading": 1},
     {"reward.scales.spin": 0.3, "reward.scales.heading": 1},
   ]
-  assert sweep.run_name(runs[1]) == "spin=0.3_heading=1"
+  assert sweep.point_name(points[1], 0).startswith("spin=0.3_heading=1_s0_")
+  # Keys ending alike and values printing alike still name different points.
+  a = sweep.point_name({"reward.scales.up": 0.1}, 0)
+  b = sweep.point_name({"obs.up": 0.1}, 0)
+  assert a != b and len({sweep.point_name(p, s) for p in points for s in (0, 1)}) == 4
+  drawn = sweep.random_points(["reward.scales.spin=0:1", "task.heading_offset_deg=-30:30"], 5, seed=3)
+  assert drawn == sweep.random_points(["reward.scales.spin=0:1", "task.heading_offset_deg=-30:30"], 5, seed=3)
+  assert all(0 <= p["reward.scales.spin"] <= 1 and -30 <= p["task.heading_offset_deg"] <= 30 for p in drawn)
+  with pytest.raises(ValueError, match="is not KEY=LOW:HIGH"):
+    sweep.random_points(["reward.scales.spin=1"], 2)
 
 
-def test_bad_key_fails_before_any_run(tmp_path):
+def test_bad_settings_fail_before_any_run(tmp_path):
   with pytest.raises(ValueError, match="unknown roll env config key 'reward.scales.spinn'"):
-    sweep.main(["--task", "roll", "--grid", "reward.scales.spin=0.1", "reward.scales.spinn=1", "--out", str(tmp_path)])
-  assert not any(tmp_path.iterdir())
+    sweep.run_sweep("roll", tmp_path / "s", [{"reward.scales.spinn": 1}], size="tiny", progress=False)
+  with pytest.raises(ValueError, match="unknown PPO config key"):
+    sweep.run_sweep("roll", tmp_path / "s", [{}], ppo={"entropy": 1}, size="tiny", progress=False)
+  with pytest.raises(ValueError, match="use --seeds"):
+    sweep.run_sweep("roll", tmp_path / "s", [{}], ppo={"seed": 1}, size="tiny", progress=False)
+  assert not (tmp_path / "s").exists()
+
+
+def test_a_sweep_interrupted_and_resumed_gives_the_table_of_an_uninterrupted_one(tmp_path, tiny_roll_run):
+  args = dict(seeds=2, ppo=TINY_RUN_PPO, size="tiny", episodes=2, seconds=0.5, progress=False)
+  # A non-reward key (the run's terrain seed, unused on the flat floor: the same program).
+  points = [{"terrain.seed": 0}]
+  whole = sweep.run_sweep("roll", tmp_path / "whole", points, **args)
+  part = sweep.run_sweep("roll", tmp_path / "part", points, stop_after=1, **args)
+  assert len(part) == 1 and "1 of 2 points not done yet" in (tmp_path / "part" / "results.md").read_text()
+  # Kill the second point after its first checkpoint: train one epoch, as a killed run leaves it.
+  from tars3d_mjx import training
+
+  second = json.loads((tmp_path / "part" / sweep.PLAN_FILE).read_text())["points"][1]
+  run_dir = tmp_path / "part" / "points" / second["name"]
+  training.train(
+    "roll",
+    run_dir,
+    second["env"],
+    {**TINY_RUN_PPO, "num_timesteps": 160, "num_evals": 2, "seed": 1},
+    size="tiny",
+    progress=False,
+  )
+  run = rundir.read_run_config(run_dir)
+  run["ppo_config"]["num_timesteps"], run["ppo_config"]["num_evals"] = (
+    TINY_RUN_PPO["num_timesteps"],
+    TINY_RUN_PPO["num_evals"],
+  )
+  (run_dir / rundir.CONFIG_FILE).write_text(json.dumps(run))  # the sweep's settings, one epoch done
+  resumed = sweep.run_sweep("roll", tmp_path / "part", points, **args)
+  assert [r["name"] for r in resumed] == [r["name"] for r in whole]
+  assert (
+    rundir.checkpoint_steps(run_dir)[-1] == rundir.checkpoint_steps(tmp_path / "whole" / "points" / second["name"])[-1]
+  )
+  first = lambda rows: {k: v for k, v in rows[0].items() if k != "run"}
+  assert first(resumed) == first(whole)  # the point done before the interruption: the same result
+  for row in resumed:
+    assert row["gait"] in ("fallen", "roll", "hop", "rock", "stuck", "asymmetric", "pacing", "walk", "other")
+    assert row["env"] == {"terrain.seed": 0}
+  table = (tmp_path / "part" / "results.csv").read_text().splitlines()
+  assert table[0].startswith("terrain.seed,seed,gait,forward_speed_m_s") and len(table) == 3
+  assert (tmp_path / "part" / "results.png").read_bytes()[:4] == b"\x89PNG"
+  # A finished sweep run again does nothing; another plan in the same folder is refused.
+  again = sweep.run_sweep("roll", tmp_path / "part", points, **args)
+  assert again == resumed
+  with pytest.raises(ValueError, match="holds another sweep"):
+    sweep.run_sweep("roll", tmp_path / "part", [{"terrain.seed": 1}], **args)
