@@ -112,6 +112,8 @@ ROWS = [
 
 def run_tests(files: list[str]) -> dict[str, str]:
   """Test id -> 'passed' / 'failed' / 'skipped' for every test in `files`."""
+  if not files:
+    return {}  # pytest given no file would run the whole suite
   with tempfile.TemporaryDirectory() as tmp:
     xml = pathlib.Path(tmp) / "junit.xml"
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={xml}"]
