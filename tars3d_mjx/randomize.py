@@ -316,18 +316,19 @@ def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng):
   u = lambda shape, half: half * jax.random.uniform(next(keys), shape, minval=-1.0, maxval=1.0)
   yaw_noise = u((), h_yaw)
   n = inputs.dof_vel.shape[-1]
-  return inputs._replace(
+  return type(inputs)(
     base_height=inputs.base_height + u((), h_height),
     lin_vel=inputs.lin_vel + u((3,), h_vel),
     ang_vel=inputs.ang_vel + u((3,), h_gyro) + imu_bias[:3],
     yaw=inputs.yaw + yaw_noise,
     roll=inputs.roll + u((), h_roll) + imu_bias[3],
-    base_pitch=inputs.base_pitch + u((), h_pitch) + imu_bias[4],
     angle_to_target=inputs.angle_to_target - yaw_noise,
     up_proj=inputs.up_proj + u((), h_roll),
     heading_proj=inputs.heading_proj + u((), h_yaw),
+    base_pitch=inputs.base_pitch + u((), h_pitch) + imu_bias[4],
     dof_pos_scaled=inputs.dof_pos_scaled + u((n,), h_pos) * 2.0 / dof_range,
     dof_vel=inputs.dof_vel + u((n,), h_dvel),
+    last_action=inputs.last_action,
   )
 
 

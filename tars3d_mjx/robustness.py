@@ -87,7 +87,7 @@ def case_factors(case: dict) -> randomize.Factors:
   force[n_hips:] = case.get("slide_force", 1.0)
   com = f.com_offset.copy()
   com[:, 0] = case.get("com_offset_m", 0.0)  # along each leg's x axis
-  return f._replace(
+  return randomize.Factors(
     friction=np.asarray(case.get("friction", 1.0)),
     mass=f.mass * case.get("mass", 1.0),
     com_offset=com,

@@ -85,3 +85,27 @@ def test_non_finite_training_is_named_before_a_checkpoint():
     training.check_finite(10, {"eval/episode_reward/alive": float("inf")}, params)
   with pytest.raises(training.NonFiniteTraining, match=r"parameter \['policy'\]\['w'\] is non-finite"):
     training.check_finite(10, {}, {"policy": {"w": np.array([1.0, np.nan])}})
+
+
+def test_a_kill_during_a_checkpoint_write_and_a_metrics_write_resumes_with_one_row_per_step(tiny_roll_run, tmp_path):
+  """What a kill -9 leaves mid-write: the latest checkpoint's files without its COMPLETE marker
+  (Orbax finished, the marker not yet written), an Orbax temporary folder of the next one, and a
+  metrics row cut short. The run resumes from the checkpoint before, and its metrics end with
+  one row per evaluation."""
+  run_dir = tmp_path / "run"
+  shutil.copytree(tiny_roll_run, run_dir)
+  steps = rundir.checkpoint_steps(run_dir)
+  latest = run_dir / rundir.CHECKPOINT_DIR / f"{steps[-1]:012d}"
+  (latest / rundir.COMPLETE_MARKER).unlink()
+  partial = run_dir / rundir.CHECKPOINT_DIR / f"{steps[-1] + 160:012d}.orbax-checkpoint-tmp-1765900000"
+  shutil.copytree(latest, partial)
+  next(p for p in partial.rglob("*") if p.is_file()).write_bytes(b"\x00" * 7)
+  with open(run_dir / rundir.METRICS_FILE, "a") as f:
+    f.write('{"step": %d, "eval/episode_rew' % (steps[-1] + 160))
+  assert rundir.checkpoint_steps(run_dir) == steps[:-1]
+  summary = training.train("roll", run_dir, resume=True, progress=False)
+  assert summary["resumed_from"][0] == steps[-2]
+  assert rundir.checkpoint_steps(run_dir)[-1] == steps[-1]
+  rows = [json.loads(line) for line in (run_dir / rundir.METRICS_FILE).read_text().splitlines()]
+  evals = [r["step"] for r in rows if "eval/episode_reward" in r]
+  assert evals == sorted(set(evals)) and evals[-1] == steps[-1]
