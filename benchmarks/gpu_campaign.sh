@@ -33,7 +33,7 @@ keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exporte
   for run in "$@"; do
     local name; name=$(basename "$run"); mkdir -p "$OUT/runs/$name/checkpoints"
     cp "$run"/*.json "$run"/*.jsonl "$OUT/runs/$name/" 2>/dev/null
-    last=$(ls -d "$run"/checkpoints/[0-9]* 2>/dev/null | sort -t/ -k3 -n | tail -1)
+    last=$(ls -d "$run"/checkpoints/[0-9]* 2>/dev/null | grep -v orbax-checkpoint-tmp | sort | tail -1)  # zero-padded
     [ -n "$last" ] && cp -r "$last" "$OUT/runs/$name/checkpoints/"
     python3 -m tars3d_mjx.cli export "$run" -o "$OUT/runs/$name/policy.npz" > /dev/null 2>&1 || echo "$name: no checkpoint to export" >&2
   done
