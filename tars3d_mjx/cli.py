@@ -126,12 +126,12 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_robustness(args) -> int:
-  from tars3d_mjx import robustness
+  from tars3d_mjx import robustness, rundir
 
   try:
     names = robustness.check_cases(args.cases)
     for name in args.run_dirs:
-      if not (pathlib.Path(name) / "config.json").is_file():
+      if not (pathlib.Path(name) / rundir.CONFIG_FILE).is_file():
         raise ValueError(f"{name} is not a run directory (no config.json)")
     reports = {}
     for run_dir in args.run_dirs:

@@ -24,3 +24,15 @@ def atomic_write_bytes(path, data: bytes) -> None:
 
 def atomic_write_text(path, text: str) -> None:
   atomic_write_bytes(path, text.encode())
+
+
+def atomic_save_figure(fig, path, dpi: int = 120) -> None:
+  """A matplotlib figure as a PNG, written atomically; the figure is closed."""
+  import io
+
+  import matplotlib.pyplot as plt
+
+  buf = io.BytesIO()
+  fig.savefig(buf, format="png", dpi=dpi)
+  plt.close(fig)
+  atomic_write_bytes(path, buf.getvalue())

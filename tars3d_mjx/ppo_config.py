@@ -163,6 +163,11 @@ def steps_per_epoch(cfg) -> int:
   return int(math.ceil(cfg.num_timesteps / (epochs * per_step))) * per_step
 
 
+def total_steps(cfg) -> int:
+  """Env steps of a whole run of PPO config `cfg`: its epochs of `steps_per_epoch`."""
+  return steps_per_epoch(cfg) * max(cfg.num_evals - 1, 1)
+
+
 def make_network_factory(cfg, privileged_critic: bool = False):
   """Brax's PPO networks of a PPO config. `privileged_critic`: the env's observations are
   {"state", "privileged_state"} (an asymmetric actor-critic: the policy reads "state", the
@@ -192,8 +197,9 @@ def ppo_train_kwargs(cfg, env=None) -> dict:
   randomization and the critic's observation key."""
   privileged = bool(env is not None and getattr(env, "privileged_critic", False))
   extra = {}
-  if env is not None and env.randomization_fn() is not None:
-    extra["randomization_fn"] = env.randomization_fn()
+  randomization_fn = env.randomization_fn() if env is not None else None
+  if randomization_fn is not None:
+    extra["randomization_fn"] = randomization_fn
   return dict(
     **extra,
     episode_length=cfg.episode_length,

@@ -70,33 +70,13 @@ RANGES = {
   "push_interval_s": 3.0,
 }
 
-# What each key changes, for the docs and error messages.
-MODEL_KEYS = (
-  "friction",
-  "mass",
-  "com_offset_m",
-  "hip_kp",
-  "hip_torque_sag",
-  "slide_kp",
-  "slide_force_sag",
-  "armature",
-  "damping",
-)
-NOISE_FIELDS = {  # observation input -> its noise key
-  "ang_vel": "noise_gyro_rad_s",
-  "yaw": "noise_orientation_rad",
-  "roll": "noise_orientation_rad",
-  "base_pitch": "noise_orientation_rad",
-  "dof_pos": "noise_joint_pos",
-  "dof_vel": "noise_joint_vel",
-  "lin_vel": "noise_lin_vel_m_s",
-  "base_height": "noise_height_m",
-}
+# The ranges that scale a nominal value by 1 +- spread or 1 - sag: each must stay below 1.
+FACTOR_KEYS = ("friction", "mass", "hip_kp", "slide_kp", "armature", "damping", "hip_torque_sag", "slide_force_sag")
 
 
 def default_config(enabled: bool = False) -> ml_collections.ConfigDict:
   """The `randomize` group of an env config: the robust profile's ranges, on or off."""
-  return ml_collections.ConfigDict({"enabled": enabled, "privileged_critic": True, **{k: v for k, v in RANGES.items()}})
+  return ml_collections.ConfigDict({"enabled": enabled, "privileged_critic": True, **RANGES})
 
 
 def zero_ranges() -> dict:
@@ -115,7 +95,7 @@ def check_config(cfg) -> None:
     value = cfg[key]
     if value < 0:
       raise ValueError(f"randomize.{key} = {value} must be >= 0 (a spread about the nominal value)")
-  for key in ("friction", "mass", "hip_kp", "slide_kp", "armature", "damping", "hip_torque_sag", "slide_force_sag"):
+  for key in FACTOR_KEYS:
     if cfg[key] >= 1.0:
       raise ValueError(f"randomize.{key} = {cfg[key]} must be below 1 (a factor 1 - {cfg[key]} would be <= 0)")
   if cfg.push_interval_s <= 0:

@@ -362,7 +362,7 @@ def plot(reports: dict, path) -> None:
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
 
-  from tars3d_mjx.io import atomic_write_bytes
+  from tars3d_mjx.io import atomic_save_figure
 
   first = next(iter(reports.values()))
   names = [n for n in first["mjx"] if n != "nominal"]
@@ -379,12 +379,7 @@ def plot(reports: dict, path) -> None:
     ax.set_title("MJX" if panel == "mjx" else "runtime sim backend")
     ax.legend(fontsize=8)
   fig.tight_layout()
-  import io
-
-  buf = io.BytesIO()
-  fig.savefig(buf, format="png", dpi=120)
-  plt.close(fig)
-  atomic_write_bytes(path, buf.getvalue())
+  atomic_save_figure(fig, path)
 
 
 def write(report_: dict, json_path=None, markdown_path=None) -> None:

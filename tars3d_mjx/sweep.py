@@ -31,6 +31,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import time
 
 import numpy as np
 
@@ -106,20 +107,25 @@ def check_same_plan(out: pathlib.Path, new: dict) -> None:
     )
 
 
-def _train_point(task, run_dir, point, size, ppo, progress) -> None:
-  from tars3d_mjx import rundir, training
+def _resumable(run_dir: pathlib.Path) -> bool:
+  """Whether a point's run directory holds a run to resume (its config and a checkpoint)."""
+  from tars3d_mjx import rundir
 
-  if (run_dir / rundir.CONFIG_FILE).is_file() and rundir.checkpoint_steps(run_dir):
+  return (run_dir / rundir.CONFIG_FILE).is_file() and bool(rundir.checkpoint_steps(run_dir))
+
+
+def _train_point(task, run_dir, point, size, ppo, progress) -> None:
+  from tars3d_mjx import training
+
+  if _resumable(run_dir):
     training.train(task, run_dir, resume=True, progress=progress)  # its saved settings, whatever they are
   else:
     training.train(task, run_dir, point["env"], {**ppo, "seed": point["seed"]}, size=size, progress=progress)
 
 
 def _train_command(task, run_dir, point, size, ppo) -> list[str]:
-  from tars3d_mjx import rundir
-
   cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train"]
-  if (run_dir / rundir.CONFIG_FILE).is_file() and rundir.checkpoint_steps(run_dir):
+  if _resumable(run_dir):
     return cmd + ["--resume", str(run_dir)]
   cmd += ["--task", task, "--out", str(run_dir), "--seed", str(point["seed"])]
   if size:
@@ -272,8 +278,6 @@ def run_sweep(
           )
         finish(point)
       if running:
-        import time
-
         time.sleep(1.0)
   bar.close()
   rows = table(out, the_plan)
@@ -284,17 +288,14 @@ def run_sweep(
 
 def _trained(run_dir: pathlib.Path) -> bool:
   """Whether a point's training is complete: its last checkpoint is the plan's last epoch."""
-  from tars3d_mjx import ppo_config, rundir
-
-  if not (run_dir / rundir.CONFIG_FILE).is_file():
-    return False
-  run = rundir.read_run_config(run_dir)
   import ml_collections
 
-  cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
-  total = ppo_config.steps_per_epoch(cfg) * max(cfg.num_evals - 1, 1)
-  steps = rundir.checkpoint_steps(run_dir)
-  return bool(steps) and steps[-1] >= total
+  from tars3d_mjx import ppo_config, rundir
+
+  if not _resumable(run_dir):
+    return False
+  cfg = ml_collections.ConfigDict(rundir.tuples(rundir.read_run_config(run_dir)["ppo_config"]))
+  return rundir.checkpoint_steps(run_dir)[-1] >= ppo_config.total_steps(cfg)
 
 
 COLUMNS = (
@@ -343,7 +344,7 @@ def plot(rows: list[dict], path) -> None:
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
 
-  from tars3d_mjx.io import atomic_write_bytes
+  from tars3d_mjx.io import atomic_save_figure
 
   fig, ax = plt.subplots(figsize=(6, 4))
   for gait in sorted({r["gait"] for r in rows}):
@@ -354,7 +355,4 @@ def plot(rows: list[dict], path) -> None:
   ax.set_ylabel("forward speed (m/s)")
   ax.legend(fontsize=8)
   fig.tight_layout()
-  buf = io.BytesIO()
-  fig.savefig(buf, format="png", dpi=120)
-  plt.close(fig)
-  atomic_write_bytes(path, buf.getvalue())
+  atomic_save_figure(fig, path)

@@ -257,7 +257,7 @@ def train(
 
       per_epoch = ppo_lib.steps_per_epoch(ppo_cfg)
       total_epochs = max(ppo_cfg.num_evals - 1, 1)
-      total_steps = per_epoch * total_epochs
+      total_steps = ppo_lib.total_steps(ppo_cfg)
       resume_tree, done_steps = None, 0
       if resume and rundir.checkpoint_steps(run_dir):
         done_steps, resume_tree = rundir.load_checkpoint_tree(run_dir)
