@@ -41,10 +41,12 @@ keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exporte
 robust() {  # TASK: the default (randomized) and the nominal run of TASK, seed 0
   local task=$1
   TARS3D_COMPILE_CACHE=/tmp/cache_robust train "${task}_robust_s0" "$ROBUST_S" --task "$task" --seed 0 ${EXTRA:-}
+  keep "runs/${task}_robust_s0"
+  summarise "robust_$task" "runs/${task}_robust_s0"
   TARS3D_COMPILE_CACHE=/tmp/cache_nominal train "${task}_nominal_s0" "$NOMINAL_S" --task "$task" --seed 0 \
     --set randomize.enabled=false ${EXTRA:-}
+  keep "runs/${task}_nominal_s0"
   summarise "robust_$task" "runs/${task}_robust_s0" "runs/${task}_nominal_s0"
-  keep "runs/${task}_robust_s0" "runs/${task}_nominal_s0"
 }
 summarise() {  # STAGE RUN...: eval rows of each run's metrics.jsonl -> $OUT/STAGE.json, logs -> $OUT/STAGE.logs.txt
   local stage=$1 speed=0.5; shift

@@ -211,6 +211,19 @@ def _cmd_analytic(args) -> int:
     )
     out = rolling.report(p)
     lines = [f"{k:<26} {v:.4g}" if isinstance(v, float) else f"{k:<26} {v}" for k, v in out["derived"].items()]
+    lines += ["", "theta'* read two ways (theta'- = measured pre-impact rate):"]
+    lines.append(f"  {'reading':<22} {'theta*':>7} {'J* mNms':>8} {'dl mm':>6} {'v m/s':>6} {'CoT':>6} consistent")
+    for name in ("measured_rate", "post_impact"):
+      r = out["readings"][name]
+      lines.append(
+        f"  {name:<22} {r['theta_star_rad_s']:>7.3f} {r['steady_impulse_Nms'] * 1e3:>8.2f} "
+        f"{r['extension_mm']:>6.2f} {r['speed_m_s']:>6.3f} {r['cot']:>6.3f} {r['self_consistent']}"
+      )
+    follow = out["readings"]["printed_follow"]
+    lines.append(
+      "  printed: "
+      + "; ".join(f"{q} {f['printed']} nearer {f['nearer']} ({f['relative_error']:.0%} off)" for q, f in follow.items())
+    )
     lines += [
       "",
       f"{'printed in the paper':<22} {'printed':>8} {'equation':>10} follows  which assumption would give it",
@@ -249,14 +262,23 @@ def _cmd_analytic(args) -> int:
       "step_time_scaled": period,
       "eigenvalue_abs": [float(abs(e)) for e in eig],
       **dim,
-      "heel_strike_energy_change_J": walking.energy_change(args.mass, dim["speed_m_s"], th),
+      "heel_strike": walking.heel_strike_audit(args.slope, args.length, args.mass, x=(th, thd)),
       "design_search": search,
       "curved_feet_35mm_0.18ms": {
         "point_feet": walking.curved_foot_design(foot_radius_m=0.0),
         "arcs_on_axle": walking.curved_foot_design(),
       },
     }
-    lines = [f"{k:<28} {v}" for k, v in out.items() if k not in ("design_search", "curved_feet_35mm_0.18ms")]
+    lines = [
+      f"{k:<28} {v}" for k, v in out.items() if k not in ("design_search", "curved_feet_35mm_0.18ms", "heel_strike")
+    ]
+    hs = out["heel_strike"]
+    lines.append(
+      f"heel strike at v- = {hs['v_pre_m_s']:.3f} m/s (mean speed {hs['mean_speed_m_s']:.3f}): paper's "
+      f"(1 - cos 2 theta) {hs['paper_formula_v_pre_J'] * 1e3:.3f} mJ, model's exact (sin^2 2 theta) "
+      f"{hs['model_exact_J'] * 1e3:.3f} mJ = gravity work {hs['gravity_work_per_step_J'] * 1e3:.3f} mJ per step; "
+      f"with the mean speed {hs['paper_formula_mean_speed_J'] * 1e3:.3f} mJ"
+    )
     for name, d in out["curved_feet_35mm_0.18ms"].items():
       lines.append(
         f"35 mm at 0.18 m/s, {name}: impact loss {d['energy_change_J'] * 1e3:.3f} mJ/step "

@@ -136,8 +136,51 @@ def test_cli_analytic(tmp_path, capsys):
 
   hybrid = json.loads((tmp_path / "r.json").read_text())["hybrid_cycle"]
   assert hybrid["alternates"] and hybrid["steps"][0]["pre_rate_rad_s"] == pytest.approx(3.1, abs=1e-3)
+  readings = json.loads((tmp_path / "r.json").read_text())["readings"]
+  assert set(readings) == {"measured_rate", "post_impact", "printed_follow"}
+  assert "post_impact" in out and "theta'* read two ways" in out
   with pytest.raises(SystemExit, match="^tars3d analytic: mass_kg must be > 0, got -1.0$"):
     cli.main(["analytic", "roll", "--mass", "-1"])
+
+
+def test_theta_star_two_readings_by_hand():
+  # m l^2 = 0.99 * 0.124^2 = 0.01522224; cos 45 = 0.70710678; (1 - c) / c = 0.41421356.
+  # measured: theta* = 3.1 -> J* = 0.01522224 * 3.1 * 0.41421356 = 0.0195463 N m s,
+  #   dl = J* / (2 * 0.99 * 0.124 * 3.1) = 0.0195463 / 0.761112 = 25.681 mm, v = 0.3844, and the
+  #   cycle it sustains reaches 3.1 + J* / m l^2 = 3.1 / c = 4.3841 before impact, not 3.1.
+  # post-impact: theta* = 3.1 c = 2.1920310 -> J* = m l^2 (3.1 - 2.192031) = 0.0138213, dl = 18.159 mm,
+  #   v = 0.124 * 2.192031 = 0.27181, and the pre-impact rate is back at 3.1.
+  r = rolling.readings(P)
+  meas, post = r["measured_rate"], r["post_impact"]
+  assert meas["steady_impulse_Nms"] == pytest.approx(0.0195463, rel=1e-5)
+  assert meas["extension_mm"] == pytest.approx(25.681, abs=1e-3) and meas["speed_m_s"] == pytest.approx(0.3844)
+  assert meas["fixed_point_pre_impact_rad_s"] == pytest.approx(4.3841, abs=1e-4) and not meas["self_consistent"]
+  assert post["theta_star_rad_s"] == pytest.approx(2.1920310, abs=1e-7)
+  assert post["steady_impulse_Nms"] == pytest.approx(0.0138213, rel=1e-5)
+  assert post["extension_mm"] == pytest.approx(18.159, abs=1e-3) and post["speed_m_s"] == pytest.approx(
+    0.27181, abs=1e-5
+  )
+  assert post["fixed_point_pre_impact_rad_s"] == pytest.approx(3.1) and post["self_consistent"]
+  # CoT ratio post / measured = (J_post theta_post) / (J_meas theta_meas) = c * c = 0.5
+  assert post["cot"] / meas["cot"] == pytest.approx(0.5)
+  follow = r["printed_follow"]
+  assert follow["speed_m_s"]["nearer"] == "measured_rate" and not follow["speed_m_s"]["within_10pct"]
+  assert not any(f["within_10pct"] for f in follow.values())  # neither reading gives the printed numbers
+
+
+def test_heel_strike_loss_at_the_pre_impact_speed():
+  # Garcia's gait at gamma = 0.009: the model's loss (the hip keeps cos 2 theta of its speed) is
+  # exactly the work gravity does per step; the paper's (1 - cos 2 theta) factor gives about half.
+  a = walking.heel_strike_audit(0.009, 0.124, 0.99)
+  assert a["model_exact_J"] == pytest.approx(a["gravity_work_per_step_J"], rel=1e-6)
+  c2 = math.cos(2 * a["theta_pre_rad"])
+  assert a["paper_formula_v_pre_J"] == pytest.approx(a["model_exact_J"] / (1 + c2), rel=1e-9)
+  assert a["exact_over_paper_factor"] == pytest.approx(1 + c2) and 1.9 < a["exact_over_paper_factor"] < 2
+  # v- = |theta'-| sqrt(g L) is above the mean speed (the hip is fastest at heel strike)
+  assert a["v_pre_m_s"] > 2 * a["mean_speed_m_s"]
+  assert a["paper_formula_mean_speed_J"] == pytest.approx(
+    walking.energy_change(0.99, a["mean_speed_m_s"], a["theta_pre_rad"])
+  )
 
 
 def test_curved_feet_by_hand():

@@ -208,4 +208,52 @@ def report(p: WheelParams) -> dict:
       "assumption": "the measured 3.1 rad/s cannot vault passively; the hip-torque assist the paper adds must supply the rest",
     },
   ]
-  return {"params": asdict(p), "derived": derived, "comparison": comparison}
+  return {"params": asdict(p), "derived": derived, "readings": readings(p), "comparison": comparison}
+
+
+PRINTED = {"extension_mm": 5.0, "speed_m_s": 0.51, "cot": 0.145}
+
+
+def reading(rate_star: float, p: WheelParams) -> dict:
+  """J*, Delta l, v and CoT with theta'* = rate_star and theta'- = the measured pre-impact rate.
+
+  The reading is self-consistent when the return map's fixed point under J* is rate_star and
+  the rate just before impact there, rate_star + J* / (m l^2) (the stance is symmetric), is
+  the measured theta'-.
+  """
+  j = steady_impulse(rate_star, p)
+  w_post, _ = fixed_point(j, p)
+  pre = w_post + j / (p.mass_kg * p.length_m**2)
+  return {
+    "theta_star_rad_s": rate_star,
+    "steady_impulse_Nms": j,
+    "extension_mm": extension(j, p.pre_impact_rate, p) * 1e3,
+    "speed_m_s": p.length_m * rate_star,
+    "cot": cost_of_transport(j, rate_star, p),
+    "fixed_point_pre_impact_rad_s": pre,
+    "self_consistent": bool(abs(w_post - rate_star) < 1e-9 and abs(pre - p.pre_impact_rate) < 1e-9),
+  }
+
+
+def readings(p: WheelParams) -> dict:
+  """theta'* in the paper's steady-state equations read two ways.
+
+  `measured_rate`: theta'* = the measured theta'- (3.1 rad/s), as the printed numbers are
+  computed here; the cycle this J* sustains then reaches 3.1 / cos 2 alpha before impact, not 3.1.
+  `post_impact`: theta'* is the steady post-impact rate, theta'- cos 2 alpha, the reading the
+  derivation states (theta'+ fixed by J*); it is self-consistent: J* = m l^2 (theta'- - theta'+).
+  Neither reading gives the printed 5 mm, 0.51 m/s and CoT 0.145: `printed_follow` names the
+  nearer reading per printed quantity.
+  """
+  p = p.check() if p.hip_torque_nm == 0.0 else WheelParams(**{**asdict(p), "hip_torque_nm": 0.0})
+  out = {
+    "measured_rate": reading(p.pre_impact_rate, p),
+    "post_impact": reading(collision(p.pre_impact_rate, p), p),
+  }
+  follow = {}
+  for q, printed in PRINTED.items():
+    errs = {name: abs(out[name][q] / printed - 1) for name in ("measured_rate", "post_impact")}
+    best = min(errs, key=errs.get)
+    follow[q] = {"printed": printed, "nearer": best, "relative_error": errs[best], "within_10pct": errs[best] < 0.1}
+  out["printed_follow"] = follow
+  return out

@@ -35,6 +35,16 @@ def _rhs(t, y, gamma):
 def step(state, gamma: float, t_max: float = 8.0):
   """One step from just after heel strike (theta, theta'); returns (next state, step time)
   or (None, None) if the walker falls (no heel strike with theta < 0)."""
+  pre, t_e = strike_state(state, gamma, t_max)
+  if pre is None:
+    return None, None
+  th_m, thd_m = pre
+  return (-th_m, math.cos(2 * th_m) * thd_m), t_e
+
+
+def strike_state(state, gamma: float, t_max: float = 8.0):
+  """(theta-, theta'-) just before the next heel strike from just after one, and the step time
+  (scaled); (None, None) if the walker falls."""
   th, thd = state
   y0 = [th, thd, 2 * th, (1 - math.cos(2 * th)) * thd]
 
@@ -52,8 +62,7 @@ def step(state, gamma: float, t_max: float = 8.0):
   # theta = 0 (foot scuffing, ignored as in the model) are not heel strikes.
   for t_e, y_e in zip(sol.t_events[0], sol.y_events[0]):
     if t_e > 1e-3 and y_e[0] < -0.02:
-      th_m, thd_m = y_e[0], y_e[1]
-      return (-th_m, math.cos(2 * th_m) * thd_m), float(t_e)
+      return (float(y_e[0]), float(y_e[1])), float(t_e)
   return None, None
 
 
@@ -102,6 +111,38 @@ def continuation(gammas, start_gamma: float = GARCIA_GAMMA, start=GARCIA_FIXED_P
 def energy_change(mass_kg: float, v_pre_m_s: float, theta_rad: float) -> float:
   """Delta E = -1/2 m v-^2 (1 - cos 2 theta) (J), the heel-strike loss the paper prints."""
   return -0.5 * mass_kg * v_pre_m_s**2 * (1 - math.cos(2 * theta_rad))
+
+
+def heel_strike_audit(gamma: float, leg_m: float, mass_kg: float, x=None) -> dict:
+  """The heel-strike loss of the period-one gait at slope gamma, three ways (J per step).
+
+  The paper's Delta E = -1/2 m v-^2 (1 - cos 2 theta) names v-, the CoM (hip) speed just before
+  impact: here L |theta'-| from the simulated step, where a reading with the mean walking speed
+  understates it. The model's own loss follows from its impact map: the hip keeps only
+  cos(2 theta) of its speed, so Delta E = -1/2 m v-^2 (1 - cos^2 2 theta) = -1/2 m v-^2 sin^2 2 theta,
+  about twice the printed factor at small angles. On a periodic gait gravity returns exactly
+  the model's loss each step, m g (2 L sin theta) sin gamma, which checks it.
+  """
+  if x is None:
+    x, _ = fixed_point(gamma)
+  pre, t_step = strike_state(x, gamma)
+  if pre is None:
+    raise ValueError(f"the walker falls from {x} at gamma={gamma}")
+  th_m, thd_m = pre
+  scale = math.sqrt(G * leg_m)  # scaled rate -> hip speed (m/s)
+  v_pre = abs(thd_m) * scale
+  mean = dimensional({"theta": x[0], "step_time": t_step}, leg_m)["speed_m_s"]
+  c2 = math.cos(2 * th_m)
+  return {
+    "theta_pre_rad": th_m,
+    "v_pre_m_s": v_pre,
+    "mean_speed_m_s": mean,
+    "paper_formula_v_pre_J": energy_change(mass_kg, v_pre, th_m),
+    "paper_formula_mean_speed_J": energy_change(mass_kg, mean, th_m),
+    "model_exact_J": -0.5 * mass_kg * v_pre**2 * (1 - c2**2),
+    "gravity_work_per_step_J": -mass_kg * G * 2 * leg_m * math.sin(abs(th_m)) * math.sin(gamma),
+    "exact_over_paper_factor": (1 - c2**2) / (1 - c2),
+  }
 
 
 def dimensional(row: dict, leg_m: float) -> dict:
