@@ -298,6 +298,17 @@ def _cmd_analytic(args) -> int:
   return 0
 
 
+def _cmd_plot(args) -> int:
+  from tars3d_mjx import curves
+
+  try:
+    path = curves.plot(args.run_dir, args.output)
+  except (FileNotFoundError, ValueError) as e:
+    raise SystemExit(f"tars3d plot: {e}") from None
+  print(f"training curves of {args.run_dir}: {path}")
+  return 0
+
+
 def _cmd_export(args) -> int:
   from tars3d_mjx import export
 
@@ -523,6 +534,11 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--slope", type=float, default=0.009)
   p.add_argument("--json")
   p.set_defaults(fn=_cmd_analytic)
+
+  p = sub.add_parser("plot", help="a run's training curves (speed per step, reward terms, learning rate, KL) as a PNG")
+  p.add_argument("run_dir")
+  p.add_argument("-o", "--output", help="PNG path (default RUN/curves.png)")
+  p.set_defaults(fn=_cmd_plot)
 
   p = sub.add_parser("export", help="a run's checkpoint as a numpy .npz policy for the robot")
   p.add_argument("run_dir")

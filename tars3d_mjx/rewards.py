@@ -105,6 +105,17 @@ def terms(
 
 
 TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit", "joint_limit", "spin")
+COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit")  # scales <= 0: a positive one would pay for the cost
+
+
+def check_scales(scales: Mapping) -> None:
+  """A cost term's scale must be <= 0 (ValueError naming it otherwise)."""
+  for name in COST_TERMS:
+    if scales[name] > 0:
+      raise ValueError(
+        f"reward.scales.{name} = {scales[name]} would pay for the {name} cost: cost scales are <= 0 "
+        f"(the default is negative; e.g. reward.scales.{name}=-{scales[name]}). Cost terms: {', '.join(COST_TERMS)}"
+      )
 
 
 def combine(unscaled: Mapping, scales: Mapping, terminated, death_cost: float):

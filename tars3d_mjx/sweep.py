@@ -1,6 +1,6 @@
 """`tars3d sweep`: training runs over a grid (or random draws) of env settings, a table at the end.
 
-  tars3d sweep --task roll --grid reward.scales.energy=0.02,0.05,0.1 --seeds 2 --out sweeps/energy
+  tars3d sweep --task roll --grid reward.scales.energy=-0.02,-0.05,-0.1 --seeds 2 --out sweeps/energy
   tars3d sweep --task walk --grid reward.scales.heading=0.5,1,2 --grid task.heading_offset_deg=0,30 --out sweeps/w
 
 Every point is a normal run directory (`<out>/points/<name>`, the name its settings plus a short
@@ -47,7 +47,7 @@ def grid(items: list[str]) -> list[dict]:
   for item in items:
     key, sep, values = item.partition("=")
     if not sep or not key or not values:
-      raise ValueError(f"grid axis {item!r} is not KEY=V1,V2,... (e.g. reward.scales.energy=0.02,0.05)")
+      raise ValueError(f"grid axis {item!r} is not KEY=V1,V2,... (e.g. reward.scales.energy=-0.02,-0.05)")
     axes.append([(key.strip(), parse_value(v)) for v in values.split(",")])
   return [dict(combo) for combo in itertools.product(*axes)]
 

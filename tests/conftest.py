@@ -10,10 +10,15 @@ import pytest
 import tars3d_mjx
 from tars3d_mjx import compat
 
-# One persistent compilation cache for the session, this process and the subprocesses it starts
-# (the killed training run, the CLI): a program compiled once loads in the others. A fresh folder
-# each session, so a test never passes on a program compiled by older code.
-os.environ[compat.CACHE_ENV] = tempfile.mkdtemp(prefix="tars3d-test-jax-cache-")
+_SESSION_CACHE = "TARS3D_TEST_SESSION_CACHE"
+
+# One persistent compilation cache for the session, this process and the processes it starts
+# (pytest-xdist's workers, the killed training run, the CLI, the notebook's kernel): a program
+# compiled once loads in the others. A fresh folder each session, so a test never passes on a
+# program compiled by older code; xdist's workers take the folder their controller made.
+if not (os.environ.get("PYTEST_XDIST_WORKER") and os.environ.get(_SESSION_CACHE)):
+  os.environ[_SESSION_CACHE] = tempfile.mkdtemp(prefix="tars3d-test-jax-cache-")
+os.environ[compat.CACHE_ENV] = os.environ[_SESSION_CACHE]
 compat.enable_compilation_cache(os.environ[compat.CACHE_ENV])
 
 NUM_ENVS = 4
@@ -42,3 +47,12 @@ def tiny_roll_run(tmp_path_factory):
   run_dir = tmp_path_factory.mktemp("runs") / "tiny_roll"
   training.train("roll", run_dir, ppo_overrides=TINY_RUN_PPO, size="tiny", progress=False)
   return run_dir
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
+def pytest_collection_modifyitems(config, items):
+  """Under pytest-xdist (`--dist loadgroup`), the tests of the session's tiny run share one
+  worker, which trains it once."""
+  for item in items:
+    if "tiny_roll_run" in getattr(item, "fixturenames", ()):
+      item.add_marker(pytest.mark.xdist_group("tiny_run"))

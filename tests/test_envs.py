@@ -104,6 +104,9 @@ def test_unknown_env_and_config_key_are_named():
   assert old.mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
   assert old.mj_model.opt.iterations == 2 and old.mjx_model.opt.iterations == 2
   assert old.mj_model.numeric("max_contact_points").data[0] == 6
+  # A cost given a positive scale would be paid for: refused, naming the term and the sign.
+  with pytest.raises(ValueError, match=r"reward.scales.energy = 0.05 would pay for the energy cost.*<= 0"):
+    tars3d_mjx.make_env("roll", {"reward.scales.energy": 0.05})
 
 
 def test_configs_are_fresh_each_call():
@@ -218,3 +221,94 @@ def test_progress_over_the_control_period_pays_the_speed():
   assert tars3d_mjx.make_env("walk", overrides={"reward.progress_dt": "control"}).config.reward.progress_dt == "control"
   with pytest.raises(ValueError, match=r"reward.progress_dt.*'sim'.*physics, control"):
     tars3d_mjx.make_env("walk", overrides={"reward.progress_dt": "sim"})
+
+
+def _isaaclab_terms_from_raw_states(m, before, after, action, target_xy, cfg, up):
+  """Every reward term of one control step, unscaled, recomputed in numpy from two raw MJX
+  states [n] and the action [n, 7], following IsaacLab's `LocomotionEnv` (`_compute_intermediate_values`,
+  `compute_rewards`) with this robot's frames; none of the project's reward, observation or env
+  functions are used."""
+  name = lambda kind, n: mujoco.mj_name2id(m, kind, n)
+  joints = [name(mujoco.mjtObj.mjOBJ_JOINT, j) for j in c.ACTUATED_JOINTS]
+  qadr, vadr = m.jnt_qposadr[joints], m.jnt_dofadr[joints]
+  lo, hi = m.jnt_range[joints].T
+  site = name(mujoco.mjtObj.mjOBJ_SITE, c.AXLE_SITE)
+  leg_ids = [name(mujoco.mjtObj.mjOBJ_BODY, b) for b in c.LEG_BODIES]
+  sim_dt = m.opt.timestep if cfg.reward.progress_dt == "physics" else c.CONTROL_DT_S
+
+  def potential(data):  # IsaacLab: -|target - torso|_xy / dt
+    return -np.linalg.norm(target_xy - np.asarray(data.site_xpos)[:, site, :2], axis=-1) / sim_dt
+
+  xmat = np.asarray(after.xmat).reshape(len(action), -1, 3, 3)
+  imu = xmat[:, leg_ids[0]]
+  axle = imu[:, :, 1]  # the IMU leg's y axis, in the world
+  fwd = np.cross(axle, [0.0, 0.0, 1.0])
+  fwd /= np.linalg.norm(fwd, axis=-1, keepdims=True)
+  to_target = target_xy - np.asarray(after.site_xpos)[:, site, :2]
+  heading_proj = np.sum(fwd[:, :2] * to_target, -1) / np.linalg.norm(to_target, axis=-1)
+  if up == "axle":  # roll: the axle's horizontality
+    up_proj = np.linalg.norm(axle[:, :2], axis=-1)
+  else:  # walk: the mean leg axis, each leg's z sign-aligned with L1's, pointing up
+    legs_z = xmat[:, leg_ids, :, 2]
+    sign = np.where(np.einsum("nlk,nk->nl", legs_z, legs_z[:, 0]) >= 0, 1.0, -1.0)
+    mean = np.sum(legs_z * sign[..., None], axis=1)
+    mean *= np.where(mean[:, 2:3] >= 0, 1.0, -1.0)
+    up_proj = mean[:, 2] / np.linalg.norm(mean, axis=-1)
+  qpos, qvel = np.asarray(after.qpos), np.asarray(after.qvel)
+  dof_pos_scaled = (2 * qpos[:, qadr] - hi - lo) / (hi - lo)
+  dof_vel = qvel[:, vadr]
+  omega_world = np.einsum("nij,nj->ni", imu, qvel[:, 3:6])
+  axle_rate = np.sum(omega_world * axle, -1)
+  progress = potential(after) - potential(before)
+  if cfg.reward.target_speed_m_s > 0:  # the walk's speed cap, in potential units a step
+    progress = np.minimum(progress, cfg.reward.target_speed_m_s * c.CONTROL_DT_S / sim_dt)
+  a = np.clip(action, -1, 1)
+  return {
+    "progress": progress,
+    "alive": np.ones(len(a)),
+    "up": np.where(up_proj > 0.93, 1.0, 0.0),
+    "heading": np.where(heading_proj > 0.8, 1.0, heading_proj / 0.8),
+    "actions": np.sum(a**2, -1),
+    "energy": np.sum(np.abs(a * dof_vel * cfg.reward.dof_vel_scale), -1),
+    "dof_at_limit": np.sum(dof_pos_scaled > 0.98, -1).astype(float),
+    "joint_limit": np.sum(np.maximum(np.abs(dof_pos_scaled) - cfg.reward.joint_soft_limit, 0), -1),
+    "spin": np.clip(axle_rate, -cfg.reward.spin_max_rad_s, cfg.reward.spin_max_rad_s),
+  }
+
+
+@pytest.mark.parametrize("name", ["walk", "roll"])
+def test_every_logged_reward_term_from_raw_states(compiled_env, name):
+  """Each logged `reward/<term>` and the total, recomputed from the raw MJX states of a short
+  rollout with random actions (some beyond [-1, 1]) by an independent numpy transcription."""
+  env, reset, step = compiled_env(name)
+  cfg = env.config
+  state = reset(jax.random.split(jax.random.PRNGKey(5), NUM_ENVS))
+  key = jax.random.PRNGKey(6)
+  seen = {t: 0.0 for t in rewards.TERM_NAMES}
+  for _ in range(6):
+    key, k = jax.random.split(key)
+    action = jax.random.uniform(k, (NUM_ENVS, env.action_size), minval=-1.3, maxval=1.3)
+    nxt = step(state, action)
+    expected = _isaaclab_terms_from_raw_states(
+      env.mj_model,
+      state.pipeline_state,
+      nxt.pipeline_state,
+      np.asarray(action),
+      np.asarray(state.info["target_xy"]),
+      cfg,
+      up="axle" if name == "roll" else "legs",
+    )
+    total = np.zeros(NUM_ENVS)
+    for term in rewards.TERM_NAMES:
+      scaled = expected[term] * cfg.reward.scales[term]
+      atol = 0.1 if term == "progress" else 1e-4  # the potentials are ~5e5 in float32
+      np.testing.assert_allclose(np.asarray(nxt.metrics[f"reward/{term}"]), scaled, atol=atol, rtol=1e-4, err_msg=term)
+      seen[term] = max(seen[term], float(np.abs(scaled).max()))
+      total += scaled
+    # A terminating step pays death_cost instead (IsaacLab); here no episode ends.
+    assert not np.asarray(nxt.done).any()
+    np.testing.assert_allclose(np.asarray(nxt.reward), total, atol=0.1, rtol=1e-4)
+    state = nxt
+  # The comparison is not of zeros: every term with a non-zero scale took a non-zero value.
+  live = [t for t in rewards.TERM_NAMES if cfg.reward.scales[t] != 0 and t != "dof_at_limit"]
+  assert all(seen[t] > 0 for t in live), seen

@@ -43,18 +43,17 @@ def test_a_sweep_interrupted_and_resumed_gives_the_table_of_an_uninterrupted_one
   args = dict(seeds=2, ppo=TINY_RUN_PPO, size="tiny", episodes=2, seconds=0.5, progress=False)
   # A non-reward key (the run's terrain seed, unused on the flat floor: the same program).
   points = [{"terrain.seed": 0}]
-  whole = sweep.run_sweep("roll", tmp_path / "whole", points, **args)
   part = sweep.run_sweep("roll", tmp_path / "part", points, stop_after=1, **args)
   assert len(part) == 1 and "1 of 2 points not done yet" in (tmp_path / "part" / "results.md").read_text()
   # Kill the second point after its first checkpoint: train one epoch, as a killed run leaves it.
   from tars3d_mjx import training
 
-  second = json.loads((tmp_path / "part" / sweep.PLAN_FILE).read_text())["points"][1]
-  run_dir = tmp_path / "part" / "points" / second["name"]
+  plan = json.loads((tmp_path / "part" / sweep.PLAN_FILE).read_text())["points"]
+  first_dir, run_dir = (tmp_path / "part" / "points" / p["name"] for p in plan)
   training.train(
     "roll",
     run_dir,
-    second["env"],
+    plan[1]["env"],
     {**TINY_RUN_PPO, "num_timesteps": 160, "num_evals": 2, "seed": 1},
     size="tiny",
     progress=False,
@@ -65,13 +64,12 @@ def test_a_sweep_interrupted_and_resumed_gives_the_table_of_an_uninterrupted_one
     TINY_RUN_PPO["num_evals"],
   )
   (run_dir / rundir.CONFIG_FILE).write_text(json.dumps(run))  # the sweep's settings, one epoch done
+  assert rundir.checkpoint_steps(run_dir)[-1] < rundir.checkpoint_steps(first_dir)[-1]
   resumed = sweep.run_sweep("roll", tmp_path / "part", points, **args)
-  assert [r["name"] for r in resumed] == [r["name"] for r in whole]
-  assert (
-    rundir.checkpoint_steps(run_dir)[-1] == rundir.checkpoint_steps(tmp_path / "whole" / "points" / second["name"])[-1]
-  )
-  first = lambda rows: {k: v for k, v in rows[0].items() if k != "run"}
-  assert first(resumed) == first(whole)  # the point done before the interruption: the same result
+  assert [r["name"] for r in resumed] == [p["name"] for p in plan]
+  # The resumed point trained to the end of the plan, as the uninterrupted one did.
+  assert rundir.checkpoint_steps(run_dir)[-1] == rundir.checkpoint_steps(first_dir)[-1]
+  assert resumed[0] == part[0]  # the point done before the interruption: skipped, the same row
   for row in resumed:
     assert row["gait"] in ("fallen", "roll", "hop", "rock", "stuck", "asymmetric", "pacing", "walk", "other")
     assert row["env"] == {"terrain.seed": 0}

@@ -183,6 +183,7 @@ class Tars3dEnv(Env):
     self._n_substeps = c.N_SUBSTEPS
     self._dt = c.CONTROL_DT_S
     robot_model.check_choice("reward.progress_dt", cfg.reward.progress_dt, rewards.PROGRESS_DT)
+    rewards.check_scales(cfg.reward.scales)
     self._potential_dt = c.PHYSICS_DT_S if cfg.reward.progress_dt == "physics" else c.CONTROL_DT_S
     m = self._mj_model
     name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)
