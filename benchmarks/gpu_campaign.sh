@@ -13,7 +13,8 @@
 #             the default `tars3d train` (the full config: domain randomization) and the same with
 #             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
-# Env: EXTRA (more `tars3d train` arguments of the robust stages, e.g. "--size tiny" for a smoke run),
+# Env: EXTRA (more `tars3d train` arguments of the robust stages, e.g. "--size tiny" for a smoke run;
+#      NOMINAL_S=0 skips their nominal twins),
 #      OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
 #      EVALS (evaluations of the full-size runs, default 11: one every 5M steps of roll),
 #      WARM (default 1: the roll stage ends with a run on the warm cache).
@@ -43,6 +44,7 @@ robust() {  # TASK: the default (randomized) and the nominal run of TASK, seed 0
   TARS3D_COMPILE_CACHE=/tmp/cache_robust train "${task}_robust_s0" "$ROBUST_S" --task "$task" --seed 0 ${EXTRA:-}
   keep "runs/${task}_robust_s0"
   summarise "robust_$task" "runs/${task}_robust_s0"
+  [ "$NOMINAL_S" = 0 ] && return  # NOMINAL_S=0: the randomized run only
   TARS3D_COMPILE_CACHE=/tmp/cache_nominal train "${task}_nominal_s0" "$NOMINAL_S" --task "$task" --seed 0 \
     --set randomize.enabled=false ${EXTRA:-}
   keep "runs/${task}_nominal_s0"
