@@ -355,6 +355,31 @@ def robustness_section() -> str:
   return "\n".join(parts)
 
 
+def notebook_section() -> str:
+  """The notebook's wall time per section on a GPU (`notebook_times_*.json`), or the command."""
+  parts = [
+    "## The Colab notebook (`notebooks/tars3d_colab.ipynb`)",
+    "",
+    "Wall time of each section of a full run (Runtime > Run all on a GPU runtime, or "
+    "`jupyter nbconvert --to notebook --execute notebooks/tars3d_colab.ipynb`), as the notebook writes it to "
+    "`runs/notebook_times.json`. The test suite executes it in smoke mode (`TARS3D_NOTEBOOK_SMOKE=1`, the tiny "
+    "config) on a CPU.",
+    "",
+  ]
+  found = sorted(RESULTS_DIR.glob("notebook_times_*.json"))
+  for path in found:
+    r = _load(path)
+    parts += ["| section | wall time (s) |", "| --- | ---: |"]
+    parts += [f"| {name} | {sec:.0f} |" for name, sec in r["seconds"].items()]
+    parts += ["", _source(r["card"], r["date"], r["command"], path), ""]
+  if not found:
+    parts.append(
+      "Not measured yet on a GPU: run the notebook there and save `runs/notebook_times.json` as "
+      "`benchmarks/results/notebook_times_<card>.json` with `card`, `date` and `command` added."
+    )
+  return "\n".join(parts)
+
+
 # ---------------------------------------------------------------------------- pages
 def results_page() -> str:
   cards = policies()
@@ -414,7 +439,7 @@ def results_page() -> str:
   parts += [bench_section(), "", ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
-  parts += [robustness_section(), ""]
+  parts += [robustness_section(), "", notebook_section(), ""]
   return "\n".join(parts)
 
 
