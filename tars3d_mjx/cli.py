@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import signal
 import sys
@@ -177,6 +178,10 @@ def _cmd_sweep(args) -> int:
     if args.timesteps:
       ppo["num_timesteps"] = args.timesteps
     size = None if args.size == "auto" else args.size
+    if args.parallel > 1:
+      # This process evaluates finished points while the training processes hold their share of
+      # the GPU: it allocates as it goes instead of taking jax's default 75 %.
+      os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     rows = sweep.run_sweep(
       args.task,
       args.out,
@@ -515,7 +520,12 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--num-envs", type=int)
   p.add_argument("--timesteps", type=int)
   p.add_argument("--size", choices=("auto", "full", "small", "tiny"), default="auto")
-  p.add_argument("--parallel", type=int, default=1, help="points trained at once (processes sharing the device)")
+  p.add_argument(
+    "--parallel",
+    type=int,
+    default=1,
+    help="points trained at once (processes: one per GPU where there are several, sharing it otherwise)",
+  )
   p.add_argument("--episodes", type=int, default=16, help="evaluation episodes per point")
   p.add_argument("--seconds", type=float, default=10.0)
   p.add_argument("--out", required=True, help="the sweep's folder (rerun the command there to resume)")

@@ -254,11 +254,12 @@ def run_sweep(
         _train_point(task, run_dir, point, size, the_plan["ppo"], progress=False)
       finish(point)
   else:
-    env = dict(os.environ, XLA_PYTHON_CLIENT_MEM_FRACTION=f"{0.9 / parallel:.3f}")
+    gpus = visible_gpus()
     pending = list(todo)
-    running: list[tuple[dict, subprocess.Popen]] = []
+    free = list(range(parallel))  # process slots; slot k trains on GPU k mod len(gpus)
+    running: list[tuple[dict, subprocess.Popen, int]] = []
     while pending or running:
-      while pending and len(running) < parallel:
+      while pending and free:
         point = pending.pop(0)
         run_dir = out / "points" / point["name"]
         if _trained(run_dir):
@@ -267,11 +268,14 @@ def run_sweep(
         run_dir.parent.mkdir(parents=True, exist_ok=True)
         log = open(run_dir.parent / f"{point['name']}.log", "a")
         cmd = _train_command(task, run_dir, point, size, the_plan["ppo"])
-        running.append((point, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)))
-      for point, proc in list(running):
+        slot = free.pop(0)
+        env = dict(os.environ, **slot_env(slot, parallel, gpus))
+        running.append((point, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), slot))
+      for point, proc, slot in list(running):
         if proc.poll() is None:
           continue
-        running.remove((point, proc))
+        running.remove((point, proc, slot))
+        free.append(slot)
         if proc.returncode != 0:
           raise RuntimeError(
             f"point {point['name']} failed (exit {proc.returncode}); its log: {out / 'points' / (point['name'] + '.log')}"
@@ -284,6 +288,34 @@ def run_sweep(
   if rows and all(r.get("gait") for r in rows):
     plot(rows, out / "results.png")
   return rows
+
+
+def visible_gpus() -> list[str]:
+  """The NVIDIA GPUs training processes may use: $CUDA_VISIBLE_DEVICES, else `nvidia-smi -L`
+  (no GPU, or no driver: [])."""
+  ids = os.environ.get("CUDA_VISIBLE_DEVICES")
+  if ids is not None:
+    return [i.strip() for i in ids.split(",") if i.strip() and i.strip() != "-1"]
+  import shutil
+
+  if not shutil.which("nvidia-smi"):
+    return []
+  try:
+    listing = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=30).stdout
+  except (OSError, subprocess.SubprocessError):
+    return []
+  return [str(i) for i, line in enumerate(line for line in listing.splitlines() if line.startswith("GPU "))]
+
+
+def slot_env(slot: int, parallel: int, gpus: list[str]) -> dict:
+  """Environment of the training process in `slot` of `parallel`: with several GPUs, processes go
+  round-robin one per GPU (CUDA_VISIBLE_DEVICES); those sharing one split 80 % of its memory (the
+  sweep's own process evaluates finished points beside them, allocating as it goes)."""
+  per_device = -(-parallel // len(gpus)) if gpus else parallel
+  env = {"XLA_PYTHON_CLIENT_MEM_FRACTION": f"{0.8 / per_device:.3f}"}
+  if gpus:
+    env["CUDA_VISIBLE_DEVICES"] = gpus[slot % len(gpus)]
+  return env
 
 
 def _trained(run_dir: pathlib.Path) -> bool:

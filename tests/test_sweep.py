@@ -81,3 +81,17 @@ def test_a_sweep_interrupted_and_resumed_gives_the_table_of_an_uninterrupted_one
   assert again == resumed
   with pytest.raises(ValueError, match="holds another sweep"):
     sweep.run_sweep("roll", tmp_path / "part", [{"terrain.seed": 1}], **args)
+
+
+def test_parallel_points_go_one_per_gpu_and_share_its_memory(monkeypatch):
+  # Two GPUs, four processes: slots alternate between them, two per GPU, 40 % each.
+  envs = [sweep.slot_env(k, 4, ["0", "1"]) for k in range(4)]
+  assert [e["CUDA_VISIBLE_DEVICES"] for e in envs] == ["0", "1", "0", "1"]
+  assert {e["XLA_PYTHON_CLIENT_MEM_FRACTION"] for e in envs} == {"0.400"}
+  # One GPU (or a CPU): every process on it, 80 % split three ways; no device pinning on a CPU.
+  assert sweep.slot_env(2, 3, ["0"]) == {"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.267", "CUDA_VISIBLE_DEVICES": "0"}
+  assert sweep.slot_env(0, 2, []) == {"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.400"}
+  monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "2,5")
+  assert sweep.visible_gpus() == ["2", "5"]
+  monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "")
+  assert sweep.visible_gpus() == []
