@@ -153,8 +153,12 @@ def test_a_set_up_that_fails_midway_leaves_no_servo_torqued():
     assert port.openPort()  # the failed backend closed the port it had opened
     try:
       for dxl_id in range(1, 7):
-        value, result, _ = packet.read1ByteTxRx(port, dxl_id, dxl.ADDR_TORQUE_ENABLE)
-        assert result == sdk.COMM_SUCCESS and value == 0, f"servo {dxl_id} left torqued"
+        for _ in range(5):  # a reply the SDK's ~20 ms timeout misses on a loaded machine gets another read
+          value, result, _ = packet.read1ByteTxRx(port, dxl_id, dxl.ADDR_TORQUE_ENABLE)
+          if result == sdk.COMM_SUCCESS:
+            break
+        assert result == sdk.COMM_SUCCESS, f"servo {dxl_id}: no reply in 5 reads ({packet.getTxRxResult(result)})"
+        assert value == 0, f"servo {dxl_id} left torqued"
     finally:
       port.closePort()
   finally:
