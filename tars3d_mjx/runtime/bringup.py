@@ -25,7 +25,9 @@ ADDR_FIRMWARE_VERSION = 6  # 1 byte
 class _Bus:
   """A Protocol 2.0 port opened without touching the servos' torque."""
 
-  def __init__(self, port_name: str, config: RobotConfig, tries: int = 3):
+  # A missed status packet costs one SDK timeout (~20 ms at the default latency timer); five
+  # tries ride out a busy host without mistaking it for a missing servo.
+  def __init__(self, port_name: str, config: RobotConfig, tries: int = 5):
     import dynamixel_sdk as sdk
     from dynamixel_sdk import port_handler
 
@@ -45,15 +47,20 @@ class _Bus:
       model, result, _ = self.packet.ping(self.port, dxl_id)
       if result == self.sdk.COMM_SUCCESS:
         return model
+      self.port.clearPort()  # drop a late reply before the next try
     return None
 
   def read(self, dxl_id: int, addr: int, size: int):
     """(value or None, status error byte)."""
     read = {1: self.packet.read1ByteTxRx, 2: self.packet.read2ByteTxRx, 4: self.packet.read4ByteTxRx}[size]
     for _ in range(self.tries):
-      value, result, error = read(self.port, dxl_id, addr)
+      try:
+        value, result, error = read(self.port, dxl_id, addr)
+      except IndexError:  # the SDK parsed a late reply to an earlier, timed-out request: too short
+        result = None
       if result == self.sdk.COMM_SUCCESS:
         return value, error
+      self.port.clearPort()  # drop a late reply before the next try
     return None, 0
 
   def close(self) -> None:
