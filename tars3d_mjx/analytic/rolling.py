@@ -9,7 +9,7 @@ extension just before impact adds J / (m l^2) to the rate. All rates in rad/s, S
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 import math
 
 import numpy as np
@@ -245,7 +245,7 @@ def readings(p: WheelParams) -> dict:
   Neither reading gives the printed 5 mm, 0.51 m/s and CoT 0.145: `printed_follow` names the
   nearer reading per printed quantity.
   """
-  p = p.check() if p.hip_torque_nm == 0.0 else WheelParams(**{**asdict(p), "hip_torque_nm": 0.0})
+  p = replace(p, hip_torque_nm=0.0).check()  # the paper's steady state has no hip assist
   out = {
     "measured_rate": reading(p.pre_impact_rate, p),
     "post_impact": reading(collision(p.pre_impact_rate, p), p),
