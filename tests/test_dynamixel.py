@@ -146,21 +146,28 @@ def test_a_set_up_that_fails_midway_leaves_no_servo_torqued():
 
   emulator = ServoBusEmulator()
   try:
-    config = RobotConfig(ids=(1, 2, 3, 4, 5, 6, 99))  # servo 99 is not on the bus
-    with pytest.raises(ConnectionError, match="servo 99 does not answer"):
-      DynamixelBackend(emulator.port_name, config)
+    # Servos 1-6 start torqued, as a crashed earlier run leaves them; servo 99 is not on the bus.
     port, packet = sdk.PortHandler(emulator.port_name), sdk.PacketHandler(2.0)
-    assert port.openPort()  # the failed backend closed the port it had opened
+    assert port.openPort()
     try:
       for dxl_id in range(1, 7):
-        for _ in range(5):  # a reply the SDK's ~20 ms timeout misses on a loaded machine gets another read
-          value, result, _ = packet.read1ByteTxRx(port, dxl_id, dxl.ADDR_TORQUE_ENABLE)
+        for _ in range(5):  # a reply the SDK's ~20 ms timeout misses on a loaded machine gets another try
+          result, error = packet.write1ByteTxRx(port, dxl_id, dxl.ADDR_TORQUE_ENABLE, 1)
           if result == sdk.COMM_SUCCESS:
             break
-        assert result == sdk.COMM_SUCCESS, f"servo {dxl_id}: no reply in 5 reads ({packet.getTxRxResult(result)})"
-        assert value == 0, f"servo {dxl_id} left torqued"
+        assert emulator.table(dxl_id)[dxl.ADDR_TORQUE_ENABLE] == 1
     finally:
       port.closePort()
+    config = RobotConfig(ids=(1, 2, 3, 4, 5, 6, 99))
+    with pytest.raises(ConnectionError, match="servo 99 does not answer"):
+      DynamixelBackend(emulator.port_name, config)
+    # The servos' own control tables, read from the emulator rather than over the bus, where a
+    # late status packet of the failed backend's last writes could be taken for the answer.
+    torqued = [i for i in range(1, 7) if emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] != 0]
+    assert not torqued, f"servos {torqued} left torqued"
+    reopened = sdk.PortHandler(emulator.port_name)
+    assert reopened.openPort()  # the failed backend closed the port it had opened
+    reopened.closePort()
   finally:
     emulator.close()
 
