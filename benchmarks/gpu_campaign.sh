@@ -13,6 +13,10 @@
 #             the default `tars3d train` (the full config: domain randomization) and the same with
 #             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
+#   transform the default `tars3d train --task transform`, seed 0 ($TRANSFORM_S seconds); then
+#             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
+#             transition times, speed per mode) with a GIF, and the exported policy through the
+#             runtime `sim` backend on the same schedule
 # Env: EXTRA (more `tars3d train` arguments of the robust stages, e.g. "--size tiny" for a smoke run;
 #      NOMINAL_S=0 skips their nominal twins),
 #      OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
@@ -21,7 +25,7 @@
 set -u
 OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
 ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
-ROBUST_S=${ROBUST_S:-300}; NOMINAL_S=${NOMINAL_S:-240}
+ROBUST_S=${ROBUST_S:-300}; NOMINAL_S=${NOMINAL_S:-240}; TRANSFORM_S=${TRANSFORM_S:-480}
 mkdir -p "$OUT" runs
 unset MUJOCO_GL
 train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
@@ -89,9 +93,19 @@ for stage in ${STAGES:-small roll walk ppo}; do
     ppo)
       timeout 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
+    transform)
+      TARS3D_COMPILE_CACHE=/tmp/cache_transform train transform_s0 "$TRANSFORM_S" --task transform --seed 0 ${EXTRA:-}
+      keep runs/transform_s0
+      summarise transform --speed 0.2 runs/transform_s0
+      python3 -m tars3d_mjx.cli eval runs/transform_s0 --episodes "${TRANSFORM_EPISODES:-256}" --seed 1 \
+        --json "$OUT/transform_eval.json" --video "$OUT/transform.gif" > "$OUT/transform_eval.txt" 2>&1
+      echo "transform: eval exit $?" >&2
+      python3 -m tars3d_mjx.cli run --policy "$OUT/runs/transform_s0/policy.npz" --backend sim \
+        --mode-schedule walk:5,roll:5,walk:5,roll:5 > "$OUT/transform_sim.txt" 2>&1
+      echo "transform: runtime sim exit $?" >&2 ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
-    *) echo "unknown stage $stage (stages: small roll walk ppo robust_roll robust_walk)" >&2; exit 2 ;;
+    *) echo "unknown stage $stage (stages: small roll walk ppo robust_roll robust_walk transform)" >&2; exit 2 ;;
   esac
 done
 tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null

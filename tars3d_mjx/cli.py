@@ -9,6 +9,7 @@ import signal
 import sys
 
 from tars3d_mjx import constants as c
+from tars3d_mjx import modes
 from tars3d_mjx.constants import TASKS
 
 
@@ -327,6 +328,9 @@ def _stop_on_sigterm(signum, frame):
   raise SystemExit(f"tars3d run: stopped by signal {signal.Signals(signum).name}; safe state commanded")
 
 
+DEFAULT_MODE_SCHEDULE = "walk:5,roll:5,walk:5,roll:5"  # what a commanded policy follows without --mode-schedule
+
+
 def _cmd_run(args) -> int:
   import numpy as np
 
@@ -335,10 +339,25 @@ def _cmd_run(args) -> int:
   signal.signal(signal.SIGTERM, _stop_on_sigterm)
   policy = Policy.load(args.policy)
   spec = policy.spec
+  schedule = None
+  if args.mode_schedule:
+    if not spec.takes_command:
+      raise SystemExit(f"tars3d run: --mode-schedule: {args.policy} takes no mode command (a transform policy does)")
+    try:
+      schedule = modes.parse_schedule(args.mode_schedule)
+    except ValueError as e:
+      raise SystemExit(f"tars3d run: --mode-schedule: {e}") from None
+  elif spec.takes_command:
+    schedule = modes.parse_schedule(DEFAULT_MODE_SCHEDULE)
+    print(f"tars3d run: a commanded policy; mode schedule {DEFAULT_MODE_SCHEDULE}", file=sys.stderr)
+  duration = args.duration if args.duration is not None else sum(s for _, s in schedule) if schedule else 10.0
   if args.backend == "sim":
     from tars3d_mjx.runtime.sim import SimBackend
 
-    backend = SimBackend(initial_joints=np.where(spec.locked_mask, spec.locked_value, 0.0))
+    start = np.where(spec.locked_mask, spec.locked_value, 0.0)
+    if schedule and schedule[0][0] == "roll":  # a commanded policy starts in its first mode's pose
+      start[: len(c.HIP_JOINTS)] = c.ROLL_HIPS_RAD
+    backend = SimBackend(initial_joints=start)
   else:
     from tars3d_mjx.runtime.dynamixel import DynamixelBackend, RobotConfig
 
@@ -349,12 +368,13 @@ def _cmd_run(args) -> int:
       policy.action,
       backend,
       spec,
-      args.duration,
+      duration,
       realtime=args.realtime,
       safe_state=args.safe_state,
       log_path=args.log,
       status=lambda line: print("\r" + line, end="", file=sys.stderr, flush=True),
       escalate_after_s=args.escalate_after,
+      mode_schedule=schedule,
     )
   except KeyboardInterrupt:
     raise SystemExit(f"\ntars3d run: interrupted; safe state ({args.safe_state}) commanded") from None
@@ -561,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--backend", choices=("sim", "dynamixel"), default="sim")
   p.add_argument("--port", default="/dev/ttyUSB0")
   p.add_argument("--robot-config", help="JSON: servo ids, tick offsets, directions, baudrate")
-  p.add_argument("--duration", type=float, default=10.0)
+  p.add_argument("--duration", type=float, help="seconds (default: 10, or a mode schedule's length)")
   p.add_argument("--realtime", action="store_true", help="pace the loop at 100 Hz (default: as fast as possible)")
   p.add_argument(
     "--safe-state",
@@ -577,6 +597,12 @@ def build_parser() -> argparse.ArgumentParser:
     help="a fault that lasts this long turns hold into torque off and stops the run (default 0.5 s)",
   )
   p.add_argument("--log", help="write observations, actions, targets and faults here (JSON lines)")
+  p.add_argument(
+    "--mode-schedule",
+    metavar="MODE:S,...",
+    help=f"a transform policy's commands, e.g. walk:5,roll:5,walk:5 (modes: {', '.join(modes.MODES)}; "
+    f"default {DEFAULT_MODE_SCHEDULE}); the last mode holds after the schedule ends",
+  )
   p.set_defaults(fn=_cmd_run)
 
   p = sub.add_parser("robot", help="bring-up: check the servos and IMU, or calibrate the zero offsets (torque off)")

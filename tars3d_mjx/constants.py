@@ -23,7 +23,12 @@ SCENE_FLAT_XML = ASSETS_DIR / "scene_flat.xml"
 SCENE_TERRAIN_XML = ASSETS_DIR / "scene_terrain.xml"
 
 # --------------------------------------------------------------------------- names
-TASKS = ("walk", "roll", "terrain")  # the registered envs (tars3d_mjx.envs); the CLI lists them without importing jax
+TASKS = (
+  "walk",
+  "roll",
+  "terrain",
+  "transform",
+)  # the registered envs (tars3d_mjx.envs); the CLI lists them without importing jax
 NUM_LEGS = 4
 LEG_BODIES = ("leg_1", "leg_2", "leg_3", "leg_4")  # L1 outer-left ... L4 outer-right
 FOOT_BODIES = ("foot_1", "foot_2", "foot_3", "foot_4")

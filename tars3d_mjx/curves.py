@@ -66,7 +66,7 @@ def series(rows: list[dict]) -> dict:
   add("train speed", tr, lambda r: _per_step(r, "episode/forward_speed", "episode/length"))
   add("eval reward", ev, lambda r: r.get("eval/episode_reward"))
   add("train reward", tr, lambda r: r.get("episode/sum_reward"))
-  for term in rewards.TERM_NAMES:
+  for term in rewards.TERM_NAMES + rewards.MODE_TERM_NAMES:  # those a run does not log are left out
     add(f"term {term}", ev, lambda r, t=term: _per_step(r, f"eval/episode_reward/{t}", "eval/avg_episode_length"))
   add("eval length", ev, lambda r: r.get("eval/avg_episode_length"))
   add("train length", tr, lambda r: r.get("episode/length"))
@@ -94,7 +94,7 @@ def plot(run_dir, path=None) -> pathlib.Path:
   groups = [
     ["eval speed", "train speed"],
     ["eval reward", "train reward"],
-    [f"term {t}" for t in rewards.TERM_NAMES],
+    [f"term {t}" for t in rewards.TERM_NAMES + rewards.MODE_TERM_NAMES],
     ["eval length", "train length"],
     ["learning rate"],
     ["kl"],

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tars3d_mjx import compat, rundir
+from tars3d_mjx import compat, modes, rundir
 from tars3d_mjx import constants as c
 from tars3d_mjx.ppo_config import make_network_factory
 from tars3d_mjx.rollout import rollout
@@ -117,6 +117,66 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
   return metrics_from_arrays(arrays, env.task_spec.target_dir, env.dt, mass, seconds)
 
 
+# The transform task's evaluation schedule: both transitions twice over 20 s.
+TRANSFORM_SCHEDULE = "walk:5,roll:5,walk:5,roll:5"
+
+
+def transform_arrays(env, policy, episodes: int, steps: int, rng):
+  """(commanded mode [T, E], performed mode [T, E], done [T, E], forward speed [T, E]) of a
+  commanded env's rollout (traceable)."""
+  hips = env.qpos_index[: len(c.HIP_JOINTS)]
+
+  def record(s):
+    kin = jax.vmap(env.kinematics)(s.pipeline_state)
+    return s.info["mode"], modes.performed(jnp, s.pipeline_state.qpos[:, hips]), s.done, kin.lin_vel_b[:, 0]
+
+  state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
+  return rollout(env, policy, state, steps, record)[1]
+
+
+def transform_metrics_from_arrays(arrays, dt: float, settle_steps: int = 10) -> dict:
+  """Falls, transitions (success and median time per direction) and the speed in each commanded
+  mode, from `transform_arrays` (numpy); an episode ends at its first fall, and a transition
+  counts as done once the performed mode equals the command for `settle_steps` steps."""
+  commanded, performed, done, speed = map(np.asarray, arrays)
+  steps, episodes = done.shape
+  alive = np.cumprod(1.0 - done, axis=0) > 0  # alive after each step
+  alive_before = np.concatenate([np.ones((1, episodes), bool), alive[:-1]])
+  by_direction: dict[str, list] = {}
+  for e in range(episodes):
+    length = int(alive[:, e].sum())
+    for t in modes.transitions(commanded[:length, e], performed[:length, e], dt, settle_steps):
+      by_direction.setdefault(t["direction"], []).append(t["time_s"])
+  out = {
+    "episodes": episodes,
+    "seconds": steps * dt,
+    "fall_rate": float((alive.sum(0) < steps).mean()),
+    "transitions": {},
+    "speed_by_mode_m_s": {},
+    "performed_commanded_share": float((performed == commanded)[alive_before].mean()),
+  }
+  for direction, times in sorted(by_direction.items()):
+    done_times = [t for t in times if t is not None]
+    out["transitions"][direction] = {
+      "count": len(times),
+      "success_rate": len(done_times) / len(times),
+      "median_time_s": float(np.median(done_times)) if done_times else None,
+    }
+  for i, name in enumerate(modes.MODES):
+    mask = alive_before & (commanded == i)
+    if mask.any():
+      out["speed_by_mode_m_s"][name] = float(speed[mask].mean())
+  return out
+
+
+def transform_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -> dict:
+  """`transform_metrics_from_arrays` of `episodes` deterministic episodes of `env` (a commanded
+  env, e.g. with command.schedule = TRANSFORM_SCHEDULE)."""
+  steps = int(round(seconds / env.dt))
+  arrays = jax.jit(lambda rng: transform_arrays(env, policy, episodes, steps, rng))(jax.random.PRNGKey(seed))
+  return transform_metrics_from_arrays(arrays, env.dt)
+
+
 def evaluate(
   run_dir,
   episodes: int = 16,
@@ -149,6 +209,12 @@ def evaluate(
   except FileNotFoundError as e:
     raise ValueError(str(e)) from None
   metrics = {"run": str(run_dir), "step": step, "seed": seed, **rollout_metrics(env, policy, episodes, seconds, seed)}
+  if "command" in env.config:
+    # A commanded policy: also through the evaluation schedule, both transitions twice.
+    sched_env, sched_policy, _ = load_policy(run_dir, step, {**overrides, "command.schedule": TRANSFORM_SCHEDULE})
+    seconds_sched = sum(s for _, s in modes.parse_schedule(TRANSFORM_SCHEDULE))
+    metrics["schedule"] = TRANSFORM_SCHEDULE
+    metrics["transform"] = transform_metrics(sched_env, sched_policy, episodes, seconds_sched, seed)
   if terrain_amplitude_m is not None:
     metrics["terrain_amplitude_m"] = terrain_amplitude_m
   if physics:
@@ -180,4 +246,15 @@ def format_metrics(m: dict) -> str:
     "episode_length_s",
     "axle_turns",
   )
-  return "\n".join(f"{k:<20} {m[k]:.4g}" if isinstance(m[k], float) else f"{k:<20} {m[k]}" for k in keys if k in m)
+  lines = [f"{k:<20} {m[k]:.4g}" if isinstance(m[k], float) else f"{k:<20} {m[k]}" for k in keys if k in m]
+  if "transform" in m:
+    t = m["transform"]
+    lines.append(
+      f"schedule {m['schedule']}: falls {t['fall_rate']:.3g}, in the commanded mode {t['performed_commanded_share']:.3g}"
+    )
+    for direction, row in t["transitions"].items():
+      median = "-" if row["median_time_s"] is None else f"{row['median_time_s']:.2f} s"
+      lines.append(f"  {direction:<11} {row['success_rate']:.0%} of {row['count']}, median {median}")
+    for mode, speed in t["speed_by_mode_m_s"].items():
+      lines.append(f"  speed commanded {mode:<5} {speed:+.3f} m/s")
+  return "\n".join(lines)

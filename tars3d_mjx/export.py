@@ -9,7 +9,6 @@ import numpy as np
 
 from tars3d_mjx import rundir
 from tars3d_mjx.io import atomic_write_bytes
-from tars3d_mjx.observation import OBS_LAYOUT
 from tars3d_mjx.runtime.policy import SCHEMA_VERSION
 
 
@@ -27,8 +26,8 @@ def export_arrays(env, params, checksum: str) -> dict:
     "activation": np.array("elu"),
     "obs_mean": np.asarray(normalizer.mean, np.float32),
     "obs_std": np.asarray(normalizer.std, np.float32),
-    "obs_layout_names": np.array([n for n, _ in OBS_LAYOUT]),
-    "obs_layout_sizes": np.array([s for _, s in OBS_LAYOUT]),
+    "obs_layout_names": np.array([n for n, _ in env.observation_layout]),
+    "obs_layout_sizes": np.array([s for _, s in env.observation_layout]),
     "source_checksum": np.array(checksum),
     **env.task_spec.to_arrays(),
   }

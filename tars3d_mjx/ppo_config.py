@@ -57,6 +57,9 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
     # A longer horizon: with 0.97 walk policies learn to move but fall (the shipped walk policy,
     # policies/walk.md, trained with 0.99 from the start).
     cfg.update({"num_timesteps": 70_000_000, "num_evals": 8, "discounting": 0.99})
+  if task == "transform":
+    # Two gaits and the folds between them in one policy: the walk's horizon, more samples.
+    cfg.update({"num_timesteps": 150_000_000, "num_evals": 11, "discounting": 0.99})
   if size == "small":
     # 256 envs, each update one 20-step unroll of every env in 4 minibatches of 64 envs: 16
     # gradient steps per 5k samples, 4x the full config's per sample at the same network cost

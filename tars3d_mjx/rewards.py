@@ -35,9 +35,9 @@ def _reward_progress(potential_now, potential_prev, cap=0.0):
   `cap` (the env turns reward.target_speed_m_s into these units): the paper trained its walks at
   low target speeds, and a walker paid for every extra m/s trades its footing for speed."""
   progress = potential_now - potential_prev
-  if cap > 0:
-    progress = jnp.minimum(progress, cap)
-  return progress
+  if isinstance(cap, (int, float)):
+    return jnp.minimum(progress, cap) if cap > 0 else progress
+  return jnp.where(cap > 0, jnp.minimum(progress, cap), progress)  # a per-env cap (a commanded speed)
 
 
 def _reward_alive(like):
@@ -73,6 +73,27 @@ def _cost_joint_limit(dof_pos_scaled, soft_limit):
 def _reward_spin(axle_rate_rad_s, max_rate_rad_s):
   """The paper's angular-velocity reward for rolling: forward wheel rate about the axle."""
   return jnp.clip(axle_rate_rad_s, -max_rate_rad_s, max_rate_rad_s)
+
+
+def _reward_mode(performed, commanded):
+  """The transform task's mode reward: 1 while the pose performs the commanded mode
+  (modes.performed), 0 in between or in the other mode: nothing for lingering mid-fold."""
+  return jnp.where(performed == commanded, 1.0, 0.0)
+
+
+def _reward_transition(reached, reached_before):
+  """The transform task's one-off bonus: 1 on the step a commanded mode is first reached after
+  the command changed (`reached_before`: it had been reached since the change), else 0."""
+  return jnp.where(reached & ~reached_before, 1.0, 0.0)
+
+
+def mode_terms(*, performed, commanded, reached_before) -> dict:
+  """The transform task's terms beside `terms`: `mode` and `transition`, each [...]."""
+  reached = performed == commanded
+  return {"mode": _reward_mode(performed, commanded), "transition": _reward_transition(reached, reached_before)}
+
+
+MODE_TERM_NAMES = ("mode", "transition")
 
 
 def terms(
@@ -119,7 +140,8 @@ def check_scales(scales: Mapping) -> None:
 
 
 def combine(unscaled: Mapping, scales: Mapping, terminated, death_cost: float):
-  """(total [...], scaled terms): the scaled sum, replaced by death_cost where terminated."""
-  scaled = {name: unscaled[name] * scales[name] for name in TERM_NAMES}
+  """(total [...], scaled terms): the scaled sum of the terms in `unscaled` (those of `terms`, and
+  a task's own such as `mode_terms`), replaced by death_cost where terminated."""
+  scaled = {name: unscaled[name] * scales[name] for name in unscaled}
   total = sum(scaled.values())
   return jnp.where(terminated, death_cost, total), scaled

@@ -5,7 +5,7 @@ numpy only, so the robot side loads it without jax."""
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,6 +28,14 @@ class TaskSpec:
   angular_velocity_scale: float
   dof_vel_scale: float
   control_dt_s: float
+  # A commanded policy's target speed per mode (modes.MODES: walk, roll; m/s); empty for a
+  # single-task policy. Files exported before the command existed lack it.
+  command_speeds_m_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+  @property
+  def takes_command(self) -> bool:
+    """Whether the policy's observation ends with the mode command (modes.COMMAND_LAYOUT)."""
+    return np.asarray(self.command_speeds_m_s).size > 0
 
   def __post_init__(self):
     if self.up_kind not in UP_KINDS:
@@ -39,7 +47,8 @@ class TaskSpec:
 
   @classmethod
   def from_arrays(cls, data) -> "TaskSpec":
-    """From a mapping of arrays (e.g. an opened .npz); raises KeyError naming a missing field."""
+    """From a mapping of arrays (e.g. an opened .npz); raises KeyError naming a missing field
+    (a field with a default may be missing)."""
     kinds = {
       "joint_names": lambda a: tuple(a.tolist()),
       "locked_mask": lambda a: np.asarray(a, bool),
@@ -49,10 +58,18 @@ class TaskSpec:
       "dof_vel_scale": float,
       "control_dt_s": float,
     }
-    return cls(**{f.name: kinds.get(f.name, np.asarray)(data[f.name]) for f in dataclasses.fields(cls)})
+    names = set(data.keys() if hasattr(data, "keys") else data.files)
+    return cls(
+      **{
+        f.name: kinds.get(f.name, np.asarray)(data[f.name])
+        for f in dataclasses.fields(cls)
+        if f.name in names or f.name in REQUIRED_FIELDS
+      }
+    )
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(TaskSpec))
+REQUIRED_FIELDS = tuple(f.name for f in dataclasses.fields(TaskSpec) if f.default_factory is dataclasses.MISSING)
 
 
 @dataclass(frozen=True)
@@ -120,6 +137,9 @@ def check_against_robot(spec: TaskSpec, limits: RobotLimits | None = None, tol: 
     value = getattr(spec, name)
     if not (np.isfinite(value) and value > 0):
       raise ValueError(f"{name} = {value} must be positive and finite")
+  speeds = np.asarray(spec.command_speeds_m_s, float)
+  if speeds.size and (speeds.shape != (2,) or not np.all(np.isfinite(speeds)) or np.any(speeds < 0)):
+    raise ValueError(f"command_speeds_m_s {speeds.tolist()} must be two speeds >= 0 (walk, roll) or empty")
   direction = np.asarray(spec.target_dir, float)
   if direction.shape != (2,) or not np.all(np.isfinite(direction)) or abs(np.linalg.norm(direction) - 1) > 1e-3:
     raise ValueError(f"target_dir {direction.tolist()} is not a unit vector in the plane")

@@ -19,16 +19,17 @@ from tars3d_mjx.observation import OBS_SIZE, OBS_SLICES
 def test_reset_and_step_finite(compiled_env, name):
   env, reset, step = compiled_env(name)
   state = reset(jax.random.split(jax.random.PRNGKey(1), NUM_ENVS))
-  assert state.obs.shape == (NUM_ENVS, OBS_SIZE) == (NUM_ENVS, env.observation_size)
+  assert state.obs.shape == (NUM_ENVS, env.policy_observation_size) == (NUM_ENVS, env.observation_size)
+  assert env.policy_observation_size == OBS_SIZE + (2 if name == "transform" else 0)
   key = jax.random.PRNGKey(2)
   for _ in range(5):
     key, k = jax.random.split(key)
     state = step(state, jax.random.uniform(k, (NUM_ENVS, env.action_size), minval=-1, maxval=1))
   assert np.all(np.isfinite(state.obs)) and np.all(np.isfinite(state.reward))
-  for term in rewards.TERM_NAMES:
+  for term in env.REWARD_TERMS:
     assert state.metrics[f"reward/{term}"].shape == (NUM_ENVS,)
   # The logged terms add up to the reward on steps that did not terminate.
-  total = sum(state.metrics[f"reward/{t}"] for t in rewards.TERM_NAMES)
+  total = sum(state.metrics[f"reward/{t}"] for t in env.REWARD_TERMS)
   alive = state.done == 0
   np.testing.assert_allclose(np.asarray(total)[alive], np.asarray(state.reward)[alive], rtol=1e-5, atol=1e-5)
   # It is standing or rolling upright after 50 ms, not lying down.
@@ -312,3 +313,33 @@ def test_every_logged_reward_term_from_raw_states(compiled_env, name):
   # The comparison is not of zeros: every term with a non-zero scale took a non-zero value.
   live = [t for t in rewards.TERM_NAMES if cfg.reward.scales[t] != 0 and t != "dof_at_limit"]
   assert all(seen[t] > 0 for t in live), seen
+
+
+def test_the_first_step_after_an_auto_reset_starts_from_the_reset_state():
+  """Brax's auto-reset puts back the first pipeline state but not `info`: the first step of the
+  next episode must pay the progress from the reset state, not from where the last one ended
+  (which, after an episode that went somewhere, is a jump of the whole episode's distance)."""
+  from brax.envs.wrappers import training as brax_wrappers
+
+  env = tars3d_mjx.make_env("roll")
+  wrapped = brax_wrappers.wrap(env, episode_length=4)
+  state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+  step = jax.jit(wrapped.step)
+  site = env.axle_site_id
+  distance = lambda s: np.linalg.norm(
+    np.asarray(s.info["target_xy"]) - np.asarray(s.pipeline_state.site_xpos[:, site, :2]), axis=-1
+  )
+  action = jnp.full((2, env.action_size), 0.5)
+  for k in range(6):
+    before = distance(state)
+    if k == 3:  # the last step of the first episode: push the robots 0.2 m toward the target
+      moved = state.pipeline_state.replace(qpos=state.pipeline_state.qpos.at[:, 0].add(0.2))
+      state = state.replace(pipeline_state=jax.jit(jax.vmap(env._mjx_forward, in_axes=(None, 0)))(env.sys, moved))
+      before = distance(state)
+    state = step(state, action)
+    if k == 3:
+      assert np.all(np.asarray(state.done) == 1)  # episode ended; the state is the reset one again
+      continue
+    progress = (before - distance(state)) / c.PHYSICS_DT_S
+    np.testing.assert_allclose(np.asarray(state.metrics["reward/progress"]), progress, atol=0.1)
+    assert np.all(np.abs(progress) < 50), progress  # ~0.2 m / 2 ms = 100 if it started from the old episode

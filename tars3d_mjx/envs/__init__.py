@@ -6,9 +6,10 @@ from tars3d_mjx import constants as c
 from tars3d_mjx.envs.base import Tars3dEnv
 from tars3d_mjx.envs.roll import Roll
 from tars3d_mjx.envs.terrain import Terrain
+from tars3d_mjx.envs.transform import Transform
 from tars3d_mjx.envs.walk import Walk
 
-_REGISTRY = {"walk": Walk, "roll": Roll, "terrain": Terrain}
+_REGISTRY = {"walk": Walk, "roll": Roll, "terrain": Terrain, "transform": Transform}
 ENV_NAMES = tuple(_REGISTRY)
 assert ENV_NAMES == c.TASKS, (ENV_NAMES, c.TASKS)  # the CLI's list of tasks, kept free of jax
 

@@ -1,7 +1,14 @@
 """The TARS3D robot env on Brax's `Env` interface, with MJX (JAX implementation) physics.
 
 Tasks subclass `Tars3dEnv` and change only what differs: the default config (reward scales,
-locked joints, pose), `_up_projection` (what "upright" means) and the scene.
+locked joints, pose), `_up_projection` (what "upright" means) and the scene; a task with a
+command (`transform`) also adds observation fields, reward terms and per-episode state through
+the hooks `_command_*`, `_reward_terms` and `_terminated`.
+
+Episodes restart through Brax's auto-reset, which puts back the first `pipeline_state` and
+observation but not `info`. A step therefore takes what it carries over from the previous step
+(the progress potential, the last joint targets, the latency queue, the start position) from
+the state it starts from wherever that state is a fresh reset (`pipeline_state.time == 0`).
 """
 
 from __future__ import annotations
@@ -142,6 +149,12 @@ class Kinematics(NamedTuple):
   legs_z: jax.Array  # [4, 3] each leg's long axis (world)
 
 
+def k_episode_command(rng):
+  """The key of a commanded task's per-episode draws: folded from the reset key, so that the
+  other draws of `reset` stay what they are without a command."""
+  return jax.random.fold_in(rng, 2)
+
+
 INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
 
 # mjx.Data fields that carry the simulation from one step to the next, plus those the env reads.
@@ -152,6 +165,7 @@ class Tars3dEnv(Env):
   """TARS3D walking toward a far target (the base task; `walk` uses it as is)."""
 
   UP_KIND = "legs"  # what up_proj measures; the robot runtime computes the same
+  REWARD_TERMS = rewards.TERM_NAMES  # logged as reward/<term>
 
   def __init__(self, config: ml_collections.ConfigDict | None = None, overrides=None):
     config = config or self.default_config()
@@ -249,15 +263,22 @@ class Tars3dEnv(Env):
     return self._randomized and bool(self._config.randomize.privileged_critic)
 
   @property
+  def observation_layout(self) -> tuple:
+    """(name, size) of each field of the policy's observation: observation.OBS_LAYOUT, and a
+    commanded task's command fields after it."""
+    return obs_lib.OBS_LAYOUT
+
+  @property
   def observation_size(self):
+    size = self.policy_observation_size
     if self.privileged_critic:
-      return {"state": (obs_lib.OBS_SIZE,), "privileged_state": (obs_lib.OBS_SIZE + randomize.PRIVILEGED_SIZE,)}
-    return obs_lib.OBS_SIZE
+      return {"state": (size,), "privileged_state": (size + randomize.PRIVILEGED_SIZE,)}
+    return size
 
   @property
   def policy_observation_size(self) -> int:
     """The size of what the policy sees (the robot's measurements), whatever the critic sees."""
-    return obs_lib.OBS_SIZE
+    return sum(size for _, size in self.observation_layout)
 
   @staticmethod
   def policy_obs(obs):
@@ -379,6 +400,33 @@ class Tars3dEnv(Env):
     over = self._up_projection(kin) < t.min_up_proj
     return low | tipped | over
 
+  def _initial_joints(self, rng) -> jax.Array:
+    """The episode's starting joint positions [7] before the reset noise (`rng`: the key of
+    `_command_reset`, so a commanded task can start in its first mode's pose)."""
+    return self._init_joints
+
+  def _terminated(self, kin, data, info) -> jax.Array:
+    """Whether this step ends the episode (the termination rules; a task may add to them)."""
+    return self._fallen(kin)
+
+  # ------------------------------------------------------------------ hooks of commanded tasks
+  def _command_reset(self, rng) -> dict:
+    """A commanded task's per-episode state, added to `info` at reset (none here)."""
+    return {}
+
+  def _command_step(self, info: dict, fresh) -> dict:
+    """`info` with the command advanced by one control step (`fresh`: the episode starts here)."""
+    return info
+
+  def _command_obs(self, info):
+    """The observation's command fields [COMMAND_SIZE], or None for a task without a command."""
+    return None
+
+  def _reward_terms(self, inputs: dict, data, kin, info) -> tuple[dict, dict]:
+    """(unscaled reward terms, info) from the inputs of `rewards.terms`; a task may reweigh
+    them, add its own and update its state in info."""
+    return rewards.terms(**inputs), info
+
   def _ground_offset(self) -> float:
     # On rough ground the axle may sit up to one amplitude lower than on the flat.
     return -self._config.terrain.amplitude_m if self._config.scene == "terrain" else 0.0
@@ -395,7 +443,9 @@ class Tars3dEnv(Env):
     k_xy, k_q, k_v, k_yaw = jax.random.split(rng, 4)
     n_hips = len(c.HIP_JOINTS)
     span = jnp.array([cfg.noise.init_joint_rad] * n_hips + [cfg.noise.init_slide_m] * len(c.SLIDE_JOINTS))
-    joints = self._init_joints + jax.random.uniform(k_q, span.shape, minval=-span, maxval=span)
+    joints = self._initial_joints(k_episode_command(rng)) + jax.random.uniform(
+      k_q, span.shape, minval=-span, maxval=span
+    )
     joints = jnp.where(self._locked, self._locked_value, jnp.clip(joints, self._lower, self._upper))
     yaw = jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0) * cfg.noise.init_yaw_rad
     quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
@@ -420,8 +470,9 @@ class Tars3dEnv(Env):
       k_episode, info["draw_rng"], info["obs_rng"] = jax.random.split(jax.random.fold_in(rng, 1), 3)
       info["latency"], info["imu_bias"] = randomize.draw_episode(self.draws, k_episode)
       info["action_queue"] = jnp.zeros((self._config.randomize.latency_steps + 1, self.action_size))
+    info.update(self._command_reset(k_episode_command(rng)))
     obs = self._observation(data, kin, info, self._projections(data, kin, info))
-    metrics = {f"reward/{name}": jnp.zeros(()) for name in rewards.TERM_NAMES}
+    metrics = {f"reward/{name}": jnp.zeros(()) for name in self.REWARD_TERMS}
     metrics.update({"forward_speed": jnp.zeros(()), "nonfinite": jnp.zeros(()), "distance": jnp.zeros(())})
     return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 
@@ -437,15 +488,23 @@ class Tars3dEnv(Env):
     action = jnp.clip(action, -1.0, 1.0)
     info = dict(state.info)
     start = state.pipeline_state
+    fresh = start.time == 0.0  # a reset state: what info carries over belongs to an older episode
+    kin0 = self._kinematics(start)
+    info["potential"] = jnp.where(fresh, self._potential(kin0, info["target_xy"]), info["potential"])
+    info["joint_target"] = jnp.where(fresh, start.ctrl, info["joint_target"])
+    info["start_xy"] = jnp.where(fresh, kin0.centre[:2], info["start_xy"])
+    info = self._command_step(info, fresh)
     applied = action
     if self._randomized:
       # Latency: the servos act on the action of `latency` control periods ago.
-      queue = jnp.concatenate([action[None], state.info["action_queue"][:-1]])
+      pending = jnp.where(fresh, 0.0, state.info["action_queue"])
+      queue = jnp.concatenate([action[None], pending[:-1]])
       applied = queue[info["latency"]]
       info["action_queue"] = queue
       info["draw_rng"], k_push, info["obs_rng"] = jax.random.split(state.info["draw_rng"], 3)
       start = start.replace(qvel=start.qvel.at[0:2].add(randomize.push_velocity(self.draws, k_push)))
-    target = self.action_to_target(applied, state.info["joint_target"])
+    prev_target = info["joint_target"]
+    target = self.action_to_target(applied, prev_target)
     data = self._physics(start, target)
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     # A blown-up state never leaves the env: keep the last good one and end the episode. Only
@@ -455,24 +514,30 @@ class Tars3dEnv(Env):
     keep = lambda name: jnp.where(finite, getattr(data, name), getattr(old, name))
     data = data.replace(**{name: keep(name) for name in _STATE_FIELDS})
     kin = self._kinematics(data)
-    info["joint_target"] = jnp.where(finite, target, state.info["joint_target"])
+    info["joint_target"] = jnp.where(finite, target, prev_target)
     info["last_action"] = action
+    potential_prev = info["potential"]
     info["potential"] = self._potential(kin, info["target_xy"])
-    fallen = self._fallen(kin)
+    fallen = self._terminated(kin, data, info)
     proj = self._projections(data, kin, info)  # shared by the reward and the observation
-    unscaled = rewards.terms(
-      potential_now=info["potential"],
-      potential_prev=state.info["potential"],
-      up_proj=proj["up_proj"],
-      heading_proj=proj["heading_proj"],
-      action=action,
-      dof_vel=data.qvel[self._qvel_idx],
-      dof_pos_scaled=proj["dof_pos_scaled"],
-      axle_rate_rad_s=kin.ang_vel_b[1],
-      dof_vel_scale=cfg.reward.dof_vel_scale,
-      joint_soft_limit=cfg.reward.joint_soft_limit,
-      spin_max_rad_s=cfg.reward.spin_max_rad_s,
-      progress_cap=cfg.reward.target_speed_m_s * self._dt / self._potential_dt,
+    unscaled, info = self._reward_terms(
+      dict(
+        potential_now=info["potential"],
+        potential_prev=potential_prev,
+        up_proj=proj["up_proj"],
+        heading_proj=proj["heading_proj"],
+        action=action,
+        dof_vel=data.qvel[self._qvel_idx],
+        dof_pos_scaled=proj["dof_pos_scaled"],
+        axle_rate_rad_s=kin.ang_vel_b[1],
+        dof_vel_scale=cfg.reward.dof_vel_scale,
+        joint_soft_limit=cfg.reward.joint_soft_limit,
+        spin_max_rad_s=cfg.reward.spin_max_rad_s,
+        progress_cap=cfg.reward.target_speed_m_s * self._dt / self._potential_dt,
+      ),
+      data,
+      kin,
+      info,
     )
     reward, scaled = rewards.combine(unscaled, cfg.reward.scales, fallen, cfg.reward.death_cost)
     reward = jnp.where(finite, reward, 0.0)
@@ -518,7 +583,12 @@ class Tars3dEnv(Env):
       last_action=info["last_action"],
     )
     cfg = self._config
-    build = lambda x: obs_lib.build_observation(jnp, x, cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)
+    command = self._command_obs(info)
+
+    def build(x):
+      out = obs_lib.build_observation(jnp, x, cfg.obs.angular_velocity_scale, cfg.reward.dof_vel_scale)
+      return out if command is None else jnp.concatenate([out, command])
+
     if not self._randomized:
       return build(inputs)
     noisy = randomize.noisy_inputs(inputs, self.draws, info["imu_bias"], self._upper - self._lower, info["obs_rng"])

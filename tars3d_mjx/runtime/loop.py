@@ -9,6 +9,7 @@ import numpy as np
 
 from tars3d_mjx import actions as actions_lib
 from tars3d_mjx import constants as c
+from tars3d_mjx import modes
 from tars3d_mjx import observation as obs_lib
 from tars3d_mjx.runtime.estimator import ComplementaryEstimator, leg_rotations
 from tars3d_mjx.runtime.safety import check_limits, safe_targets
@@ -17,8 +18,9 @@ from tars3d_mjx.spec import TaskSpec, robot_limits
 SAFE_STATES = ("hold", "torque_off")
 
 
-def observe(spec: TaskSpec, est, meas, target_xy, last_action) -> np.ndarray:
-  """The policy's observation on the robot, through the env's own builder."""
+def observe(spec: TaskSpec, est, meas, target_xy, last_action, mode: int | None = None) -> np.ndarray:
+  """The policy's observation on the robot, through the env's own builder; a commanded policy's
+  ends with the command of `mode` (modes.MODES index) at the policy's speed for it."""
   frame, axle, forward = obs_lib.heading_frame(np, est.rot)
   yaw, roll, pitch = obs_lib.frame_angles(np, est.rot, frame)
   hips = meas.joint_pos[: len(c.HIP_JOINTS)]
@@ -42,7 +44,12 @@ def observe(spec: TaskSpec, est, meas, target_xy, last_action) -> np.ndarray:
     dof_vel=meas.joint_vel,
     last_action=last_action,
   )
-  return obs_lib.build_observation(np, inputs, spec.angular_velocity_scale, spec.dof_vel_scale).astype(np.float32)
+  obs = obs_lib.build_observation(np, inputs, spec.angular_velocity_scale, spec.dof_vel_scale)
+  if spec.takes_command:
+    if mode is None:
+      raise ValueError("this policy takes a mode command: give a mode schedule (e.g. walk:5,roll:5)")
+    obs = np.concatenate([obs, modes.command_vector(np, mode, spec.command_speeds_m_s[mode])])
+  return obs.astype(np.float32)
 
 
 def check_fault(
@@ -109,6 +116,7 @@ def run(
   max_imu_age_s: float = 0.05,
   max_overrun_s: float = 0.02,
   escalate_after_s: float = 0.5,
+  mode_schedule=None,
 ) -> dict:
   """Run the loop for duration_s; returns a summary (speed, jitter, faults).
 
@@ -119,11 +127,19 @@ def run(
   disables the servos and stops. Each fault is logged with its reason. However the loop ends
   (its duration, a fault, an exception, Ctrl-C or SIGTERM raised as an exception), it commands
   the safe state before returning or raising; the log (`log_path`, JSON lines) is written as
-  it runs and ends with the summary."""
+  it runs and ends with the summary.
+
+  A commanded policy (`spec.takes_command`) follows `mode_schedule` (`modes.parse_schedule`'s
+  ((mode, seconds), ...)); the summary then holds each transition and its time, from the mode
+  the measured hips perform. The safety layer and rate limits apply during a fold as always."""
   if safe_state not in SAFE_STATES:
     raise ValueError(f"unknown safe state {safe_state!r}; valid: {', '.join(SAFE_STATES)}")
   if not (escalate_after_s > 0):
     raise ValueError(f"escalate_after_s = {escalate_after_s} must be positive")
+  if spec.takes_command and not mode_schedule:
+    raise ValueError("this policy takes a mode command: give a mode schedule (e.g. walk:5,roll:5)")
+  if mode_schedule and not spec.takes_command:
+    raise ValueError("a mode schedule was given, but this policy takes no mode command (a transform policy does)")
   limits = robot_limits()
   low, high = np.maximum(spec.ctrl_low, limits.low), np.minimum(spec.ctrl_high, limits.high)
   max_step = np.minimum(spec.max_step, limits.max_step)
@@ -150,6 +166,7 @@ def run(
   fault_since = None
   tick = time.perf_counter()
   period_start = None
+  commanded, performed, positions = [], [], []  # per period of a commanded run
   try:
     for k in range(steps):
       meas = backend.read()
@@ -169,7 +186,13 @@ def run(
       else:
         fault_since = None
         est = estimator.update(meas)
-        obs = observe(spec, est, meas, target_xy, last_action)
+        mode = modes.schedule_at(mode_schedule, k * c.CONTROL_DT_S) if mode_schedule else None
+        obs = observe(spec, est, meas, target_xy, last_action, mode)
+        if mode is not None:
+          commanded.append(mode)
+          performed.append(int(modes.performed(np, np.asarray(meas.joint_pos))))
+          if truth0:
+            positions.append(backend.ground_truth()["centre"][:2] @ spec.target_dir)
         action = np.asarray(policy(obs), float) if np.all(np.isfinite(obs)) else np.full(len(targets), np.nan)
         desired = actions_lib.action_to_target(
           np, action, targets, low, high, spec.locked_mask, spec.locked_value, max_step
@@ -208,6 +231,15 @@ def run(
     "period_p99_ms": float(np.percentile(period, 99) * 1e3),
     "jitter_p99_ms": float(np.percentile(np.abs(period - c.CONTROL_DT_S), 99) * 1e3) if realtime else None,
   }
+  if mode_schedule:
+    summary["transitions"] = modes.transitions(commanded, performed, c.CONTROL_DT_S)
+    if len(positions) > 1:
+      speed = np.diff(positions) / c.CONTROL_DT_S  # forward speed over each period, by its command
+      summary["speed_by_mode_m_s"] = {
+        name: float(speed[np.asarray(commanded[:-1]) == i].mean())
+        for i, name in enumerate(modes.MODES)
+        if np.any(np.asarray(commanded[:-1]) == i)
+      }
   if truth0 and truth1:
     summary["forward_speed_m_s"] = float((truth1["centre"][:2] - truth0["centre"][:2]) @ spec.target_dir / duration_s)
   log.write({"summary": summary})

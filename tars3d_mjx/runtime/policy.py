@@ -4,7 +4,8 @@ File schema (SCHEMA_VERSION 1), every entry a numpy array:
   schema_version, obs_size, action_size, control_dt_s, layer_count, activation ("elu")
   obs_mean [obs], obs_std [obs]                    Brax running-statistics normaliser
   layer_{i}_kernel [in, out], layer_{i}_bias [out]  policy MLP; the last layer outputs loc and scale
-  obs_layout_names, obs_layout_sizes               must match tars3d_mjx.observation.OBS_LAYOUT
+  obs_layout_names, obs_layout_sizes               tars3d_mjx.observation.OBS_LAYOUT, followed by
+                                                   modes.COMMAND_LAYOUT for a commanded policy
   source_checksum                                   sha256 of the checkpoint files exported
   the fields of `tars3d_mjx.spec.TaskSpec`          action mapping, rate limits, task facts
 """
@@ -17,7 +18,7 @@ import zipfile
 
 import numpy as np
 
-from tars3d_mjx.spec import FIELDS as SPEC_FIELDS
+from tars3d_mjx.spec import REQUIRED_FIELDS as SPEC_FIELDS
 from tars3d_mjx.spec import TaskSpec, check_against_robot
 
 SCHEMA_VERSION = 1
@@ -81,11 +82,14 @@ class Policy:
       raise PolicyFileError(f"{path}: schema version {version}, this runtime reads {SCHEMA_VERSION}; re-export it")
     if str(data["activation"]) != "elu":
       raise PolicyFileError(f"{path}: activation {data['activation']!s} unsupported (valid: elu)")
+    from tars3d_mjx.modes import COMMAND_LAYOUT
     from tars3d_mjx.observation import OBS_LAYOUT
 
     layout = tuple(zip(data["obs_layout_names"].tolist(), data["obs_layout_sizes"].tolist()))
-    if layout != OBS_LAYOUT:
-      raise PolicyFileError(f"{path}: observation layout {layout} differs from this runtime's {OBS_LAYOUT}")
+    commanded = "command_speeds_m_s" in data.files and data["command_speeds_m_s"].size > 0
+    expected = OBS_LAYOUT + COMMAND_LAYOUT if commanded else OBS_LAYOUT
+    if layout != expected:
+      raise PolicyFileError(f"{path}: observation layout {layout} differs from this runtime's {expected}")
     n = int(data["layer_count"])
     layers = sorted(k for k in data.files if k.startswith("layer_") and k.endswith("_kernel"))
     if n < 1 or len(layers) != n:
@@ -96,7 +100,7 @@ class Policy:
     except KeyError as e:
       raise PolicyFileError(f"{path}: missing entry {e} of a {n}-layer network") from e
     obs_size, action_size = int(data["obs_size"]), int(data["action_size"])
-    expected_obs = sum(size for _, size in OBS_LAYOUT)
+    expected_obs = sum(size for _, size in expected)
     if obs_size != expected_obs:
       raise PolicyFileError(f"{path}: obs_size = {obs_size}; the runtime builds {expected_obs} observations")
     width = obs_size

@@ -1,0 +1,273 @@
+"""The `transform` task: the mode command, its changes, the mode terms, the performed-mode labels
+on a scripted fold, and a commanded policy through the runtime."""
+
+import math
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tars3d_mjx
+from tars3d_mjx import constants as c
+from tars3d_mjx import evaluate, modes, rewards
+from tars3d_mjx import observation as obs_lib
+from tars3d_mjx.rollout import rollout
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+COMMAND = slice(obs_lib.OBS_SIZE, obs_lib.OBS_SIZE + modes.COMMAND_SIZE)
+FOLD_ACTION = (math.pi / 2) / c.HIP_RANGE_RAD  # the action that sends an outer hip to 90 deg
+
+
+def test_performed_mode_from_the_outer_hips():
+  deg = np.radians
+  hips = np.array(
+    [
+      [0.0, 0.3, 0.0],  # standing
+      [deg(30), -0.5, deg(-35)],  # mid-stride of a walk
+      [deg(90), 0.0, deg(90)],  # the roll pose
+      [deg(-80), 0.2, deg(75)],  # folded the other way on one side: still a wheel each side
+      [deg(90), 0.0, deg(10)],  # one side folded: in between
+      [deg(55), 0.0, deg(55)],  # half-way
+    ]
+  )
+  want = [modes.WALK, modes.WALK, modes.ROLL, modes.ROLL, modes.BETWEEN, modes.BETWEEN]
+  assert modes.performed(np, hips).tolist() == want
+  assert np.asarray(modes.performed(jnp, jnp.asarray(hips))).tolist() == want
+
+
+def test_mode_schedules_parse_and_refuse_bad_input():
+  sched = modes.parse_schedule("walk:5, roll:2.5,walk:1")
+  assert sched == (("walk", 5.0), ("roll", 2.5), ("walk", 1.0))
+  assert [modes.schedule_at(sched, t) for t in (0, 4.99, 5.0, 7.49, 7.5, 100)] == [0, 0, 1, 1, 0, 0]
+  for bad, message in (
+    ("", "empty mode schedule"),
+    ("walk:5,fly:2", r"unknown mode 'fly'.*valid: walk, roll"),
+    ("walk", r"'walk' needs a positive duration"),
+    ("roll:-1", r"'roll:-1' needs a positive duration"),
+    ("roll:x", r"'roll:x' needs a positive duration"),
+  ):
+    with pytest.raises(ValueError, match=message):
+      modes.parse_schedule(bad)
+
+
+def test_transitions_are_timed_from_the_command_to_a_settled_mode():
+  dt = 0.01
+  commanded = [0] * 10 + [1] * 40 + [0] * 30
+  # walk, then 12 steps mid-fold, a 3-step touch of roll, 2 steps between, then roll (settled
+  # from step 10 + 17); back to walk after 5 steps between; then never settled.
+  performed = [0] * 10 + [-1] * 12 + [1] * 3 + [-1] * 2 + [1] * 23 + [-1] * 5 + [0] * 25
+  out = modes.transitions(commanded, performed, dt, settle_steps=10)
+  assert [t["direction"] for t in out] == ["walk->roll", "roll->walk"]
+  assert out[0]["step"] == 10 and out[0]["time_s"] == pytest.approx(17 * dt)
+  assert out[1]["time_s"] == pytest.approx(5 * dt)
+  assert modes.transitions(commanded, [0] * 80, dt)[0]["time_s"] is None  # never rolled
+
+
+def test_mode_terms_by_hand():
+  performed = jnp.array([modes.WALK, modes.BETWEEN, modes.ROLL, modes.ROLL, modes.WALK])
+  commanded = jnp.array([modes.WALK, modes.ROLL, modes.ROLL, modes.ROLL, modes.ROLL])
+  reached_before = jnp.array([True, False, False, True, False])
+  out = rewards.mode_terms(performed=performed, commanded=commanded, reached_before=reached_before)
+  assert out["mode"].tolist() == [1, 0, 1, 1, 0]  # nothing mid-fold or in the other mode
+  assert out["transition"].tolist() == [0, 0, 1, 0, 0]  # once, on the step roll is first reached
+  # A per-env progress cap (the commanded mode's speed), in potential units.
+  progress = rewards._reward_progress(jnp.array([3.0, 3.0, 3.0]), jnp.zeros(3), jnp.array([1.0, 5.0, 0.0]))
+  assert progress.tolist() == [1.0, 3.0, 3.0]
+
+
+def test_the_command_changes_at_random_times_within_the_hold_range():
+  env = tars3d_mjx.make_env("transform", {"command.hold_s": (0.2, 0.4)})
+  info = env._command_reset(jax.random.PRNGKey(3))
+
+  def body(info, fresh):
+    info = env._command_step(info, fresh)
+    return info, (info["mode"], info["command_t"])
+
+  fresh = jnp.zeros(600, bool).at[0].set(True).at[300].set(True)  # two episodes
+  _, (mode, t) = jax.jit(lambda i: jax.lax.scan(body, i, fresh))(info)
+  mode, t = np.asarray(mode), np.asarray(t)
+  assert t[0] == 0 and t[299] == 299 and t[300] == 0  # the clock restarts with an episode
+  for episode in (mode[:300], mode[300:]):
+    changes = np.flatnonzero(np.diff(episode)) + 1
+    gaps = np.diff(np.concatenate([[0], changes]))
+    assert len(changes) >= 300 // 40 - 1
+    assert gaps.min() >= 20 and gaps.max() <= 41, gaps  # 0.2-0.4 s at 100 Hz
+  assert mode[300] == int(info["first_mode"])  # an episode starts in its first mode again
+
+
+def test_bad_command_config_is_refused():
+  for overrides, message in (
+    ({"command.first_mode": "fly"}, r"command.first_mode 'fly'; valid: random, walk, roll"),
+    ({"command.hold_s": (3.0, 1.0)}, r"command.hold_s = \(3.0, 1.0\)"),
+    ({"command.schedule": "walk:5,swim:1"}, r"unknown mode 'swim'"),
+    ({"command.roll_speed_m_s": -0.5}, r"command.roll_speed_m_s = -0.5 must be >= 0"),
+  ):
+    with pytest.raises(ValueError, match=message):
+      tars3d_mjx.make_env("transform", overrides)
+
+
+def _fold_policy(obs):
+  """A scripted fold: outer hips to 90 deg on a roll command, to 0 on a walk command."""
+  roll = obs[..., COMMAND.start] > 0
+  action = jnp.zeros(obs.shape[:-1] + (7,))
+  outer = jnp.where(roll, FOLD_ACTION, 0.0)[..., None]
+  return action.at[..., jnp.array([0, 2])].set(outer)
+
+
+@pytest.fixture(scope="module")
+def scripted_fold():
+  """4 envs of the transform env on the schedule walk 0.5 s, roll 1 s, walk 1 s under the scripted
+  fold, stepped under jit(vmap) through `rollout`, with what each step logs."""
+  env = tars3d_mjx.make_env("transform", {"command.schedule": "walk:0.5,roll:1,walk:1"})
+  hips = env.qpos_index[:3]
+
+  def record(s):
+    return {
+      "mode": s.info["mode"],
+      "command_obs": s.obs[:, COMMAND],
+      "performed": modes.performed(jnp, s.pipeline_state.qpos[:, hips]),
+      "hips": s.pipeline_state.qpos[:, hips],
+      "done": s.done,
+      "mode_reward": s.metrics["reward/mode"],
+      "transition_reward": s.metrics["reward/transition"],
+      "spin_reward": s.metrics["reward/spin"],
+      "reward": s.reward,
+    }
+
+  def run(rng):
+    state = jax.vmap(env.reset)(jax.random.split(rng, 4))
+    return state.obs, rollout(env, _fold_policy, state, 250, record)[1]
+
+  obs0, out = jax.jit(run)(jax.random.PRNGKey(0))
+  return env, np.asarray(obs0), jax.tree_util.tree_map(np.asarray, out)
+
+
+def test_the_env_under_jit_vmap_follows_its_schedule(scripted_fold):
+  env, obs0, out = scripted_fold
+  assert obs0.shape == (4, obs_lib.OBS_SIZE + modes.COMMAND_SIZE) == (4, env.policy_observation_size)
+  assert env.observation_layout[-2:] == modes.COMMAND_LAYOUT
+  assert np.all(obs0[:, COMMAND] == [-1.0, 0.25])  # starts commanded to walk at 0.25 m/s
+  mode = out["mode"][:, 0]
+  # Step k of the rollout is the (k+1)-th: walk for steps 0-49, roll for 50-149, then walk.
+  assert np.all(mode[:50] == 0) and np.all(mode[50:150] == 1) and np.all(mode[150:] == 0)
+  assert np.all(out["mode"] == out["mode"][:, :1])
+  want_obs = np.where(mode[:, None] == 1, [1.0, 0.5], [-1.0, 0.25])
+  assert np.allclose(out["command_obs"][:, 0], want_obs)
+  assert np.all(np.isfinite(out["reward"]))
+
+
+def test_the_scripted_fold_is_labelled_and_rewarded_as_it_goes(scripted_fold):
+  env, _, out = scripted_fold
+  performed, done = out["performed"], out["done"]
+  alive = np.cumprod(1 - done, axis=0) > 0
+  # The script folds and unfolds without balancing: some starts tip over end on end as they unfold.
+  assert alive[-1].sum() >= 2, "the scripted fold falls from most starts"
+  assert np.all(performed[:50] == modes.WALK)
+  # The fold, at the hip servo's speed (about 1.57 rad at 6.1 rad/s: ~0.3 s), then rolling pose.
+  assert np.all(performed[120:150] == modes.ROLL)
+  assert np.all(performed[230:, alive[-1]] == modes.WALK)
+  metrics = evaluate.transform_metrics_from_arrays(
+    (out["mode"], performed, done, np.zeros_like(out["reward"])), env.dt, settle_steps=10
+  )
+  assert metrics["fall_rate"] == pytest.approx(1 - alive[-1].mean())
+  rows = metrics["transitions"]
+  assert rows["walk->roll"]["success_rate"] == 1.0 and rows["roll->walk"]["success_rate"] == 1.0
+  for direction in ("walk->roll", "roll->walk"):
+    assert 0.15 < rows[direction]["median_time_s"] < 0.7, (direction, rows[direction])
+  # mode: paid in the commanded mode's pose, not mid-fold; transition: once per env per change.
+  scale = env.config.reward.scales
+  match = performed == out["mode"]
+  assert np.allclose(out["mode_reward"], np.where(match, scale.mode, 0.0))
+  assert np.allclose(out["transition_reward"][50:150].sum(0), scale.transition)
+  assert np.allclose(out["transition_reward"][150:].sum(0), scale.transition)
+  assert np.all(out["transition_reward"][:50] == 0)  # the first mode counts as reached
+  assert np.all(out["spin_reward"][:50] == 0) and np.all(out["spin_reward"][170:] == 0)  # spin: roll only
+
+
+def _commanded_policy_file(tmp_path, fold=True):
+  """A valid commanded policy file: the shipped CPU roll policy's shape with two command inputs,
+  and weights that fold the outer hips on a roll command and unfold them on walk (`fold`)."""
+  data = dict(np.load(REPO / "policies" / "roll_cpu.npz"))
+  n = int(data["layer_count"])
+  for i in range(n):
+    data.pop(f"layer_{i}_kernel"), data.pop(f"layer_{i}_bias")
+  size = obs_lib.OBS_SIZE + modes.COMMAND_SIZE
+  k0 = np.zeros((size, 4), np.float32)
+  k0[COMMAND.start, 0] = 1.0  # hidden 0 = elu(command_roll): 1 on roll, -0.632 on walk
+  k1 = np.zeros((4, 14), np.float32)
+  gain = math.atanh(FOLD_ACTION) / (1 - math.expm1(-1.0))  # tanh(gain (h + 0.632)): FOLD_ACTION, 0
+  if fold:
+    k1[0, [0, 2]] = gain
+  b1 = np.zeros(14, np.float32)
+  b1[[0, 2]] = -gain * math.expm1(-1.0) if fold else 0.0
+  b1[7:] = -3.0  # the scale half
+  data.update(
+    layer_count=np.array(2),
+    layer_0_kernel=k0,
+    layer_0_bias=np.zeros(4, np.float32),
+    layer_1_kernel=k1,
+    layer_1_bias=b1,
+    obs_size=np.array(size),
+    obs_mean=np.zeros(size, np.float32),
+    obs_std=np.ones(size, np.float32),
+    obs_layout_names=np.array([n for n, _ in obs_lib.OBS_LAYOUT + modes.COMMAND_LAYOUT]),
+    obs_layout_sizes=np.array([s for _, s in obs_lib.OBS_LAYOUT + modes.COMMAND_LAYOUT]),
+    command_speeds_m_s=np.array([0.25, 0.5]),
+    locked_mask=np.zeros(7, bool),
+    locked_value=np.zeros(7),
+    up_kind=np.array("legs"),
+  )
+  path = tmp_path / "transform.npz"
+  np.savez(path, **data)
+  return path
+
+
+def test_a_commanded_policy_follows_a_mode_schedule_through_the_runtime(tmp_path):
+  from tars3d_mjx.runtime import Policy, loop
+  from tars3d_mjx.runtime.sim import SimBackend
+
+  policy = Policy.load(_commanded_policy_file(tmp_path))
+  assert policy.spec.takes_command
+  schedule = modes.parse_schedule("walk:0.5,roll:1,walk:1")
+  log = tmp_path / "run.jsonl"
+  summary = loop.run(policy.action, SimBackend(), policy.spec, 2.5, mode_schedule=schedule, log_path=log)
+  transitions = summary["transitions"]
+  assert [t["direction"] for t in transitions] == ["walk->roll", "roll->walk"]
+  assert all(0.15 < t["time_s"] < 0.7 for t in transitions), transitions
+  assert set(summary["speed_by_mode_m_s"]) == {"walk", "roll"}
+  rows = [r for r in map(__import__("json").loads, log.read_text().splitlines()) if "obs" in r]
+  commands = np.array([r["obs"][COMMAND.start] for r in rows])
+  assert np.all(commands[:50] == -1) and np.all(commands[50:150] == 1) and np.all(commands[150:] == -1)
+  # The fold goes at the servos' rate limit: no period moves an outer hip more than one step.
+  targets = np.array([r["targets"] for r in rows])
+  assert np.all(np.abs(np.diff(targets[:, [0, 2]], axis=0)) <= policy.spec.max_step[[0, 2]] + 1e-9)
+  with pytest.raises(ValueError, match="takes a mode command: give a mode schedule"):
+    loop.run(policy.action, SimBackend(), policy.spec, 0.1)
+
+
+def test_tars3d_run_mode_schedule_errors_are_one_line(tmp_path):
+  from tars3d_mjx import cli
+
+  commanded = _commanded_policy_file(tmp_path)
+  with pytest.raises(SystemExit, match=r"^tars3d run: --mode-schedule: .*unknown mode 'jump'"):
+    cli.main(["run", "--policy", str(commanded), "--mode-schedule", "walk:1,jump:1"])
+  single = REPO / "policies" / "roll_cpu.npz"
+  with pytest.raises(SystemExit, match=r"roll_cpu.npz takes no mode command"):
+    cli.main(["run", "--policy", str(single), "--mode-schedule", "walk:1"])
+
+
+def test_a_commanded_policy_file_must_carry_the_command_layout(tmp_path):
+  from tars3d_mjx.runtime import Policy, PolicyFileError
+
+  path = _commanded_policy_file(tmp_path)
+  data = dict(np.load(path))
+  data["obs_layout_names"] = np.array([n for n, _ in obs_lib.OBS_LAYOUT] + ["x", "y"])
+  np.savez(tmp_path / "bad.npz", **data)
+  with pytest.raises(PolicyFileError, match="observation layout"):
+    Policy.load(tmp_path / "bad.npz")
+  data = dict(np.load(path), command_speeds_m_s=np.array([0.25, np.nan]))
+  np.savez(tmp_path / "nan.npz", **data)
+  with pytest.raises(PolicyFileError, match=r"command_speeds_m_s \[0.25, nan\]"):
+    Policy.load(tmp_path / "nan.npz")
