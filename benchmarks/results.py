@@ -380,6 +380,57 @@ def notebook_section() -> str:
   return "\n".join(parts)
 
 
+def _transition_cell(t: dict, direction: str) -> str:
+  row = t["transitions"].get(direction)
+  if row is None:
+    return "-"
+  median = "-" if row["median_time_s"] is None else f"{row['median_time_s']:.2f} s"
+  return f"{row['success_rate']:.0%}, median {median}"
+
+
+def _mode_speed(t: dict, mode: str) -> str:
+  speed = t["speed_by_mode_m_s"].get(mode)
+  return "-" if speed is None else f"{speed:.3f} m/s"
+
+
+def transform_section() -> str:
+  """Each `transform_eval_*.json` (`tars3d eval` of a transform run, with card, date and command
+  added), or the command that measures it."""
+  parts = [
+    "## Walk, roll and the fold between (`--task transform`)",
+    "",
+    "`tars3d eval` of a transform run adds the schedule walk 5 s, roll 5 s, walk 5 s, roll 5 s: the share of "
+    "episodes that fall, each transition direction's success rate and median time (from the command to the "
+    "outer hips performing the new mode for 10 steps in a row), and the mean forward speed while each mode is "
+    "commanded. The aim: < 5 % falls over >= 256 episodes.",
+    "",
+  ]
+  found = sorted(RESULTS_DIR.glob("transform_eval_*.json"))
+  for path in found:
+    r = _load(path)
+    t = r["transform"]
+    parts += [
+      "| episodes | falls | walk->roll | roll->walk | speed in walk | speed in roll |",
+      "| ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    parts += [
+      f"| {t['episodes']} | {t['fall_rate']:.1%} | {_transition_cell(t, 'walk->roll')} | "
+      f"{_transition_cell(t, 'roll->walk')} | {_mode_speed(t, 'walk')} | {_mode_speed(t, 'roll')} |",
+      "",
+      _source(r["card"], r["date"], r["command"], path),
+      "",
+    ]
+  if not found:
+    parts.append(
+      "Not measured yet: no transform policy has been trained on a GPU. The command: "
+      "`STAGES=transform bash benchmarks/gpu_campaign.sh` (trains `tars3d train --task transform`, evaluates 256 "
+      "episodes with a GIF, runs the exported policy through the runtime `sim` backend on the same schedule); "
+      "save its `transform_eval.json` as `benchmarks/results/transform_eval_<card>.json` with `card`, `date` and "
+      "`command` added."
+    )
+  return "\n".join(parts)
+
+
 # ---------------------------------------------------------------------------- pages
 def results_page() -> str:
   cards = policies()
@@ -439,7 +490,7 @@ def results_page() -> str:
   parts += [bench_section(), "", ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
-  parts += [robustness_section(), "", notebook_section(), ""]
+  parts += [robustness_section(), "", transform_section(), "", notebook_section(), ""]
   return "\n".join(parts)
 
 
