@@ -108,7 +108,12 @@ def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict
   step, tree = rundir.load_checkpoint_tree(source_dir)
   mean = tree["normalizer_params"]["mean"]
   obs_size = int(np.asarray(mean["state"] if isinstance(mean, dict) else mean).shape[-1])
-  if obs_size != env.policy_observation_size:
+  widened = False
+  if takes_command_after(env, obs_size):
+    # A single-task run (walk) starting a commanded one (transform): the command inputs join
+    # with zero weights, so the new run starts as the source policy whatever the command.
+    tree, widened = widen_observation(tree, obs_size, env.policy_observation_size - obs_size), True
+  elif obs_size != env.policy_observation_size:
     raise ValueError(
       f"--init-from {source_dir}: its policy observes {obs_size} values, the {env.__class__.__name__.lower()} "
       f"env {env.policy_observation_size}"
@@ -120,7 +125,45 @@ def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict
     raise ValueError(
       f"--init-from {source_dir}: its policy outputs {act_size} actions, the env takes {env.action_size}"
     )
-  return tree, {"run": str(source_dir), "task": source["task"], "step": step}
+  record = {"run": str(source_dir), "task": source["task"], "step": step}
+  if widened:
+    record["command_inputs_added"] = env.policy_observation_size - obs_size
+  return tree, record
+
+
+def takes_command_after(env, obs_size: int) -> bool:
+  """Whether `env`'s observation is one of `obs_size` values followed by the mode command."""
+  from tars3d_mjx import modes
+
+  layout = tuple(env.observation_layout)
+  n = len(modes.COMMAND_LAYOUT)
+  return layout[-n:] == modes.COMMAND_LAYOUT and sum(size for _, size in layout[:-n]) == obs_size
+
+
+def widen_observation(tree: dict, at: int, extra: int) -> dict:
+  """A checkpoint's state dict whose networks take `extra` more inputs from index `at` on: zero
+  rows in the policy's and value's first kernels, and a normaliser that leaves those inputs as
+  they are (mean 0, std 1, their summed variance that of std 1 over the source's count). Where
+  the critic sees {"state", "privileged_state"}, both grow at `at`."""
+  import copy
+
+  tree = copy.deepcopy(jax.tree_util.tree_map(np.asarray, tree))
+  norm = tree["normalizer_params"]
+  count = norm["count"]  # Brax may keep it as two uint32 halves
+  count = float((int(count["hi"]) << 32) + int(count["lo"])) if isinstance(count, dict) else float(count)
+
+  def grow(value, fill):
+    return np.insert(np.asarray(value), [at] * extra, fill, axis=-1)
+
+  for key, fill in (("mean", 0.0), ("std", 1.0), ("summed_variance", count)):
+    value = norm[key]
+    norm[key] = {k: grow(v, fill) for k, v in value.items()} if isinstance(value, dict) else grow(value, fill)
+  for net in ("policy", "value"):
+    layers = tree["params"][net]["params"]
+    first = sorted(layers, key=lambda name: int(name.rsplit("_", 1)[-1]))[0]
+    kernel = np.asarray(layers[first]["kernel"])
+    layers[first]["kernel"] = np.insert(kernel, [at] * extra, 0.0, axis=0)
+  return tree
 
 
 def coordinator_bind(address: str) -> str:

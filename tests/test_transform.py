@@ -271,3 +271,38 @@ def test_a_commanded_policy_file_must_carry_the_command_layout(tmp_path):
   np.savez(tmp_path / "nan.npz", **data)
   with pytest.raises(PolicyFileError, match=r"command_speeds_m_s \[0.25, nan\]"):
     Policy.load(tmp_path / "nan.npz")
+
+
+def test_init_from_a_single_task_run_adds_the_command_inputs_with_zero_weights(tiny_roll_run):
+  """--init-from of a walk or roll run into transform: the networks take the two command inputs
+  with zero weights, so the new run starts as the source's policy, whatever the command."""
+  import ml_collections
+
+  from tars3d_mjx import rundir, training
+  from tars3d_mjx.compat import import_mjx
+  from tars3d_mjx.ppo_config import make_network_factory, ppo_config
+
+  import_mjx()
+  from brax.training.acme import running_statistics
+  from brax.training.agents.ppo import networks as ppo_networks
+
+  env = tars3d_mjx.make_env("transform")
+  cfg = ppo_config("transform", "tiny")
+  tree, record = training.init_from_source(tiny_roll_run, env, cfg)
+  assert record["command_inputs_added"] == modes.COMMAND_SIZE
+  _, source = rundir.load_checkpoint_tree(tiny_roll_run)
+
+  def policy_fn(state_dict, obs_size):
+    network = make_network_factory(ml_collections.ConfigDict(cfg))(
+      obs_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
+    )
+    normalizer, policy, value = rundir.inference_params(state_dict)
+    fn = ppo_networks.make_inference_fn(network)((rundir.policy_normalizer(normalizer), policy, value), True)
+    return lambda obs: np.asarray(fn(obs, jax.random.PRNGKey(0))[0])
+
+  obs = np.asarray(jax.random.normal(jax.random.PRNGKey(1), (5, obs_lib.OBS_SIZE)))
+  command = np.array([[1.0, 0.5], [-1.0, 0.25], [1.0, 3.0], [-1.0, 0.0], [1.0, -2.0]])
+  widened = policy_fn(tree, env.policy_observation_size)(np.concatenate([obs, command], axis=-1))
+  np.testing.assert_allclose(widened, policy_fn(source, obs_lib.OBS_SIZE)(obs), atol=1e-6)
+  first = sorted(tree["params"]["value"]["params"])[0]
+  assert tree["params"]["value"]["params"][first]["kernel"].shape[0] == env.policy_observation_size
