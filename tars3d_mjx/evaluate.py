@@ -209,12 +209,14 @@ def evaluate(
   except FileNotFoundError as e:
     raise ValueError(str(e)) from None
   metrics = {"run": str(run_dir), "step": step, "seed": seed, **rollout_metrics(env, policy, episodes, seconds, seed)}
+  filmed = (env, policy, seconds)
   if "command" in env.config:
     # A commanded policy: also through the evaluation schedule, both transitions twice.
     sched_env, sched_policy, _ = load_policy(run_dir, step, {**overrides, "command.schedule": TRANSFORM_SCHEDULE})
     seconds_sched = sum(s for _, s in modes.parse_schedule(TRANSFORM_SCHEDULE))
     metrics["schedule"] = TRANSFORM_SCHEDULE
     metrics["transform"] = transform_metrics(sched_env, sched_policy, episodes, seconds_sched, seed)
+    filmed = (sched_env, sched_policy, seconds_sched)  # the video shows the switches
   if terrain_amplitude_m is not None:
     metrics["terrain_amplitude_m"] = terrain_amplitude_m
   if physics:
@@ -224,7 +226,8 @@ def evaluate(
   if out_json:  # the metrics are written first: a failed video loses nothing
     atomic_write_text(out_json, json.dumps(metrics, indent=2))
   if video:
-    metrics.update(video_lib.record_video(env, policy, video, seconds))
+    film_env, film_policy, film_seconds = filmed
+    metrics.update(video_lib.record_video(film_env, film_policy, video, film_seconds))
     if out_json:
       atomic_write_text(out_json, json.dumps(metrics, indent=2))
   return metrics
