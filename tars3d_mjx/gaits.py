@@ -13,6 +13,8 @@ The labels, in the order they are tested:
   walk        support alternating between two sets of legs (the outer and inner pairs of the
               compass gait, or the two outer legs with the inner ones hovering)
   other       moving, with none of these patterns
+`performed_modes` labels each moment instead, with the mode its pose performs (walk, roll or
+between: `modes.performed`), which times a transform policy's switches (`modes.transitions`).
 numpy only.
 """
 
@@ -146,6 +148,13 @@ def classify(traj: Trajectory) -> GaitReport:
   if switches_hz >= MIN_SWITCH_HZ:
     return report("pacing" if best[0] == "diagonal pairs" else "walk", best[0])
   return report("other")
+
+
+def performed_modes(traj: Trajectory) -> np.ndarray:
+  """[T] the mode each step's pose performs: modes.WALK, modes.ROLL or modes.BETWEEN (mid-fold)."""
+  from tars3d_mjx import modes
+
+  return modes.performed(np, np.asarray(traj.hips))
 
 
 def foot_legs(mj_model) -> np.ndarray:

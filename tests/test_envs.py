@@ -315,31 +315,26 @@ def test_every_logged_reward_term_from_raw_states(compiled_env, name):
   assert all(seen[t] > 0 for t in live), seen
 
 
-def test_the_first_step_after_an_auto_reset_starts_from_the_reset_state():
-  """Brax's auto-reset puts back the first pipeline state but not `info`: the first step of the
-  next episode must pay the progress from the reset state, not from where the last one ended
-  (which, after an episode that went somewhere, is a jump of the whole episode's distance)."""
-  from brax.envs.wrappers import training as brax_wrappers
-
-  env = tars3d_mjx.make_env("roll")
-  wrapped = brax_wrappers.wrap(env, episode_length=4)
-  state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
-  step = jax.jit(wrapped.step)
+def test_the_first_step_after_an_auto_reset_starts_from_the_reset_state(compiled_env):
+  """Brax's auto-reset (brax.envs.wrappers.training.AutoResetWrapper) puts back the first
+  pipeline state and observation but not `info`: the first step of the next episode must pay the
+  progress from the reset state and rate-limit from its targets, not from where the last episode
+  ended (after a 10 s roll, a potential jump of the whole episode's distance)."""
+  env, reset, step = compiled_env("roll")
+  first = reset(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
+  action = jnp.full((NUM_ENVS, env.action_size), 0.5)
+  ended = step(step(first, action), action)
+  # What a long episode leaves in info: a potential 0.2 m nearer the target, other targets.
+  info = dict(ended.info, potential=ended.info["potential"] + 0.2 / c.PHYSICS_DT_S)
+  info["joint_target"] = ended.info["joint_target"] + 0.3
+  restarted = ended.replace(pipeline_state=first.pipeline_state, obs=first.obs, info=info)  # the auto-reset
+  nxt = step(restarted, action)
   site = env.axle_site_id
   distance = lambda s: np.linalg.norm(
-    np.asarray(s.info["target_xy"]) - np.asarray(s.pipeline_state.site_xpos[:, site, :2]), axis=-1
+    np.asarray(s.info["target_xy"] - s.pipeline_state.site_xpos[:, site, :2]), axis=-1
   )
-  action = jnp.full((2, env.action_size), 0.5)
-  for k in range(6):
-    before = distance(state)
-    if k == 3:  # the last step of the first episode: push the robots 0.2 m toward the target
-      moved = state.pipeline_state.replace(qpos=state.pipeline_state.qpos.at[:, 0].add(0.2))
-      state = state.replace(pipeline_state=jax.jit(jax.vmap(env._mjx_forward, in_axes=(None, 0)))(env.sys, moved))
-      before = distance(state)
-    state = step(state, action)
-    if k == 3:
-      assert np.all(np.asarray(state.done) == 1)  # episode ended; the state is the reset one again
-      continue
-    progress = (before - distance(state)) / c.PHYSICS_DT_S
-    np.testing.assert_allclose(np.asarray(state.metrics["reward/progress"]), progress, atol=0.1)
-    assert np.all(np.abs(progress) < 50), progress  # ~0.2 m / 2 ms = 100 if it started from the old episode
+  progress = (distance(first) - distance(nxt)) / c.PHYSICS_DT_S
+  np.testing.assert_allclose(np.asarray(nxt.metrics["reward/progress"]), progress, atol=0.1)
+  assert np.all(np.abs(progress) < 50), progress  # from the stale potential it would be about -100
+  moved = np.abs(np.asarray(nxt.pipeline_state.ctrl - first.pipeline_state.ctrl))
+  assert np.all(moved <= np.asarray(env.task_spec.max_step) + 1e-6)  # rate-limited from the reset's targets

@@ -306,3 +306,26 @@ def test_init_from_a_single_task_run_adds_the_command_inputs_with_zero_weights(t
   np.testing.assert_allclose(widened, policy_fn(source, obs_lib.OBS_SIZE)(obs), atol=1e-6)
   first = sorted(tree["params"]["value"]["params"])[0]
   assert tree["params"]["value"]["params"][first]["kernel"].shape[0] == env.policy_observation_size
+
+
+def test_the_gait_classifier_labels_each_moment_with_its_mode():
+  from tars3d_mjx import gaits
+
+  t = np.arange(300) * 0.01
+  fold = np.clip((t - 1.0) / 0.3, 0, 1) * (math.pi / 2)  # folds from 1.0 s to 1.3 s
+  hips = np.stack([fold, np.zeros_like(t), -fold], axis=1)
+  traj = gaits.Trajectory(
+    dt=0.01,
+    centre=np.zeros((300, 3)),
+    yaw=np.zeros(300),
+    pitch=np.zeros(300),
+    hips=hips,
+    contacts=np.ones((300, 4), bool),
+    fallen=np.zeros(300, bool),
+  )
+  labels = gaits.performed_modes(traj)
+  assert np.all(labels[:100] == modes.WALK) and np.all(labels[130:] == modes.ROLL)
+  assert set(labels[115:124].tolist()) == {modes.BETWEEN}
+  commanded = (t >= 0.9).astype(int)
+  (switch,) = modes.transitions(commanded, labels, 0.01)
+  assert switch["direction"] == "walk->roll" and switch["time_s"] == pytest.approx(0.1 + 0.3 * 0.8, abs=0.011)
