@@ -329,3 +329,35 @@ def test_the_gait_classifier_labels_each_moment_with_its_mode():
   commanded = (t >= 0.9).astype(int)
   (switch,) = modes.transitions(commanded, labels, 0.01)
   assert switch["direction"] == "walk->roll" and switch["time_s"] == pytest.approx(0.1 + 0.3 * 0.8, abs=0.011)
+
+
+def test_a_transform_policy_exports_with_its_command_and_runs_in_numpy(tmp_path):
+  """Trained randomized (the full config), with the privileged critic: the policy file holds the
+  command layout and speeds, and the numpy policy matches Flax on commanded observations."""
+  from brax.training.acme import running_statistics
+  from brax.training.agents.ppo import networks as ppo_networks
+
+  from tars3d_mjx import export, ppo_config
+  from tars3d_mjx.runtime import Policy
+
+  env = tars3d_mjx.make_env("transform", {"randomize.enabled": True})
+  size = obs_lib.OBS_SIZE + modes.COMMAND_SIZE
+  assert env.observation_size["state"] == (size,) and env.policy_observation_size == size
+  cfg = ppo_config.ppo_config("transform", "tiny")
+  network = ppo_config.make_network_factory(cfg, privileged_critic=True)(
+    env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
+  )
+  key = jax.random.PRNGKey(5)
+  shapes = {k: jax.ShapeDtypeStruct(v, np.float32) for k, v in env.observation_size.items()}
+  rng = np.random.default_rng(2)
+  batch = {k: rng.normal(1.0, 2.0, (64,) + v).astype(np.float32) for k, v in env.observation_size.items()}
+  stats = running_statistics.update(running_statistics.init_state(shapes), batch)
+  params = (stats, network.policy_network.init(key), network.value_network.init(key))
+  path = tmp_path / "transform.npz"
+  np.savez(path, **export.export_arrays(env, params, checksum="test"))
+  policy = Policy.load(path)
+  assert policy.spec.takes_command and policy.spec.command_speeds_m_s.tolist() == [0.25, 0.5]
+  assert not np.any(policy.spec.locked_mask)
+  obs = rng.normal(1.0, 2.0, (16, size)).astype(np.float32)
+  theirs = ppo_networks.make_inference_fn(network)(params, deterministic=True)({"state": obs}, key)[0]
+  np.testing.assert_allclose(policy.action(obs), np.asarray(theirs), atol=1e-5)
