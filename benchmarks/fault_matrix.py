@@ -53,7 +53,7 @@ ROWS = [
   (2, "a servo missing from the bus during set-up", "survived", ["test_dynamixel.py::test_a_set_up_that_fails_midway"]),
   (
     3,
-    "kill -9 after a checkpoint, then resume: one row per evaluation, true steps",
+    "kill -9 inside a checkpoint write, then inside a metrics row, then resume: one row per evaluation, true steps",
     "survived",
     ["test_training.py::test_kill_resume_and_eval", "test_rundir.py::test_metrics_rows_after"],
   ),

@@ -53,6 +53,23 @@ def checkpointer():
   return ocp.Checkpointer(ocp.PyTreeCheckpointHandler(multiprocessing_options=me), multiprocessing_options=me)
 
 
+# Fault injection for the crash tests: "checkpoint:<step>" stops the trainer between Orbax's write
+# of that step's checkpoint and its COMPLETE marker, "metrics:<step>" half-way through writing the
+# first metrics row of that step, each until the process is killed.
+FAULT_PAUSE_ENV = "TARS3D_FAULT_PAUSE"
+
+
+def fault_pause_at(point: str, step: int) -> bool:
+  """Whether TARS3D_FAULT_PAUSE names this point ("checkpoint" or "metrics") and step."""
+  return os.environ.get(FAULT_PAUSE_ENV) == f"{point}:{step}"
+
+
+def fault_pause() -> None:
+  """Stop here until killed (the crash tests' kill -9 lands at a known point)."""
+  while True:
+    time.sleep(1.0)
+
+
 def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
   """Write the unreplicated training state atomically: Orbax writes to a temporary folder
   and renames it; COMPLETE is written (atomically) only after that."""
@@ -65,6 +82,8 @@ def save_checkpoint(run_dir, step: int, training_state) -> pathlib.Path:
     shutil.rmtree(path)
   tree = jax.tree_util.tree_map(np.asarray, flax.serialization.to_state_dict(training_state))
   checkpointer().save(path, tree)
+  if fault_pause_at("checkpoint", step):
+    fault_pause()
   lr = learning_rate_of(training_state)
   marker = {"step": step, "learning_rate": lr, "time": time.time(), "sha256": checkpoint_checksum(run_dir, step)}
   atomic_write_text(path / COMPLETE_MARKER, json.dumps(marker))

@@ -507,7 +507,12 @@ class _RunLogger:
     if speed is not None:
       scalars["eval/mean_forward_speed_m_s"] = speed
     record = {"step": step, "wall_s": time.time() - self._t0, **scalars, **extra}
-    self._jsonl.write(json.dumps(record) + "\n")
+    line = json.dumps(record) + "\n"
+    if rundir.fault_pause_at("metrics", step):
+      self._jsonl.write(line[: len(line) // 2])
+      self._jsonl.flush()
+      rundir.fault_pause()
+    self._jsonl.write(line)
     self._jsonl.flush()
     if self._tb is not None:
       for k, v in scalars.items():

@@ -111,8 +111,9 @@ def test_init_from_is_refused_where_it_cannot_apply(tmp_path, tiny_roll_run):
 
 def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   """A run started from another run's policy (--init-from the session's tiny roll run), killed
-  after its first checkpoint and resumed. The same task and config as the source, so both the
-  killed process and the resumed run load the source's compiled programs from the session's
+  with SIGKILL inside its second checkpoint's write (Orbax done, no COMPLETE marker yet), resumed
+  and killed again half-way through a metrics row, then resumed to the end. The same task and
+  config as the source, so the processes load the source's compiled programs from the session's
   compilation cache. (Several devices and processes: tests/test_distributed.py.)"""
   SOURCE = tiny_roll_run
   run_dir = tmp_path / "run"
@@ -134,16 +135,24 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
     "--init-from",
     str(SOURCE),
   ]
-  proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-  deadline = time.time() + 600
-  while not rundir.checkpoint_steps(run_dir):
-    assert proc.poll() is None, "training exited before its first checkpoint"
-    assert time.time() < deadline, "no checkpoint within 10 minutes"
-    time.sleep(0.1)
-  proc.send_signal(signal.SIGKILL)
-  proc.wait()
+  second = run_dir / "checkpoints" / f"{320:012d}"
+
+  def kill_when(command, pause, ready, what):
+    proc = subprocess.Popen(
+      command, env=dict(env, **{rundir.FAULT_PAUSE_ENV: pause}), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.time() + 600
+    while not ready():
+      assert proc.poll() is None, f"training exited before {what}"
+      assert time.time() < deadline, f"no {what} within 10 minutes"
+      time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+
+  # SIGKILL in the second checkpoint's write: Orbax has written it, its COMPLETE marker is not there.
+  kill_when(cmd, "checkpoint:320", second.is_dir, "the second checkpoint")
   steps = rundir.checkpoint_steps(run_dir)
-  assert steps[0] == 160 and steps[-1] < 480
+  assert steps == [160] and not (second / "COMPLETE").exists()
   saved = json.loads((run_dir / "checkpoints" / f"{steps[-1]:012d}" / "COMPLETE").read_text())
   # A half-written checkpoint (no COMPLETE marker) is not taken for the latest.
   (run_dir / "checkpoints" / f"{10**9:012d}").mkdir()
@@ -164,6 +173,13 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   before = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
   assert before and all(r["num_devices"] == 1 for r in before)
   assert all(r["step"] > 0 for r in before)  # Brax's evaluation before training sees the fresh policy: not logged
+  # Resumed, and SIGKILL half-way through writing a metrics row of step 320.
+  metrics = run_dir / "metrics.jsonl"
+  resume_cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--resume", str(run_dir)]
+  kill_when(resume_cmd, "metrics:320", lambda: not metrics.read_text().endswith("\n") and metrics.stat().st_size > 0, "a metrics row of step 320")
+  assert rundir.checkpoint_steps(run_dir) == [160]
+  with pytest.raises(json.JSONDecodeError):
+    json.loads(metrics.read_text().splitlines()[-1])  # the row cut short
   # Resumed as saved: the same programs as the session's tiny roll run, loaded from the cache.
   summary = training.train("walk", run_dir, resume=True, progress=False)
   assert rundir.read_run_config(run_dir)["task"] == "roll"  # the saved task, not the argument
