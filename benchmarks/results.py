@@ -220,38 +220,39 @@ def curve_section(name: str, title: str, card: str, date: str, command: str) -> 
   )
 
 
-def cpu_isaaclab_section() -> str:
-  """The CPU default with IsaacLab's progress term, on a slower 2-core machine (its ant baseline beside it)."""
-  timing = _load(RESULTS_DIR / "roll_cpu_isaaclab_timing.json")[0]
-  ev0, ev1 = (_load(RESULTS_DIR / f"roll_cpu_isaaclab_{n}.json") for n in ("eval", "eval_seed1"))
+def cpu_default_section() -> str:
+  """The CPU default (`tars3d train`: the small config, IsaacLab's progress term) on a 2-core machine,
+  with that machine's Brax-ant throughput beside the `roll_cpu` machine's."""
+  timing = _load(RESULTS_DIR / "roll_cpu_default_timing.json")[0]
+  ev0, ev1 = (_load(RESULTS_DIR / f"roll_cpu_default_{n}.json") for n in ("eval", "eval_seed1"))
   bench = {r["env"]: r for r in _load(RESULTS_DIR / "bench_cpu_256.json")["rows"]}
   then = {r["env"]: r for r in _load(REPO / "experiments" / "bench_cpu_2026-12-15_solver.json")["rows"]}
-  slower = then["ant"]["control_steps_per_s"] / bench["ant"]["control_steps_per_s"]
+  ratio = then["ant"]["control_steps_per_s"] / bench["ant"]["control_steps_per_s"]
   command = (
-    "git clone <this repository> && cd tars3d_mjx && python3 -m venv venv && . venv/bin/activate\n"
-    "pip install -e . && tars3d train   # reward.progress_dt=physics, the default\n"
+    "pip install -e . && tars3d train --out runs/roll   # the small config, reward.progress_dt=physics\n"
     "tars3d eval runs/roll --json eval.json && tars3d eval runs/roll --episodes 32 --seed 1 --json eval_seed1.json\n"
     "tars3d bench --envs roll --num-envs 256 --steps 100 --calls 3 --json bench_cpu_256.json"
   )
   return (
     curve_section(
-      "roll_cpu_isaaclab",
-      "Roll on 2 CPU cores with IsaacLab's progress term (the default since it changed), in a fresh clone",
+      "roll_cpu_default",
+      "Roll on 2 CPU cores: the default `tars3d train` (IsaacLab's progress term)",
       CPU,
-      "2026-12-16",
+      "2026-12-17",
       command,
     )
     + "\n\n"
-    + f"This machine stepped Brax's MJX ant at {bench['ant']['control_steps_per_s']:,.0f} control steps/s "
-    f"(256 envs, `benchmarks/results/bench_cpu_256.json`), {slower:.1f}x slower than the machine of the "
-    f"`roll_cpu` run ({then['ant']['control_steps_per_s']:,.0f}, `experiments/bench_cpu_2026-12-15_solver.json`): "
-    f"training took {timing['total_s'] / 60:.1f} min there (start-up {timing['startup_s']:.0f} s, epochs "
-    f"{min(timing['epoch_s']):.0f}-{max(timing['epoch_s']):.0f} s, evaluations {max(timing['eval_s']):.0f} s at most; "
-    "`benchmarks/results/roll_cpu_isaaclab_timing.json`), so its wall time says nothing of the 20-minute bar. "
-    "What it does show is the learning per sample of the default reward on the small config: "
-    + _eval_line(ev0, "roll_cpu_isaaclab_eval.json")
+    + "Commit `b2e7c4b` (the first step after Brax's auto-reset pays from the reset state). "
+    f"This machine steps Brax's MJX ant at {bench['ant']['control_steps_per_s']:,.0f} control steps/s "
+    f"(256 envs, `benchmarks/results/bench_cpu_256.json`), {ratio:.1f}x the time per step of the "
+    f"`roll_cpu` machine ({then['ant']['control_steps_per_s']:,.0f}, `experiments/bench_cpu_2026-12-15_solver.json`), "
+    f"and it ran other work beside part of this training: {timing['total_s'] / 60:.1f} min in all (start-up "
+    f"{timing['startup_s']:.0f} s, epochs {min(timing['epoch_s']):.0f}-{max(timing['epoch_s']):.0f} s; "
+    "`benchmarks/results/roll_cpu_default_timing.json`) says nothing of the 20-minute bar. What it shows is the "
+    "learning per sample of the default reward on the small config: "
+    + _eval_line(ev0, "roll_cpu_default_eval.json")
     + " "
-    + _eval_line(ev1, "roll_cpu_isaaclab_eval_seed1.json")
+    + _eval_line(ev1, "roll_cpu_default_eval_seed1.json")
   )
 
 
@@ -485,8 +486,8 @@ def results_page() -> str:
       ),
       "",
     ]
-  if (RESULTS_DIR / "roll_cpu_isaaclab_metrics.jsonl").is_file():
-    parts += [cpu_isaaclab_section(), ""]
+  if (RESULTS_DIR / "roll_cpu_default_metrics.jsonl").is_file():
+    parts += [cpu_default_section(), ""]
   parts += [bench_section(), "", ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
