@@ -337,6 +337,9 @@ def _cmd_run(args) -> int:
   from tars3d_mjx.runtime import Policy, loop
 
   signal.signal(signal.SIGTERM, _stop_on_sigterm)
+  # Ctrl-C / SIGINT stops the loop in the safe state, also where the process started with SIGINT
+  # ignored (a non-interactive shell's background job inherits that, and Python then leaves it so).
+  signal.signal(signal.SIGINT, signal.default_int_handler)
   policy = Policy.load(args.policy)
   spec = policy.spec
   schedule = None

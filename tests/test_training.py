@@ -176,7 +176,12 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   # Resumed, and SIGKILL half-way through writing a metrics row of step 320.
   metrics = run_dir / "metrics.jsonl"
   resume_cmd = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--resume", str(run_dir)]
-  kill_when(resume_cmd, "metrics:320", lambda: not metrics.read_text().endswith("\n") and metrics.stat().st_size > 0, "a metrics row of step 320")
+  kill_when(
+    resume_cmd,
+    "metrics:320",
+    lambda: not metrics.read_text().endswith("\n") and metrics.stat().st_size > 0,
+    "a metrics row of step 320",
+  )
   assert rundir.checkpoint_steps(run_dir) == [160]
   with pytest.raises(json.JSONDecodeError):
     json.loads(metrics.read_text().splitlines()[-1])  # the row cut short
