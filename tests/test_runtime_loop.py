@@ -154,23 +154,21 @@ def test_a_lasting_fault_escalates_from_hold_to_torque_off():
   assert writes and all(np.array_equal(w, writes[0]) for w in writes)
 
 
-def _ignore_sigint():
-  signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 @pytest.mark.parametrize(
-  "sig, start",
-  [(signal.SIGINT, None), (signal.SIGTERM, None), (signal.SIGINT, _ignore_sigint)],
+  "sig, background",
+  [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True)],
   ids=["SIGINT", "SIGTERM", "SIGINT-to-a-background-job"],
 )
-def test_a_signal_stops_tars3d_run_in_the_safe_state_with_the_log_on_disk(tmp_path, sig, start):
+def test_a_signal_stops_tars3d_run_in_the_safe_state_with_the_log_on_disk(tmp_path, sig, background):
   """SIGINT, SIGTERM, and SIGINT to a process started with SIGINT ignored (what a non-interactive
   shell's background job inherits) each stop `tars3d run` in the safe state."""
   log = tmp_path / "run.jsonl"
   cmd = [sys.executable, "-m", "tars3d_mjx.cli", "run", "--policy", str(SHIPPED), "--backend", "sim"]
   cmd += ["--duration", "60", "--realtime", "--safe-state", "torque_off", "--log", str(log)]
   env = dict(os.environ, PYTHONPATH=str(REPO))
-  proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True, preexec_fn=start)
+  if background:  # the shell ignores SIGINT, and exec keeps an ignored signal ignored
+    cmd = ["sh", "-c", 'trap "" INT; exec "$0" "$@"', *cmd]
+  proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True)
   deadline = time.time() + 120
   while not (log.is_file() and log.stat().st_size > 0):
     assert proc.poll() is None and time.time() < deadline, "tars3d run ended before it logged"
