@@ -421,7 +421,14 @@ def transform_section() -> str:
       _source(r["card"], r["date"], r["command"], path),
       "",
     ]
-  if not found:
+    if "CPU" in r["card"]:
+      parts += [
+        "The small CPU config does not learn the switch: a walk->roll time of 0 s means the pose was already "
+        "folded when roll was commanded, and the policy rarely unfolds. It shows the task, the evaluation and the "
+        "runtime working end to end, not a transform policy.",
+        "",
+      ]
+  if not any("CPU" not in _load(path)["card"] for path in found):
     parts.append(
       "Not measured yet: no transform policy has been trained on a GPU. The command: "
       "`STAGES=transform bash benchmarks/gpu_campaign.sh` (trains `tars3d train --task transform`, evaluates 256 "
