@@ -212,7 +212,9 @@ def evaluate(
   filmed = (env, policy, seconds)
   if "command" in env.config:
     # A commanded policy: also through the evaluation schedule, both transitions twice.
-    sched_env, sched_policy, _ = load_policy(run_dir, step, {**overrides, "command.schedule": TRANSFORM_SCHEDULE})
+    # The same policy in the run's env on the schedule: the checkpoint is not read again.
+    schedule = {"randomize.enabled": False, **overrides, "command.schedule": TRANSFORM_SCHEDULE}
+    sched_env, sched_policy = rundir.env_from_run(rundir.read_run_config(run_dir), schedule), policy
     seconds_sched = sum(s for _, s in modes.parse_schedule(TRANSFORM_SCHEDULE))
     metrics["schedule"] = TRANSFORM_SCHEDULE
     metrics["transform"] = transform_metrics(sched_env, sched_policy, episodes, seconds_sched, seed)

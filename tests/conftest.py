@@ -56,3 +56,22 @@ def pytest_collection_modifyitems(config, items):
   for item in items:
     if "tiny_roll_run" in getattr(item, "fixturenames", ()):
       item.add_marker(pytest.mark.xdist_group("tiny_run"))
+
+
+def privileged_policy(env, cfg, seed: int = 5):
+  """(network, (normaliser, policy, value) params, key, numpy rng) of a freshly initialised
+  asymmetric actor-critic for a randomized `env`, its normaliser fed one batch of noise."""
+  from brax.training.acme import running_statistics
+  import numpy as np
+
+  from tars3d_mjx import ppo_config
+
+  network = ppo_config.make_network_factory(cfg, privileged_critic=True)(
+    env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
+  )
+  key = jax.random.PRNGKey(seed)
+  shapes = {k: jax.ShapeDtypeStruct(v, np.float32) for k, v in env.observation_size.items()}
+  rng = np.random.default_rng(2)
+  batch = {k: rng.normal(1.0, 2.0, (64,) + v).astype(np.float32) for k, v in env.observation_size.items()}
+  stats = running_statistics.update(running_statistics.init_state(shapes), batch)
+  return network, (stats, network.policy_network.init(key), network.value_network.init(key)), key, rng

@@ -1,6 +1,6 @@
 """Exporter parity (numpy vs Flax), policy-file validation, and the safety layer's guarantees."""
 
-from conftest import compiled
+from conftest import compiled, privileged_policy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import jax
@@ -122,7 +122,6 @@ def test_cli_run_sim_backend(random_policy, tmp_path, capsys):
 def test_an_asymmetric_actor_critic_exports_the_policy_and_its_inputs_only(tmp_path):
   """Trained with a privileged critic, the checkpoint's normaliser holds {"state",
   "privileged_state"}: the policy file keeps the policy's statistics and layers, nothing of the value."""
-  from brax.training.acme import running_statistics
   from brax.training.agents.ppo import networks as ppo_networks
 
   import tars3d_mjx
@@ -131,15 +130,7 @@ def test_an_asymmetric_actor_critic_exports_the_policy_and_its_inputs_only(tmp_p
   env = tars3d_mjx.make_env("roll", overrides={"randomize.enabled": True})
   assert env.privileged_critic
   cfg = ppo_config.ppo_config("roll", "tiny")
-  network = ppo_config.make_network_factory(cfg, privileged_critic=True)(
-    env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
-  )
-  key = jax.random.PRNGKey(5)
-  shapes = {k: jax.ShapeDtypeStruct(v, np.float32) for k, v in env.observation_size.items()}
-  rng = np.random.default_rng(2)
-  batch = {k: rng.normal(1.0, 2.0, (64,) + v).astype(np.float32) for k, v in env.observation_size.items()}
-  stats = running_statistics.update(running_statistics.init_state(shapes), batch)
-  params = (stats, network.policy_network.init(key), network.value_network.init(key))
+  network, params, key, rng = privileged_policy(env, cfg)
   path = tmp_path / "policy.npz"
   np.savez(path, **export.export_arrays(env, params, checksum="test"))
   data = dict(np.load(path))

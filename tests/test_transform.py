@@ -4,6 +4,7 @@ on a scripted fold, and a commanded policy through the runtime."""
 import math
 import pathlib
 
+from conftest import privileged_policy
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -334,7 +335,6 @@ def test_the_gait_classifier_labels_each_moment_with_its_mode():
 def test_a_transform_policy_exports_with_its_command_and_runs_in_numpy(tmp_path):
   """Trained randomized (the full config), with the privileged critic: the policy file holds the
   command layout and speeds, and the numpy policy matches Flax on commanded observations."""
-  from brax.training.acme import running_statistics
   from brax.training.agents.ppo import networks as ppo_networks
 
   from tars3d_mjx import export, ppo_config
@@ -344,15 +344,7 @@ def test_a_transform_policy_exports_with_its_command_and_runs_in_numpy(tmp_path)
   size = obs_lib.OBS_SIZE + modes.COMMAND_SIZE
   assert env.observation_size["state"] == (size,) and env.policy_observation_size == size
   cfg = ppo_config.ppo_config("transform", "tiny")
-  network = ppo_config.make_network_factory(cfg, privileged_critic=True)(
-    env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize
-  )
-  key = jax.random.PRNGKey(5)
-  shapes = {k: jax.ShapeDtypeStruct(v, np.float32) for k, v in env.observation_size.items()}
-  rng = np.random.default_rng(2)
-  batch = {k: rng.normal(1.0, 2.0, (64,) + v).astype(np.float32) for k, v in env.observation_size.items()}
-  stats = running_statistics.update(running_statistics.init_state(shapes), batch)
-  params = (stats, network.policy_network.init(key), network.value_network.init(key))
+  network, params, key, rng = privileged_policy(env, cfg)
   path = tmp_path / "transform.npz"
   np.savez(path, **export.export_arrays(env, params, checksum="test"))
   policy = Policy.load(path)

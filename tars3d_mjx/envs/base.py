@@ -489,10 +489,11 @@ class Tars3dEnv(Env):
     info = dict(state.info)
     start = state.pipeline_state
     fresh = start.time == 0.0  # a reset state: what info carries over belongs to an older episode
-    kin0 = self._kinematics(start)
-    info["potential"] = jnp.where(fresh, self._potential(kin0, info["target_xy"]), info["potential"])
+    centre0 = start.site_xpos[self._axle_site]  # all the reset values below need of the start state
+    potential0 = rewards.potential(jnp.linalg.norm(info["target_xy"] - centre0[:2]), self._potential_dt)
+    info["potential"] = jnp.where(fresh, potential0, info["potential"])
     info["joint_target"] = jnp.where(fresh, start.ctrl, info["joint_target"])
-    info["start_xy"] = jnp.where(fresh, kin0.centre[:2], info["start_xy"])
+    info["start_xy"] = jnp.where(fresh, centre0[:2], info["start_xy"])
     info = self._command_step(info, fresh)
     applied = action
     if self._randomized:
