@@ -12,6 +12,8 @@ from typing import Mapping
 
 import jax.numpy as jnp
 
+from tars3d_mjx import modes
+
 UP_THRESHOLD = 0.93  # IsaacLab: up bonus when up_proj > 0.93
 HEADING_THRESHOLD = 0.8  # IsaacLab: full heading bonus when heading_proj > 0.8
 DOF_LIMIT_THRESHOLD = 0.98  # IsaacLab: a scaled joint position above this is "at its limit"
@@ -87,13 +89,28 @@ def _reward_transition(reached, reached_before):
   return jnp.where(reached & ~reached_before, 1.0, 0.0)
 
 
-def mode_terms(*, performed, commanded, reached_before) -> dict:
-  """The transform task's terms beside `terms`: `mode` and `transition`, each [...]."""
+def _reward_fold(min_fold, max_fold, commanded):
+  """The transform task's shaping toward the commanded pose, in [0, 1]: how far the fold has gone
+  to the commanded mode's threshold (modes.fold: each outer hip's |angle| / 90 deg). Roll: the
+  less folded hip's share of ROLL_FOLD; walk: how far the more folded hip has come down from 90
+  deg to WALK_FOLD. 1 once the pose performs the commanded mode, so it pays nothing beyond it."""
+  to_roll = jnp.clip(min_fold / modes.ROLL_FOLD, 0.0, 1.0)
+  to_walk = jnp.clip((1.0 - max_fold) / (1.0 - modes.WALK_FOLD), 0.0, 1.0)
+  return jnp.where(commanded == modes.ROLL, to_roll, to_walk)
+
+
+def mode_terms(*, performed, commanded, reached_before, hips) -> dict:
+  """The transform task's terms beside `terms`, each [...]: `mode`, `transition` and `fold`
+  (`hips`: [..., 3] hip angles, rad)."""
   reached = performed == commanded
-  return {"mode": _reward_mode(performed, commanded), "transition": _reward_transition(reached, reached_before)}
+  return {
+    "mode": _reward_mode(performed, commanded),
+    "transition": _reward_transition(reached, reached_before),
+    "fold": _reward_fold(*modes.fold(jnp, hips), commanded),
+  }
 
 
-MODE_TERM_NAMES = ("mode", "transition")
+MODE_TERM_NAMES = ("mode", "transition", "fold")
 
 
 def terms(

@@ -70,9 +70,20 @@ def test_mode_terms_by_hand():
   performed = jnp.array([modes.WALK, modes.BETWEEN, modes.ROLL, modes.ROLL, modes.WALK])
   commanded = jnp.array([modes.WALK, modes.ROLL, modes.ROLL, modes.ROLL, modes.ROLL])
   reached_before = jnp.array([True, False, False, True, False])
-  out = rewards.mode_terms(performed=performed, commanded=commanded, reached_before=reached_before)
+  # Outer hips (deg) that give those labels: walk, mid-fold, rolled, rolled, walk.
+  deg = jnp.array([[10, 0, -20], [60, 0, 30], [90, 0, 80], [-90, 0, 75], [0, 0, 0]], jnp.float32)
+  hips = jnp.radians(deg)
+  assert modes.performed(jnp, hips).tolist() == performed.tolist()
+  out = rewards.mode_terms(performed=performed, commanded=commanded, reached_before=reached_before, hips=hips)
   assert out["mode"].tolist() == [1, 0, 1, 1, 0]  # nothing mid-fold or in the other mode
   assert out["transition"].tolist() == [0, 0, 1, 0, 0]  # once, on the step roll is first reached
+  # fold: walk from the more folded hip, (90 - 20) / 50 -> 1; roll from the less folded, 30 / 72,
+  # then 1 past 72 deg; the standing pose under a roll command: 0.
+  assert out["fold"].tolist() == pytest.approx([1.0, 30 / 72, 1.0, 1.0, 0.0], abs=1e-6)
+  walk = rewards._reward_fold(
+    *modes.fold(jnp, jnp.radians(jnp.array([[90.0, 0, 90], [65, 0, 0], [40, 0, 40]]))), modes.WALK
+  )
+  assert walk.tolist() == pytest.approx([0.0, 0.5, 1.0], abs=1e-6)  # (90 - 65) / (90 - 40)
   # A per-env progress cap (the commanded mode's speed), in potential units.
   progress = rewards._reward_progress(jnp.array([3.0, 3.0, 3.0]), jnp.zeros(3), jnp.array([1.0, 5.0, 0.0]))
   assert progress.tolist() == [1.0, 3.0, 3.0]
@@ -134,6 +145,8 @@ def scripted_fold():
       "mode_reward": s.metrics["reward/mode"],
       "transition_reward": s.metrics["reward/transition"],
       "spin_reward": s.metrics["reward/spin"],
+      "fold_reward": s.metrics["reward/fold"],
+      "progress_reward": s.metrics["reward/progress"],
       "reward": s.reward,
     }
 
@@ -185,6 +198,14 @@ def test_the_scripted_fold_is_labelled_and_rewarded_as_it_goes(scripted_fold):
   assert np.allclose(out["transition_reward"][150:].sum(0), scale.transition)
   assert np.all(out["transition_reward"][:50] == 0)  # the first mode counts as reached
   assert np.all(out["spin_reward"][:50] == 0) and np.all(out["spin_reward"][170:] == 0)  # spin: roll only
+  # fold: full in the commanded mode's pose, partial while folding toward it; progress: none
+  # outside the commanded mode's pose (command.progress_in_mode).
+  live = alive & ~done.astype(bool)
+  assert np.allclose(out["fold_reward"][match & live], scale.fold)
+  folding = (performed == modes.BETWEEN) & live
+  assert folding.any() and np.all((out["fold_reward"][folding] > 0) & (out["fold_reward"][folding] < scale.fold))
+  assert np.all(out["progress_reward"][~match] == 0)
+  assert np.any(out["progress_reward"][match & live] != 0)
 
 
 def _commanded_policy_file(tmp_path, fold=True):

@@ -8,11 +8,15 @@ command changes at random times within an episode, or follows a fixed schedule
 walk -> roll -> walk -> roll).
 
 Reward: the base terms, with the mode deciding three of them.
-  progress    paid in both modes, up to the commanded mode's target speed
+  progress    paid in both modes, up to the commanded mode's target speed, and (with
+              command.progress_in_mode, the default) only while the pose performs the
+              commanded mode: rolling on under a walk command earns nothing
   up          walk: the mean leg axis upright (the walk env's); roll: the axle horizontal (roll's)
   spin        the turn about the axle, paid in roll mode only
   mode        1 while the pose performs the commanded mode (`modes.performed`), 0 mid-fold
   transition  a one-off bonus when the commanded mode is first reached after a change
+  fold        shaping toward the commanded pose (rewards._reward_fold): how far the outer hips
+              have come to the commanded mode's threshold, 1 from there on
 Termination, valid in both modes: the axle low or tipped (both), and the mean leg axis past
 acos(termination.min_up_proj) only while walk is commanded and the pose walks, and not within
 `command.grace_s` of a change (unfolding from a roll starts with the legs at any angle).
@@ -41,10 +45,15 @@ def transform_config():
     "walk_speed_m_s": 0.25,  # the walk env's progress cap
     "roll_speed_m_s": 0.5,  # the paper's roll speed
     "grace_s": 2.0,  # after a change, the walk's leg-axis termination waits this long
+    # Progress pays only while the pose performs the commanded mode. Off, rolling on under a
+    # walk command still earns the walk's capped progress, which makes staying folded a safe
+    # way to collect it.
+    "progress_in_mode": True,
   }
   cfg.reward.scales.spin = 0.1
   cfg.reward.scales.mode = 0.5
   cfg.reward.scales.transition = 20.0
+  cfg.reward.scales.fold = 0.5
   return cfg
 
 
@@ -168,8 +177,11 @@ class Transform(Tars3dEnv):
     inputs["up_proj"] = jnp.where(roll, up_roll, inputs["up_proj"])
     terms = rewards.terms(**inputs)
     terms["spin"] = jnp.where(roll, terms["spin"], 0.0)
-    performed = self._performed(data)
-    terms.update(rewards.mode_terms(performed=performed, commanded=mode, reached_before=info["reached"]))
+    hips = data.qpos[self._qpos_idx[: len(c.HIP_JOINTS)]]
+    performed = modes.performed(jnp, hips)
+    if self._config.command.progress_in_mode:
+      terms["progress"] = jnp.where(performed == mode, terms["progress"], 0.0)
+    terms.update(rewards.mode_terms(performed=performed, commanded=mode, reached_before=info["reached"], hips=hips))
     info = dict(info, reached=info["reached"] | (performed == mode))
     return terms, info
 
