@@ -13,6 +13,8 @@
 #             the default `tars3d train` (the full config: domain randomization) and the same with
 #             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
+#   randomized_roll, nominal_roll (likewise walk)
+#             one of those two runs each, for sharing the card (PARALLEL=1)
 #   transform the default `tars3d train --task transform`, seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
@@ -21,7 +23,9 @@
 #      NOMINAL_S=0 skips their nominal twins),
 #      OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
 #      EVALS (evaluations of the full-size runs, default 11: one every 5M steps of roll),
-#      WARM (default 1: the roll stage ends with a run on the warm cache).
+#      WARM (default 1: the roll stage ends with a run on the warm cache),
+#      PARALLEL (1: the stages run at once, sharing the card, each with MEM_FRACTION (default
+#      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels).
 set -u
 OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
 ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
@@ -43,15 +47,23 @@ keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exporte
     python3 -m tars3d_mjx.cli export "$run" -o "$OUT/runs/$name/policy.npz" > /dev/null 2>&1 || echo "$name: no checkpoint to export" >&2
   done
 }
-robust() {  # TASK: the default (randomized) and the nominal run of TASK, seed 0
+randomized() {  # TASK: the default (randomized) run of TASK, seed 0
   local task=$1
-  TARS3D_COMPILE_CACHE=/tmp/cache_robust train "${task}_robust_s0" "$ROBUST_S" --task "$task" --seed 0 ${EXTRA:-}
+  TARS3D_COMPILE_CACHE=/tmp/cache_robust_$task train "${task}_robust_s0" "$ROBUST_S" --task "$task" --seed 0 ${EXTRA:-}
   keep "runs/${task}_robust_s0"
-  summarise "robust_$task" "runs/${task}_robust_s0"
-  [ "$NOMINAL_S" = 0 ] && return  # NOMINAL_S=0: the randomized run only
-  TARS3D_COMPILE_CACHE=/tmp/cache_nominal train "${task}_nominal_s0" "$NOMINAL_S" --task "$task" --seed 0 \
+}
+nominal() {  # TASK: the same with the nominal env
+  local task=$1
+  TARS3D_COMPILE_CACHE=/tmp/cache_nominal_$task train "${task}_nominal_s0" "$NOMINAL_S" --task "$task" --seed 0 \
     --set randomize.enabled=false ${EXTRA:-}
   keep "runs/${task}_nominal_s0"
+}
+robust() {  # TASK: the randomized and (unless NOMINAL_S=0) the nominal run of TASK, one after the other
+  local task=$1
+  randomized "$task"
+  summarise "robust_$task" "runs/${task}_robust_s0"
+  [ "$NOMINAL_S" = 0 ] && return
+  nominal "$task"
   summarise "robust_$task" "runs/${task}_robust_s0" "runs/${task}_nominal_s0"
 }
 summarise() {  # STAGE RUN...: eval rows of each run's metrics.jsonl -> $OUT/STAGE.json, logs -> $OUT/STAGE.logs.txt
@@ -60,7 +72,9 @@ summarise() {  # STAGE RUN...: eval rows of each run's metrics.jsonl -> $OUT/STA
   python3 benchmarks/campaign_summary.py --stage "$stage" --speed "$speed" --json "$OUT/$stage.json" "$@"
   for run in "$@"; do echo "== $run"; tail -c 3000 "$run.log"; done > "$OUT/$stage.logs.txt"
 }
-for stage in ${STAGES:-small roll walk ppo}; do
+stage() {  # NAME: one stage
+  local stage=$1
+  local -a runs=()
   echo "== stage $stage $(date -u +%FT%TZ)" >&2
   case $stage in
     small)
@@ -105,7 +119,22 @@ for stage in ${STAGES:-small roll walk ppo}; do
       echo "transform: runtime sim exit $?" >&2 ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
-    *) echo "unknown stage $stage (stages: small roll walk ppo robust_roll robust_walk transform)" >&2; exit 2 ;;
+    randomized_roll | randomized_walk)
+      randomized "${stage#randomized_}"; summarise "$stage" "runs/${stage#randomized_}_robust_s0" ;;
+    nominal_roll | nominal_walk)
+      nominal "${stage#nominal_}"; summarise "$stage" "runs/${stage#nominal_}_nominal_s0" ;;
   esac
+  echo "== stage $stage done $(date -u +%FT%TZ)" >&2
+}
+STAGE_NAMES=" small roll walk ppo robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
+for name in ${STAGES:-small roll walk ppo}; do
+  case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done
+if [ "${PARALLEL:-0}" = 1 ]; then
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-0.3}
+  for name in ${STAGES}; do stage "$name" & done
+  wait
+else
+  for name in ${STAGES:-small roll walk ppo}; do stage "$name"; done
+fi
 tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null
