@@ -424,8 +424,8 @@ def transform_section() -> str:
     if "CPU" in r["card"]:
       parts += [
         "The small CPU config does not learn the switch: a walk->roll time of 0 s means the pose was already "
-        "folded when roll was commanded, and the policy rarely unfolds. It shows the task, the evaluation and the "
-        "runtime working end to end, not a transform policy.",
+        "folded when roll was commanded, and the policy rarely unfolds to walk, and falls in most episodes. It "
+        "shows the task, the evaluation and the runtime working end to end, not a transform policy.",
         "",
       ]
   if not any("CPU" not in _load(path)["card"] for path in found):
