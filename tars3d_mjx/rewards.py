@@ -159,6 +159,9 @@ def check_scales(scales: Mapping) -> None:
 def combine(unscaled: Mapping, scales: Mapping, terminated, death_cost: float):
   """(total [...], scaled terms): the scaled sum of the terms in `unscaled` (those of `terms`, and
   a task's own such as `mode_terms`), replaced by death_cost where terminated."""
-  scaled = {name: unscaled[name] * scales[name] for name in unscaled}
+  # float32 and not weak-typed, as reset's zeros are: a term from python constants alone (`up`
+  # is jnp.where(.., 1.0, 0.0)) would otherwise make the state step returns differ in type from
+  # the one reset returns, and a jitted step compile a second time.
+  scaled = {name: (unscaled[name] * scales[name]).astype(jnp.float32) for name in unscaled}
   total = sum(scaled.values())
   return jnp.where(terminated, death_cost, total), scaled

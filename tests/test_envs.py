@@ -22,9 +22,15 @@ def test_reset_and_step_finite(compiled_env, name):
   assert state.obs.shape == (NUM_ENVS, env.policy_observation_size) == (NUM_ENVS, env.observation_size)
   assert env.policy_observation_size == OBS_SIZE + (2 if name == "transform" else 0)
   key = jax.random.PRNGKey(2)
+  types = lambda s: jax.tree_util.tree_map(lambda x: (x.dtype, x.weak_type, x.shape), s)
+  reset_types = types(state)
   for _ in range(5):
     key, k = jax.random.split(key)
     state = step(state, jax.random.uniform(k, (NUM_ENVS, env.action_size), minval=-1, maxval=1))
+  # The state a step returns has the types of the one reset returns (weak types included), so
+  # the jitted step compiles once, not again on its second call.
+  assert types(state) == reset_types
+  assert step._cache_size() == 1
   assert np.all(np.isfinite(state.obs)) and np.all(np.isfinite(state.reward))
   for term in env.REWARD_TERMS:
     assert state.metrics[f"reward/{term}"].shape == (NUM_ENVS,)

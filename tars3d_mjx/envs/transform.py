@@ -15,7 +15,7 @@ Reward: the base terms, with the mode deciding three of them.
   spin        the turn about the axle, paid in roll mode only
   mode        1 while the pose performs the commanded mode (`modes.performed`), 0 mid-fold
   transition  a one-off bonus when the commanded mode is first reached after a change
-  fold        shaping toward the commanded pose (rewards._reward_fold): how far the outer hips
+  fold        shaping toward the commanded pose (the `fold` of rewards.mode_terms): how far the outer hips
               have come to the commanded mode's threshold, 1 from there on
 Termination, valid in both modes: the axle low or tipped (both), and the mean leg axis past
 acos(termination.min_up_proj) only while walk is commanded and the pose walks, and not within
