@@ -350,7 +350,9 @@ def robustness_section() -> str:
   parts += [
     "Not measured yet: the randomization-trained roll and walk policies (the full config's default) and their "
     "nominal-trained twins, trained and reported on one GPU by "
-    '`STAGES="robust_roll robust_walk" bash benchmarks/gpu_campaign.sh`, then '
+    '`STAGES="robust_roll robust_walk" bash benchmarks/gpu_campaign.sh` (or, sharing the card, '
+    '`PARALLEL=1 STAGES="randomized_roll nominal_roll randomized_walk nominal_walk" bash '
+    "benchmarks/gpu_campaign.sh`), then "
     "`tars3d robustness runs/roll_robust_s0 runs/roll_nominal_s0 --json r.json --plot r.png` (likewise walk).",
   ]
   return "\n".join(parts)
