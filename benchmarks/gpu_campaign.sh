@@ -126,15 +126,16 @@ stage() {  # NAME: one stage
   esac
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
+STAGES=${STAGES:-small roll walk ppo}
 STAGE_NAMES=" small roll walk ppo robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
-for name in ${STAGES:-small roll walk ppo}; do
+for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done
 if [ "${PARALLEL:-0}" = 1 ]; then
   export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-0.3}
-  for name in ${STAGES}; do stage "$name" & done
+  for name in $STAGES; do stage "$name" & done
   wait
 else
-  for name in ${STAGES:-small roll walk ppo}; do stage "$name"; done
+  for name in $STAGES; do stage "$name"; done
 fi
 tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null

@@ -408,9 +408,10 @@ def transform_section() -> str:
     "commanded. The aim: < 5 % falls over >= 256 episodes.",
     "",
   ]
-  found = sorted(RESULTS_DIR.glob("transform_eval_*.json"))
-  for path in found:
+  gpu_measured = False
+  for path in sorted(RESULTS_DIR.glob("transform_eval_*.json")):
     r = _load(path)
+    gpu_measured |= "CPU" not in r["card"]
     t = r["transform"]
     parts += [
       "| episodes | falls | walk->roll | roll->walk | speed in walk | speed in roll |",
@@ -430,7 +431,7 @@ def transform_section() -> str:
         "shows the task, the evaluation and the runtime working end to end, not a transform policy.",
         "",
       ]
-  if not any("CPU" not in _load(path)["card"] for path in found):
+  if not gpu_measured:
     parts.append(
       "Not measured yet: no transform policy has been trained on a GPU. The command: "
       "`STAGES=transform bash benchmarks/gpu_campaign.sh` (trains `tars3d train --task transform`, evaluates 256 "

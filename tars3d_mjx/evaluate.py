@@ -14,6 +14,11 @@ from tars3d_mjx.ppo_config import make_network_factory
 from tars3d_mjx.rollout import rollout
 
 
+def nominal_env(run: dict, env_overrides: dict | None = None):
+  """The run's env on the nominal robot, with `env_overrides` on top: what a run is scored in."""
+  return rundir.env_from_run(run, {"randomize.enabled": False, **(env_overrides or {})})
+
+
 def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = None):
   """(env, deterministic policy fn obs -> action, step) from a run directory alone; the env is the
   run's on the nominal robot (a run trained with domain randomization is scored without it:
@@ -24,7 +29,7 @@ def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = N
   import ml_collections
 
   run = rundir.read_run_config(run_dir)
-  env = rundir.env_from_run(run, {"randomize.enabled": False, **(env_overrides or {})})
+  env = nominal_env(run, env_overrides)
   ppo_cfg = ml_collections.ConfigDict(rundir.tuples(run["ppo_config"]))
   step, tree = rundir.load_checkpoint_tree(run_dir, step)
   normalize = running_statistics.normalize if ppo_cfg.normalize_observations else (lambda x, y: x)
@@ -213,8 +218,8 @@ def evaluate(
   if "command" in env.config:
     # A commanded policy: also through the evaluation schedule, both transitions twice.
     # The same policy in the run's env on the schedule: the checkpoint is not read again.
-    schedule = {"randomize.enabled": False, **overrides, "command.schedule": TRANSFORM_SCHEDULE}
-    sched_env, sched_policy = rundir.env_from_run(rundir.read_run_config(run_dir), schedule), policy
+    schedule = {**overrides, "command.schedule": TRANSFORM_SCHEDULE}
+    sched_env, sched_policy = nominal_env(rundir.read_run_config(run_dir), schedule), policy
     seconds_sched = sum(s for _, s in modes.parse_schedule(TRANSFORM_SCHEDULE))
     metrics["schedule"] = TRANSFORM_SCHEDULE
     metrics["transform"] = transform_metrics(sched_env, sched_policy, episodes, seconds_sched, seed)

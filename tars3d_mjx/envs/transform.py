@@ -166,8 +166,11 @@ class Transform(Tars3dEnv):
     return jnp.concatenate([hips, jnp.zeros(len(c.SLIDE_JOINTS))])
 
   # ------------------------------------------------------------------ reward and termination
+  def _hips(self, data):
+    return data.qpos[self._qpos_idx[: len(c.HIP_JOINTS)]]
+
   def _performed(self, data):
-    return modes.performed(jnp, data.qpos[self._qpos_idx[: len(c.HIP_JOINTS)]])
+    return modes.performed(jnp, self._hips(data))
 
   def _reward_terms(self, inputs: dict, data, kin, info):
     mode, speed = self.command(info)
@@ -177,7 +180,7 @@ class Transform(Tars3dEnv):
     inputs["up_proj"] = jnp.where(roll, up_roll, inputs["up_proj"])
     terms = rewards.terms(**inputs)
     terms["spin"] = jnp.where(roll, terms["spin"], 0.0)
-    hips = data.qpos[self._qpos_idx[: len(c.HIP_JOINTS)]]
+    hips = self._hips(data)
     performed = modes.performed(jnp, hips)
     if self._config.command.progress_in_mode:
       terms["progress"] = jnp.where(performed == mode, terms["progress"], 0.0)
