@@ -105,10 +105,19 @@ def summary_text(summary: dict) -> str:
   return "\n".join(lines)
 
 
+def _compilation_cache() -> None:
+  """JAX's persistent compilation cache, as `tars3d train` uses it ($TARS3D_COMPILE_CACHE=off:
+  none): an evaluation loads the programs an earlier one compiled for the same env and network."""
+  from tars3d_mjx import compat
+
+  compat.enable_compilation_cache(compat.default_cache_dir())
+
+
 def _cmd_eval(args) -> int:
   from tars3d_mjx import evaluate, video
   from tars3d_mjx.config import parse_assignments
 
+  _compilation_cache()
   try:
     metrics = evaluate.evaluate(
       args.run_dir,
@@ -130,6 +139,7 @@ def _cmd_eval(args) -> int:
 def _cmd_robustness(args) -> int:
   from tars3d_mjx import robustness, rundir
 
+  _compilation_cache()
   try:
     names = robustness.check_cases(args.cases)
     for name in args.run_dirs:

@@ -11,7 +11,7 @@ import numpy as np
 from tars3d_mjx import compat, modes, rundir
 from tars3d_mjx import constants as c
 from tars3d_mjx.ppo_config import make_network_factory
-from tars3d_mjx.rollout import rollout
+from tars3d_mjx.rollout import NetworkPolicy, jit_with_policy, rollout
 
 
 def nominal_env(run: dict, env_overrides: dict | None = None):
@@ -38,8 +38,11 @@ def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = N
   )
   make_policy = ppo_networks.make_inference_fn(network)
   normalizer, policy_params, value_params = rundir.inference_params(tree)
-  policy = make_policy((rundir.policy_normalizer(normalizer), policy_params, value_params), deterministic=True)
-  return env, (lambda obs: policy(env.policy_obs(obs), jax.random.PRNGKey(0))[0]), step
+
+  def apply(params, obs):
+    return make_policy(params, deterministic=True)(env.policy_obs(obs), jax.random.PRNGKey(0))[0]
+
+  return env, NetworkPolicy(apply, (rundir.policy_normalizer(normalizer), policy_params, value_params)), step
 
 
 def axle_turns(pitch, alive):
@@ -117,7 +120,8 @@ def rollout_metrics(env, policy, episodes: int, seconds: float, seed: int = 0, m
   leg pair stands) it is `policy(obs, memory) -> (action, memory)`, batched over the episodes.
   """
   steps = int(round(seconds / env.dt))
-  arrays = jax.jit(lambda rng: rollout_arrays(env, policy, episodes, steps, rng, memory))(jax.random.PRNGKey(seed))
+  run = jit_with_policy(lambda pi, rng: rollout_arrays(env, pi, episodes, steps, rng, memory), policy)
+  arrays = run(jax.random.PRNGKey(seed))
   mass = float(env.mj_model.body_mass.sum())
   return metrics_from_arrays(arrays, env.task_spec.target_dir, env.dt, mass, seconds)
 
@@ -178,7 +182,9 @@ def transform_metrics(env, policy, episodes: int, seconds: float, seed: int = 0)
   """`transform_metrics_from_arrays` of `episodes` deterministic episodes of `env` (a commanded
   env, e.g. with command.schedule = TRANSFORM_SCHEDULE)."""
   steps = int(round(seconds / env.dt))
-  arrays = jax.jit(lambda rng: transform_arrays(env, policy, episodes, steps, rng))(jax.random.PRNGKey(seed))
+  arrays = jit_with_policy(lambda pi, rng: transform_arrays(env, pi, episodes, steps, rng), policy)(
+    jax.random.PRNGKey(seed)
+  )
   return transform_metrics_from_arrays(arrays, env.dt)
 
 

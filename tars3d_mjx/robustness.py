@@ -161,20 +161,21 @@ def mjx_cases(env, policy, names, episodes: int, seconds: float, seed: int = 0, 
   import jax.numpy as jnp
 
   from tars3d_mjx import evaluate
+  from tars3d_mjx.rollout import jit_with_policy
 
   steps = int(round(seconds / env.dt))
   idx = randomize.Indices(env.mj_model)
   nominal_model, nominal_draws = env.sys, env.draws
 
-  def run(factors, draws, rng):
+  def run(pi, factors, draws, rng):
     env.sys = env.mjx_model.tree_replace(randomize.apply_factors(jnp, env.mjx_model, idx, factors))
     env.draws = draws
     try:
-      return evaluate.rollout_arrays(env, policy, episodes, steps, rng)
+      return evaluate.rollout_arrays(env, pi, episodes, steps, rng)
     finally:
       env.sys, env.draws = nominal_model, nominal_draws
 
-  compiled = jax.jit(run)
+  compiled = jit_with_policy(run, policy)
   out = {}
   for name in names:
     case = CASES[name]

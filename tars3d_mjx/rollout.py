@@ -2,9 +2,38 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Callable
 
 import jax
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkPolicy:
+  """A trained policy: `apply(params, obs) -> action` and its `params`; called as `policy(obs)`.
+
+  `jit_with_policy` hands the params to the compiled program as an argument, not as constants
+  folded into it, so one program serves every checkpoint of a network shape: a sweep's points,
+  a run's checkpoints and the robustness cases compile once, and JAX's persistent compilation
+  cache finds the program again in the next process."""
+
+  apply: Callable
+  params: Any
+
+  def __call__(self, obs):
+    return self.apply(self.params, obs)
+
+  def bind(self, params) -> Callable:
+    return lambda obs: self.apply(params, obs)
+
+
+def jit_with_policy(fn: Callable, policy: Callable) -> Callable:
+  """`jax.jit` of `fn(policy, *args)`, called as `(*args)`: a `NetworkPolicy`'s params are an
+  argument of the program; any other policy (a controller) is traced into it."""
+  if isinstance(policy, NetworkPolicy):
+    jitted = jax.jit(lambda params, *args: fn(policy.bind(params), *args))
+    return lambda *args: jitted(policy.params, *args)
+  return jax.jit(lambda *args: fn(policy, *args))
 
 
 def rollout(

@@ -151,18 +151,18 @@ def evaluate_point(run_dir, episodes: int, seconds: float, seed: int = 0) -> dic
   import jax
 
   from tars3d_mjx import evaluate, gaits
-  from tars3d_mjx.rollout import rollout
+  from tars3d_mjx.rollout import jit_with_policy, rollout
 
   env, policy, step = evaluate.load_policy(run_dir)
   steps = int(round(seconds / env.dt))
 
-  def run(rng):
+  def run(pi, rng):
     state = jax.vmap(env.reset)(jax.random.split(rng, episodes))
     record = lambda s: (s.pipeline_state, s.done, env.mechanical_power(s.pipeline_state))
     start = (state.pipeline_state, state.done, env.mechanical_power(state.pipeline_state))
-    return start, rollout(env, policy, state, steps, record)[1]
+    return start, rollout(env, pi, state, steps, record)[1]
 
-  start, (data, done, power) = jax.jit(run)(jax.random.PRNGKey(seed))
+  start, (data, done, power) = jit_with_policy(run, policy)(jax.random.PRNGKey(seed))
   stack = lambda a, b: np.concatenate([np.asarray(a)[None], np.asarray(b)])
   data = jax.tree_util.tree_map(stack, start[0], data)
   trajectories = gaits.trajectories_from_data(env, data, np.concatenate([np.asarray(start[1])[None], done]) > 0)

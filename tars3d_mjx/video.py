@@ -49,18 +49,18 @@ def record_qpos(env, policy, seconds: float, seed: int = 0) -> np.ndarray:
   """[steps + 1, nq] joint positions of one deterministic MJX episode (it stops at a fall)."""
   import jax
 
-  from tars3d_mjx.rollout import rollout
+  from tars3d_mjx.rollout import jit_with_policy, rollout
 
   steps = int(round(seconds / env.dt))
 
-  def run(rng):
+  def run(pi, rng):
     s = env.reset(rng)
     _, (qpos, done) = rollout(
-      env, lambda obs: policy(obs[None])[0], s, steps, lambda st: (st.pipeline_state.qpos, st.done), batched=False
+      env, lambda obs: pi(obs[None])[0], s, steps, lambda st: (st.pipeline_state.qpos, st.done), batched=False
     )
     return s.pipeline_state.qpos, qpos, jax.numpy.cumprod(1.0 - done)
 
-  q0, qpos, alive = map(np.asarray, jax.jit(run)(jax.random.PRNGKey(seed)))
+  q0, qpos, alive = map(np.asarray, jit_with_policy(run, policy)(jax.random.PRNGKey(seed)))
   n = int(alive.sum())  # frames up to and including the first fall
   return np.concatenate([q0[None], qpos[: min(n + 1, steps)]])
 

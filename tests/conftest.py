@@ -1,5 +1,7 @@
 """Shared fixtures: each env and each jitted function is built once per test session."""
 
+import contextlib
+import fcntl
 import functools
 import os
 import tempfile
@@ -52,10 +54,57 @@ def tiny_roll_run(tmp_path_factory):
 @pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
 def pytest_collection_modifyitems(config, items):
   """Under pytest-xdist (`--dist loadgroup`), the tests of the session's tiny run share one
-  worker, which trains it once."""
+  worker, which trains it once, and the real-time tests share another."""
   for item in items:
-    if "tiny_roll_run" in getattr(item, "fixturenames", ()):
+    if item.get_closest_marker("realtime") is not None:
+      item.add_marker(pytest.mark.xdist_group("realtime"))
+    elif "tiny_roll_run" in getattr(item, "fixturenames", ()):
       item.add_marker(pytest.mark.xdist_group("tiny_run"))
+
+
+@contextlib.contextmanager
+def _flock(path: str, mode: int):
+  with open(path, "a") as f:
+    fcntl.flock(f, mode)
+    try:
+      yield
+    finally:
+      fcntl.flock(f, fcntl.LOCK_UN)
+
+
+_held = contextlib.ExitStack()  # the real-time lock, held from one real-time test to the next
+
+
+def _realtime(item) -> bool:
+  return item is not None and item.get_closest_marker("realtime") is not None
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+  """A test marked `realtime` (the servo bus at 100 Hz against its emulator process) runs with
+  no other test running beside it: under pytest-xdist, the other workers' tests (compilation,
+  training subprocesses) would take the cores its deadlines need. The other tests share a lock
+  that the real-time tests take alone, from the first of a worker's run of them to its last; a
+  turnstile in front of it lets a waiting real-time test in before the next shared one (flock
+  alone would let shared holders overtake it for ever). Set-up and teardown are inside the lock:
+  the session's fixtures train and compile there."""
+  if not os.environ.get("PYTEST_XDIST_WORKER"):
+    return (yield)
+  room = os.path.join(os.environ[_SESSION_CACHE], "realtime.lock")
+  turnstile = room + ".turnstile"
+  if _realtime(item):
+    if not _held._exit_callbacks:
+      _held.enter_context(_flock(turnstile, fcntl.LOCK_EX))
+      _held.enter_context(_flock(room, fcntl.LOCK_EX))
+    try:
+      return (yield)
+    finally:
+      if not _realtime(nextitem):
+        _held.close()
+  with _flock(turnstile, fcntl.LOCK_EX):
+    pass
+  with _flock(room, fcntl.LOCK_SH):
+    return (yield)
 
 
 def privileged_policy(env, cfg, seed: int = 5):

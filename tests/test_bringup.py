@@ -13,6 +13,9 @@ from tars3d_mjx.runtime import bno055, bringup
 from tars3d_mjx.runtime.dynamixel import DynamixelBackend, RobotConfig
 from tars3d_mjx.runtime.emulator import ServoBusEmulator
 
+# The servo bus in real time against its emulator process: no other test runs beside these.
+pytestmark = pytest.mark.realtime
+
 ZERO = np.zeros(len(c.ACTUATED_JOINTS))
 # The robot as built: each horn a few ticks off, two servos mounted the other way round.
 BUILT = RobotConfig(offsets=(120, -75, 40, 0, 300, -220, 15), directions=(1, -1, 1, 1, -1, 1, -1))

@@ -14,6 +14,9 @@ from tars3d_mjx.runtime import loop
 from tars3d_mjx.runtime.dynamixel import DynamixelBackend, RobotConfig
 from tars3d_mjx.runtime.emulator import ServoBusEmulator
 
+# The servo bus in real time against its emulator process: no other test runs beside these.
+pytestmark = pytest.mark.realtime
+
 
 def test_protocol_framing():
   # Robotis' e-manual ping example: FF FF FD 00 01 03 00 01 19 4E.

@@ -40,7 +40,7 @@ def test_bad_settings_fail_before_any_run(tmp_path):
 
 
 def test_a_sweep_interrupted_and_resumed_gives_the_table_of_an_uninterrupted_one(tmp_path, tiny_roll_run):
-  args = dict(seeds=2, ppo=TINY_RUN_PPO, size="tiny", episodes=2, seconds=0.5, progress=False)
+  args = dict(seeds=2, ppo=TINY_RUN_PPO, size="tiny", episodes=2, seconds=0.3, progress=False)
   # A non-reward key (the run's terrain seed, unused on the flat floor: the same program).
   points = [{"terrain.seed": 0}]
   part = sweep.run_sweep("roll", tmp_path / "part", points, stop_after=1, **args)

@@ -205,14 +205,14 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   assert any("training/learning_rate" in r for r in after)
 
   with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*480\]"):
-    evaluate.evaluate(run_dir, episodes=2, seconds=0.2, step=170)
+    evaluate.evaluate(run_dir, episodes=2, seconds=0.3, step=170)
   with pytest.raises(
     ValueError,
     match=r"physics.\* settings only, got reward.scales.alive; valid: physics.integrator, "
     r"physics.max_contact_points, physics.solver_iterations",
   ):
     evaluate.evaluate(run_dir, physics={"reward.scales.alive": 1.0})
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480)
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.3, seed=1, step=480)
   assert metrics["step"] == 480 and metrics["seed"] == 1
   assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
   # Under other physics: the run's env with the physics overrides on top (the rollouts themselves
@@ -220,7 +220,7 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   seen = []
   monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or {"episodes": 2})
   other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.2, seed=1, step=480, physics=other)
+  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.3, seed=1, step=480, physics=other)
   assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (
     mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
     2,
