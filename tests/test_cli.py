@@ -11,7 +11,7 @@ def test_bench_writes_json(tmp_path, capsys):
   out = tmp_path / "bench.json"
   assert (
     cli.main(
-      ["bench", "--envs", "walk", "--num-envs", "2", "--steps", "2", "--calls", "1", "--no-ant", "--json", str(out)]
+      ["bench", "--envs", "walk", "--num-envs", "4", "--steps", "2", "--calls", "1", "--no-ant", "--json", str(out)]
     )
     == 0
   )
