@@ -221,35 +221,43 @@ def curve_section(name: str, title: str, card: str, date: str, command: str) -> 
 
 
 def cpu_default_section() -> str:
-  """The CPU default (`tars3d train`: the small config, IsaacLab's progress term) on a 2-core machine,
-  with that machine's Brax-ant throughput beside the `roll_cpu` machine's."""
+  """The README's first command (`tars3d train`: the small config, IsaacLab's progress term) in a
+  fresh clone on a 2-core machine with an empty compilation cache."""
+  clone = _load(RESULTS_DIR / "roll_cpu_default_clone.json")
   timing = _load(RESULTS_DIR / "roll_cpu_default_timing.json")[0]
   ev0, ev1 = (_load(RESULTS_DIR / f"roll_cpu_default_{n}.json") for n in ("eval", "eval_seed1"))
-  bench = {r["env"]: r for r in _load(RESULTS_DIR / "bench_cpu_256.json")["rows"]}
-  then = {r["env"]: r for r in _load(REPO / "experiments" / "bench_cpu_2026-12-15_solver.json")["rows"]}
-  ratio = then["ant"]["control_steps_per_s"] / bench["ant"]["control_steps_per_s"]
+  evals = [r for r in _load(RESULTS_DIR / "roll_cpu_default_metrics.jsonl") if "eval/episode_forward_speed" in r]
+  speed = lambda r: r["eval/episode_forward_speed"] / max(r.get("eval/avg_episode_length", 1.0), 1.0)
+  bar = next((r for r in evals if speed(r) >= 0.3), None)
+  total_min = (clone["install_s"] + timing["total_s"]) / 60
   command = (
-    "pip install -e . && tars3d train --out runs/roll   # the small config, reward.progress_dt=physics\n"
-    "tars3d eval runs/roll --json eval.json && tars3d eval runs/roll --episodes 32 --seed 1 --json eval_seed1.json\n"
-    "tars3d bench --envs roll --num-envs 256 --steps 100 --calls 3 --json bench_cpu_256.json"
+    "git clone <this repository> tars3d_mjx && cd tars3d_mjx\n"
+    "pip install -e . && tars3d train   # the small config, reward.progress_dt=physics, an empty ~/.cache/tars3d/jax\n"
+    "tars3d eval runs/roll --json eval.json && tars3d eval runs/roll --episodes 32 --seed 1 --json eval_seed1.json"
+  )
+  crossed = (
+    f"Brax's evaluation passed 0.3 m/s at {bar['step'] / 1e6:.2f}M steps, {bar['wall_s'] / 60:.1f} min after launch. "
+    if bar
+    else "Brax's evaluation did not reach 0.3 m/s. "
   )
   return (
     curve_section(
       "roll_cpu_default",
-      "Roll on 2 CPU cores: the default `tars3d train` (IsaacLab's progress term)",
+      "Roll on 2 CPU cores: the README's first command in a fresh clone",
       CPU,
-      "2026-12-17",
+      clone["date"],
       command,
     )
     + "\n\n"
-    + "Commit `b2e7c4b` (the first step after Brax's auto-reset pays from the reset state). "
-    f"This machine steps Brax's MJX ant at {bench['ant']['control_steps_per_s']:,.0f} control steps/s "
-    f"(256 envs, `benchmarks/results/bench_cpu_256.json`), {ratio:.1f}x the time per step of the "
-    f"`roll_cpu` machine ({then['ant']['control_steps_per_s']:,.0f}, `experiments/bench_cpu_2026-12-15_solver.json`), "
-    f"and it ran other work beside part of this training: {timing['total_s'] / 60:.1f} min in all (start-up "
-    f"{timing['startup_s']:.0f} s, epochs {min(timing['epoch_s']):.0f}-{max(timing['epoch_s']):.0f} s; "
-    "`benchmarks/results/roll_cpu_default_timing.json`) says nothing of the 20-minute bar. What it shows is the "
-    "learning per sample of the default reward on the small config: "
+    + f"Commit `{clone['commit']}`, JSON `benchmarks/results/roll_cpu_default_clone.json` and "
+    "`benchmarks/results/roll_cpu_default_timing.json`. "
+    f"`pip install -e .` took {clone['install_s']:.0f} s with the dependencies already installed (a machine "
+    f"without them downloads jax, MuJoCo and Brax first); training {timing['total_s'] / 60:.1f} min (start-up "
+    f"{timing['startup_s']:.0f} s of compilation and the first evaluation, epochs "
+    f"{min(timing['epoch_s']):.0f}-{max(timing['epoch_s']):.0f} s): {total_min:.1f} min in all, "
+    + ("within" if total_min <= 20 else "over")
+    + " the 20-minute aim for the whole command. "
+    + crossed
     + _eval_line(ev0, "roll_cpu_default_eval.json")
     + " "
     + _eval_line(ev1, "roll_cpu_default_eval_seed1.json")
