@@ -195,21 +195,27 @@ def ppo_section() -> str:
   )
 
 
+def _evaluations(name: str) -> list[dict]:
+  """The evaluation rows of a run's metrics.jsonl (`benchmarks/results/NAME_metrics.jsonl`)."""
+  return [r for r in _load(RESULTS_DIR / f"{name}_metrics.jsonl") if "eval/episode_forward_speed" in r]
+
+
+def _episode_length(row: dict) -> float:
+  return max(row.get("eval/avg_episode_length", 1.0), 1.0)
+
+
+def _eval_speed(row: dict) -> float:
+  """Brax's episode sum of forward speed over the episode's alive steps: m/s."""
+  return row["eval/episode_forward_speed"] / _episode_length(row)
+
+
 def curve_section(name: str, title: str, card: str, date: str, command: str) -> str:
   """Brax's deterministic evaluations during one training run (its metrics.jsonl)."""
   path = RESULTS_DIR / f"{name}_metrics.jsonl"
-  evals = [r for r in _load(path) if "eval/episode_forward_speed" in r]
-  rows = []
-  for r in evals:
-    length = max(r.get("eval/avg_episode_length", 1.0), 1.0)
-    rows.append(
-      [
-        f"{r['step'] / 1e6:.2f}M",
-        f"{r['wall_s']:.0f}",
-        f"{r['eval/episode_forward_speed'] / length:.3f}",
-        f"{length:.0f}",
-      ]
-    )
+  rows = [
+    [f"{r['step'] / 1e6:.2f}M", f"{r['wall_s']:.0f}", f"{_eval_speed(r):.3f}", f"{_episode_length(r):.0f}"]
+    for r in _evaluations(name)
+  ]
   return (
     f"### {title}\n\n"
     "Brax's deterministic evaluations during training (mean forward speed per alive step; seconds from "
@@ -226,9 +232,7 @@ def cpu_default_section() -> str:
   clone = _load(RESULTS_DIR / "roll_cpu_default_clone.json")
   timing = _load(RESULTS_DIR / "roll_cpu_default_timing.json")[0]
   ev0, ev1 = (_load(RESULTS_DIR / f"roll_cpu_default_{n}.json") for n in ("eval", "eval_seed1"))
-  evals = [r for r in _load(RESULTS_DIR / "roll_cpu_default_metrics.jsonl") if "eval/episode_forward_speed" in r]
-  speed = lambda r: r["eval/episode_forward_speed"] / max(r.get("eval/avg_episode_length", 1.0), 1.0)
-  bar = next((r for r in evals if speed(r) >= 0.3), None)
+  bar = next((r for r in _evaluations("roll_cpu_default") if _eval_speed(r) >= 0.3), None)
   total_min = (clone["install_s"] + timing["total_s"]) / 60
   command = (
     "git clone <this repository> tars3d_mjx && cd tars3d_mjx\n"

@@ -51,12 +51,16 @@ def tiny_roll_run(tmp_path_factory):
   return run_dir
 
 
+def _realtime(item) -> bool:
+  return item is not None and item.get_closest_marker("realtime") is not None
+
+
 @pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
 def pytest_collection_modifyitems(config, items):
   """Under pytest-xdist (`--dist loadgroup`), the tests of the session's tiny run share one
   worker, which trains it once, and the real-time tests share another."""
   for item in items:
-    if item.get_closest_marker("realtime") is not None:
+    if _realtime(item):
       item.add_marker(pytest.mark.xdist_group("realtime"))
     elif "tiny_roll_run" in getattr(item, "fixturenames", ()):
       item.add_marker(pytest.mark.xdist_group("tiny_run"))
@@ -72,11 +76,7 @@ def _flock(path: str, mode: int):
       fcntl.flock(f, fcntl.LOCK_UN)
 
 
-_held = contextlib.ExitStack()  # the real-time lock, held from one real-time test to the next
-
-
-def _realtime(item) -> bool:
-  return item is not None and item.get_closest_marker("realtime") is not None
+_held: list = []  # the real-time lock (an ExitStack) while held, from one real-time test to the next
 
 
 @pytest.hookimpl(wrapper=True)
@@ -93,14 +93,16 @@ def pytest_runtest_protocol(item, nextitem):
   room = os.path.join(os.environ[_SESSION_CACHE], "realtime.lock")
   turnstile = room + ".turnstile"
   if _realtime(item):
-    if not _held._exit_callbacks:
-      _held.enter_context(_flock(turnstile, fcntl.LOCK_EX))
-      _held.enter_context(_flock(room, fcntl.LOCK_EX))
+    if not _held:
+      locks = contextlib.ExitStack()
+      locks.enter_context(_flock(turnstile, fcntl.LOCK_EX))
+      locks.enter_context(_flock(room, fcntl.LOCK_EX))
+      _held.append(locks)
     try:
       return (yield)
     finally:
       if not _realtime(nextitem):
-        _held.close()
+        _held.pop().close()
   with _flock(turnstile, fcntl.LOCK_EX):
     pass
   with _flock(room, fcntl.LOCK_SH):

@@ -14,7 +14,7 @@ def test_checkpoints_of_one_network_share_their_evaluation_programs(tiny_roll_ru
   after the first compiles nothing new (the weights are an argument of the programs, not
   constants folded into them), and gives the metrics of the second's own weights."""
   steps = rundir.checkpoint_steps(tiny_roll_run)
-  (_, first, _), (_, last, _) = (evaluate.load_policy(tiny_roll_run, s) for s in (steps[0], steps[-1]))
+  (_, first, _), (env, last, _) = (evaluate.load_policy(tiny_roll_run, s) for s in (steps[0], steps[-1]))
   assert isinstance(first, NetworkPolicy) and isinstance(last, NetworkPolicy)
   leaves = [jax.tree_util.tree_leaves(p.params) for p in (first, last)]
   assert any(not np.array_equal(a, b) for a, b in zip(*leaves))
@@ -31,7 +31,6 @@ def test_checkpoints_of_one_network_share_their_evaluation_programs(tiny_roll_ru
   assert second["step"] == steps[-1]
 
   # The same metrics as the last policy's weights traced into the program as constants.
-  env, _, _ = evaluate.load_policy(tiny_roll_run, steps[-1])
   folded = evaluate.rollout_metrics(env, lambda obs: last(obs), 2, 0.3)
   bound = evaluate.rollout_metrics(env, last, 2, 0.3)
   assert folded["forward_speed_m_s"] == bound["forward_speed_m_s"] and folded["fall_rate"] == bound["fall_rate"]
