@@ -23,6 +23,7 @@ import sys
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 BRAX_VERSION_HOOKED = "0.14.2"  # the Brax whose PPO loop `training_state_hook` was written against
 
@@ -131,7 +132,7 @@ def training_state_hook(tap):
   original = ppo_train._strip_weak_type
   ppo_train._strip_weak_type = lambda tree: tap(original, tree)
   try:
-    with evaluations_compiled_once():
+    with evaluations_compiled_once(), training_metrics_on_host():
       yield
   finally:
     ppo_train._strip_weak_type = original
@@ -166,3 +167,28 @@ def evaluations_compiled_once():
     yield
   finally:
     acting.Evaluator.__init__ = original
+
+
+@contextlib.contextmanager
+def training_metrics_on_host():
+  """Within the block, Brax's live training metrics (`log_training_metrics=True`) are reduced in
+  numpy.
+
+  Brax's `EpisodeMetricsLogger.update_episode_metrics` receives the unroll's episode metrics from
+  a host callback as jax arrays and selects the finished episodes with a boolean mask: an
+  indexing whose result shape is the number of episodes that ended, so JAX compiled a new gather
+  for every count it had not seen (dozens of programs per epoch). As numpy arrays the same
+  selection compiles nothing."""
+  from brax.training import logger
+
+  original = logger.EpisodeMetricsLogger.update_episode_metrics
+
+  def update(self, episode_metrics, dones, train_metrics):
+    on_host = lambda tree: jax.tree_util.tree_map(np.asarray, tree)
+    return original(self, on_host(episode_metrics), on_host(dones), on_host(train_metrics))
+
+  logger.EpisodeMetricsLogger.update_episode_metrics = update
+  try:
+    yield
+  finally:
+    logger.EpisodeMetricsLogger.update_episode_metrics = original

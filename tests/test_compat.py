@@ -54,3 +54,28 @@ def test_the_cache_is_on_by_default_and_off_with_one_flag(tmp_path, tiny_roll_ru
   assert cache_dir("True", **{compat.CACHE_ENV: str(tmp_path / "mine")}) == str(tmp_path / "mine")
   assert cache_dir("True", **{compat.CACHE_ENV: "off"}) == "None"
   assert cache_dir("False") == "None"  # tars3d train --no-compile-cache
+
+
+def test_live_training_metrics_compile_nothing_per_finished_episode_count():
+  """Brax's live training metrics select finished episodes by a boolean mask; under the training
+  hooks a new count of finished episodes compiles no program (on jax arrays, each compiled ~10)."""
+  from brax.training import logger
+
+  from tars3d_mjx import timing
+
+  compiles = [0]
+  jax.monitoring.register_event_duration_secs_listener(
+    lambda event, duration, **kw: compiles.__setitem__(0, compiles[0] + (event == timing.COMPILE_EVENT))
+  )
+  jnp = jax.numpy
+  aggregator = logger.EpisodeMetricsLogger(steps_between_logging=1e9)
+  counts = []
+  with compat.training_metrics_on_host():
+    for ended in (1, 2, 3, 5):
+      dones = jnp.zeros((6, 8)).at[0, :ended].set(1.0)
+      episode = {"length": jnp.full((6, 8), 4.0), "forward_speed": jnp.ones((6, 8))}
+      before = compiles[0]
+      aggregator.update_episode_metrics(episode, dones, {"loss": jnp.ones((3, 2))})
+      counts.append(compiles[0] - before)
+  assert counts[1:] == [0, 0, 0], counts
+  assert len(aggregator._ep_metrics_buffer["forward_speed"]) == 1 + 2 + 3 + 5
