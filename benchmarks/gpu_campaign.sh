@@ -15,6 +15,10 @@
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
 #   randomized_roll, nominal_roll (likewise walk)
 #             one of those two runs each, for sharing the card (PARALLEL=1)
+#   terrain_bench
+#             `tars3d bench` of roll and terrain (its sphere-feet variants beside it) at 2048 and
+#             8192 envs against Brax's MJX ant, and benchmarks/physics_profile.py of the same envs:
+#             where a physics step's time goes. Timings: run it alone on the card (not PARALLEL)
 #   transform the default `tars3d train --task transform`, seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
@@ -117,6 +121,12 @@ stage() {  # NAME: one stage
       python3 -m tars3d_mjx.cli run --policy "$OUT/runs/transform_s0/policy.npz" --backend sim \
         --mode-schedule walk:5,roll:5,walk:5,roll:5 > "$OUT/transform_sim.txt" 2>&1
       echo "transform: runtime sim exit $?" >&2 ;;
+    terrain_bench)
+      local variants="roll terrain terrain:physics.terrain_foot_spheres=3 terrain:physics.terrain_foot_spheres=2"
+      timeout "${BENCH_S:-420}" python3 -m tars3d_mjx.cli bench --envs $variants --num-envs ${BENCH_ENVS:-2048 8192} \
+        --json "$OUT/bench_terrain.json" > "$OUT/bench_terrain.txt" 2>&1; echo "terrain_bench: bench exit $?" >&2
+      timeout "${PROFILE_S:-240}" python3 benchmarks/physics_profile.py --envs $variants --num-envs ${BENCH_ENVS:-2048 8192} \
+        --json "$OUT/physics_profile.json" > "$OUT/physics_profile.txt" 2>&1; echo "terrain_bench: profile exit $?" >&2 ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
@@ -127,7 +137,7 @@ stage() {  # NAME: one stage
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk ppo robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk ppo terrain_bench robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

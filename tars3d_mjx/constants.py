@@ -134,5 +134,9 @@ TERRAIN_SPAWN_MARGIN_M = 11.0  # [assume] spawn this far inside the edge: 10 s a
 TERRAIN_FOOT_SPHERES_PER_ROW = 5  # [assume] 10.3 deg apart: the surface sags 0.5 mm between them
 TERRAIN_FOOT_SPHERE_RADIUS_M = (ARC_RADIUS_M - ARC_INNER_RADIUS_M) / 2  # [cad] half the plate's thickness
 TERRAIN_FEET = ("spheres", "mesh")  # the first is the default
+# How many spheres of each row collide (the env's `physics.terrain_foot_spheres`): all, or the
+# ends and the middle, or the ends only. Fewer pairs with the heightfield, a rougher arc (the
+# surface sags 0.5 mm between 5 spheres, 2.0 mm between 3, 8.0 mm between 2).
+TERRAIN_FOOT_SPHERE_CHOICES = (5, 3, 2)
 FOOT_MESH_COLLISION_BIT = 1  # contype of the mesh plates; the plane's conaffinity
 FOOT_SPHERE_COLLISION_BIT = 2  # contype of the spheres; the heightfield's conaffinity by default

@@ -7,6 +7,7 @@ MuJoCo tools can open them; the Python side always loads through `load_model`.
 from __future__ import annotations
 
 import math
+import re
 
 import mujoco
 import numpy as np
@@ -244,12 +245,18 @@ def terrain_heights(amplitude_m: float, seed: int, cells: int = c.TERRAIN_CELLS)
 
 
 def load_model(
-  scene: str = "flat", terrain_amplitude_m: float = 0.01, terrain_seed: int = 0, terrain_feet: str = c.TERRAIN_FEET[0]
+  scene: str = "flat",
+  terrain_amplitude_m: float = 0.01,
+  terrain_seed: int = 0,
+  terrain_feet: str = c.TERRAIN_FEET[0],
+  terrain_foot_spheres: int = c.TERRAIN_FOOT_SPHERES_PER_ROW,
 ) -> mujoco.MjModel:
   """Compile a scene. For `terrain`, fill the heightfield with +-terrain_amplitude_m bumps, and
-  let `terrain_feet` (spheres or mesh, see constants.TERRAIN_FEET) touch it."""
+  let `terrain_feet` (spheres or mesh, see constants.TERRAIN_FEET) touch it; of each row of
+  spheres, `terrain_foot_spheres` evenly spread ones (constants.TERRAIN_FOOT_SPHERE_CHOICES)."""
   check_choice("scene", scene, SCENES)
   check_choice("physics.terrain_feet", terrain_feet, c.TERRAIN_FEET)
+  check_choice("physics.terrain_foot_spheres", terrain_foot_spheres, c.TERRAIN_FOOT_SPHERE_CHOICES)
   path = c.SCENE_FLAT_XML if scene == "flat" else c.SCENE_TERRAIN_XML
   model = mujoco.MjModel.from_xml_path(str(path))
   if scene == "terrain":
@@ -263,7 +270,25 @@ def load_model(
     model.geom_pos[floor, 2] = -terrain_amplitude_m
     bit = c.FOOT_SPHERE_COLLISION_BIT if terrain_feet == "spheres" else c.FOOT_MESH_COLLISION_BIT
     model.geom_conaffinity[floor] = bit
+    for i in foot_sphere_geoms_off(model, terrain_foot_spheres):
+      model.geom_contype[i] = 0
   return model
+
+
+def foot_sphere_geoms_off(model: mujoco.MjModel, per_row: int) -> list[int]:
+  """Ids of the terrain spheres left out when `per_row` of each row's spheres collide: the kept
+  ones are evenly spread over the arc, both ends always among them."""
+  n = c.TERRAIN_FOOT_SPHERES_PER_ROW
+  kept = set(np.round(np.linspace(0, n - 1, per_row)).astype(int).tolist())
+  off = []
+  for g in range(model.ngeom):
+    match = _FOOT_SPHERE_NAME.fullmatch(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "")
+    if match and int(match.group(1)) % n not in kept:  # the index is row * n + place along the arc
+      off.append(g)
+  return off
+
+
+_FOOT_SPHERE_NAME = re.compile(r"foot_\d+_(?:bottom|top)_s(\d+)")
 
 
 def set_solver(model: mujoco.MjModel, iterations: int, max_contact_points: int) -> None:

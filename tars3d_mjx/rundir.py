@@ -302,6 +302,7 @@ ADDED_ENV_KEYS = {
   # trained on the plane never met one, so on rough ground (eval --terrain-amplitude) it gets
   # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
   "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
+  "physics.terrain_foot_spheres": 5,  # every sphere collided before the key existed
   # Runs before domain randomization trained the nominal robot.
   "randomize": lambda cfg: _randomize_off(),
 }

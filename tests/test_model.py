@@ -162,6 +162,22 @@ def test_terrain_feet_choose_what_touches_the_heightfield(mj_model, feet):
     robot_model.load_model("terrain", terrain_feet="cubes")
 
 
+@pytest.mark.parametrize("per_row, arc_places", [(5, [0, 1, 2, 3, 4]), (3, [0, 2, 4]), (2, [0, 4])])
+def test_terrain_foot_spheres_keep_the_ends_and_spread_the_rest(per_row, arc_places):
+  m = robot_model.load_model("terrain", terrain_foot_spheres=per_row)
+  floor = _id(m, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
+  names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+  touching = [names[g] for g in range(m.ngeom) if m.geom_contype[g] & m.geom_conaffinity[floor]]
+  assert len(touching) == len(c.FOOT_GEOMS) * 2 * per_row
+  n = c.TERRAIN_FOOT_SPHERES_PER_ROW
+  assert sorted({int(name.rsplit("_s", 1)[1]) % n for name in touching}) == arc_places
+  # Every plate keeps both rows (index // n).
+  rows = {(name.rsplit("_s", 1)[0], int(name.rsplit("_s", 1)[1]) // n) for name in touching}
+  assert rows == {(g, row) for g in c.FOOT_GEOMS for row in (0, 1)}
+  with pytest.raises(ValueError, match=r"physics.terrain_foot_spheres 4; valid choices: 5, 3, 2"):
+    robot_model.load_model("terrain", terrain_foot_spheres=4)
+
+
 def test_drop_on_a_level_heightfield_rests_as_on_the_floor(mj_model):
   """On a heightfield of zero amplitude the spheres hold the robot at the plates' height on the plane."""
 

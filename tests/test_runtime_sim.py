@@ -3,6 +3,7 @@ truth, and the observation pinned to the env's."""
 
 from conftest import compiled
 import jax
+import mujoco
 import numpy as np
 import pytest
 
@@ -217,3 +218,21 @@ def test_scripted_compass_walk_through_the_runtime():
   assert backend.ground_truth()["centre"][2] > 0.1  # still up: the axle at about the sole radius
   assert 0.09 < summary["forward_speed_m_s"] < 0.2, summary
   assert 12 <= swaps[0] <= 22, swaps
+
+
+def test_sim_backend_takes_the_envs_terrain_feet():
+  """On the heightfield the runtime collides the feet the env trained with."""
+  from tars3d_mjx import constants as c
+
+  physics = {"integrator": "euler", "solver_iterations": 1, "max_contact_points": 8, "terrain_foot_spheres": 3}
+  m = SimBackend(scene="terrain", physics=physics).model
+  floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
+  touching = [g for g in range(m.ngeom) if m.geom_contype[g] & m.geom_conaffinity[floor]]
+  assert len(touching) == len(c.FOOT_GEOMS) * 2 * 3
+  m = SimBackend(scene="terrain", physics={**physics, "terrain_feet": "mesh"}).model
+  touching = {
+    mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+    for g in range(m.ngeom)
+    if m.geom_contype[g] & m.geom_conaffinity[floor]
+  }
+  assert touching == set(c.FOOT_GEOMS)

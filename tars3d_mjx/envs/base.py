@@ -78,6 +78,8 @@ def default_config() -> ml_collections.ConfigDict:
         # On the heightfield (scene terrain): the plates as spheres (default, ~10x cheaper in MJX)
         # or as the convex meshes the flat floor uses (constants.TERRAIN_FEET).
         "terrain_feet": c.TERRAIN_FEET[0],
+        # Of each row of terrain spheres, this many collide (constants.TERRAIN_FOOT_SPHERE_CHOICES).
+        "terrain_foot_spheres": c.TERRAIN_FOOT_SPHERES_PER_ROW,
       },
       "task": {
         "heading_offset_deg": 0.0,  # target direction relative to the start heading
@@ -173,7 +175,11 @@ class Tars3dEnv(Env):
     cfg = self._config
     robot_model.check_choice("scene", cfg.scene, robot_model.SCENES)
     self._mj_model = robot_model.load_model(
-      cfg.scene, cfg.terrain.amplitude_m, cfg.terrain.seed, cfg.physics.terrain_feet
+      cfg.scene,
+      cfg.terrain.amplitude_m,
+      cfg.terrain.seed,
+      cfg.physics.terrain_feet,
+      cfg.physics.terrain_foot_spheres,
     )
     robot_model.check_choice("physics.integrator", cfg.physics.integrator, tuple(INTEGRATORS))
     self._mj_model.opt.integrator = INTEGRATORS[cfg.physics.integrator]

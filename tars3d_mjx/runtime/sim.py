@@ -60,7 +60,8 @@ class SimBackend:
   """Steps MuJoCo by one control period per `advance()`; `write()` sets the position targets.
 
   `physics`: the MJX env's `physics` settings ({"integrator", "solver_iterations",
-  "max_contact_points"}), so that the runtime steps the physics a policy trained with; None keeps
+  "max_contact_points"}, and on the heightfield "terrain_feet" and "terrain_foot_spheres" where
+  given), so that the runtime steps the physics a policy trained with; None keeps
   the MJCF's (implicitfast, MuJoCo's default iterations). `mismatch`: a `Mismatch` (robustness
   cases); `seed` draws its noise and pushes."""
 
@@ -73,7 +74,8 @@ class SimBackend:
     mismatch: Mismatch | None = None,
     seed: int = 0,
   ):
-    self.model = robot_model.load_model(scene, terrain_amplitude_m)
+    feet = {k: physics[k] for k in ("terrain_feet", "terrain_foot_spheres") if physics and k in physics}
+    self.model = robot_model.load_model(scene, terrain_amplitude_m, **feet)
     if physics is not None:
       from tars3d_mjx.envs.base import INTEGRATORS
 
