@@ -64,16 +64,16 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
     # 256 envs, each update one 20-step unroll of every env in 4 minibatches of 64 envs: 16
     # gradient steps per 5k samples, 4x the full config's per sample at the same network cost
     # per sample (4 passes). The half-width network: on 2 CPU cores the [400, 200, 100] update
-    # costs about as much as the physics. Few evaluations: each is 1000 sequential steps. Three
-    # epochs of 1M steps: it rolls at about 0.4 m/s by 3M steps, in under 20 minutes on 2 cores.
+    # costs about as much as the physics. Few evaluations: each is 1000 sequential steps. Four
+    # epochs of 1M steps: about 15 minutes on 2 cores, a roll at about 0.42 m/s.
     # Figures: benchmarks/RESULTS.md, "Roll on 2 CPU cores".
     cfg.update(
       {
         "num_envs": 256,
         "batch_size": 64,
         "num_minibatches": 4,
-        "num_timesteps": 3_000_000,
-        "num_evals": 4,
+        "num_timesteps": 4_000_000,
+        "num_evals": 5,
         "num_eval_envs": 16,
         "policy_layers": SMALL_NETWORK_LAYERS,
         "value_layers": SMALL_NETWORK_LAYERS,
