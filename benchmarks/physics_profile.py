@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import sys
 import time
 
@@ -115,6 +117,12 @@ def format_table(rows) -> str:
   return "\n".join(lines)
 
 
+def _card() -> str:
+  if jax.default_backend() == "cpu":
+    return f"{os.cpu_count()}-core CPU ({platform.machine().replace('_', '-')}), jax {jax.__version__}"
+  return jax.devices()[0].device_kind
+
+
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--envs", nargs="+", default=["roll", "terrain"])
@@ -132,7 +140,7 @@ def main(argv=None) -> int:
       rows.append(profile_env(name, n, args.repeat, args.calls, args.settle))
       print(f"{name} x{n}: {rows[-1]['physics_steps_per_s']:,.0f} physics steps/s", file=sys.stderr, flush=True)
       if args.json:
-        payload = {"device": str(jax.devices()[0]), "backend": jax.default_backend(), "jax": jax.__version__,
+        payload = {"card": _card(), "device": str(jax.devices()[0]), "jax": jax.__version__,
                    "command": " ".join(["python3", "benchmarks/physics_profile.py"] + (argv or sys.argv[1:])),
                    "date": time.strftime("%Y-%m-%d"), "rows": rows}
         atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")

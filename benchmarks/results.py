@@ -172,6 +172,44 @@ def bench_section() -> str:
   )
 
 
+def physics_profile_sections() -> list[str]:
+  """One section per `benchmarks/results/physics_profile_<card>.json`: where a physics step's time goes."""
+  out = []
+  for path in sorted(RESULTS_DIR.glob("physics_profile_*.json")):
+    data = _load(path)
+    rows = []
+    for r in data["rows"]:
+      total, parts = r["step"]["s_per_batch_step"], r["parts_s"]
+      share = lambda k: f"{100 * parts[k] / total:.0f}%"
+      rows.append(
+        [
+          r["env"],
+          str(r["num_envs"]),
+          str(r["contacts"]),
+          f"{r['active_contacts']:.1f}",
+          str(r["constraint_rows"]),
+          f"{total * 1e3:.2f} ms",
+          share("kinematics"),
+          share("collision"),
+          share("forward rest"),
+          share("integrate"),
+        ]
+      )
+    head = ["env", "envs", "contacts", "touching", "constraint rows", "step", "kinematics", "collision", "rest of forward", "integrator"]
+    out.append(
+      f"## Where a physics step's time goes on {data['card']} (`benchmarks/physics_profile.py`)\n\n"
+      "One `mjx.step` of a batch of envs, split by timing its prefixes (kinematics; + collision; "
+      "`mjx.forward`; `mjx.step`) on states after 50 control steps of random actions. \"contacts\" are the "
+      "contact slots MJX keeps (`physics.max_contact_points`), \"touching\" the mean of those in contact. "
+      + data.get("note", "")
+      + "\n\n"
+      + _table(head, rows, "llrrrrrrrr")
+      + "\n\n"
+      + _source(data["card"], data["date"], data["command"], path)
+    )
+  return out
+
+
 def ppo_section() -> str:
   paths = [RESULTS_DIR / "ppo_throughput_h100_2048.json", RESULTS_DIR / "ppo_throughput_h100_8192.json"]
   rows = []
@@ -247,7 +285,7 @@ def cpu_default_section() -> str:
   return (
     curve_section(
       "roll_cpu_default",
-      "Roll on 2 CPU cores: the README's first command in a fresh clone",
+      "Roll on 2 CPU cores: the README's first command in a fresh clone (the `policies/roll_cpu` run)",
       CPU,
       clone["date"],
       command,
@@ -497,20 +535,11 @@ def results_page() -> str:
     "another seed of the randomness: it walks more slowly and falls more; the shipped walk policy stays the H100 one.",
     "",
   ]
-  if (RESULTS_DIR / "roll_cpu_metrics.jsonl").is_file():
-    parts += [
-      curve_section(
-        "roll_cpu",
-        "Roll on 2 CPU cores: the default `tars3d train` in a fresh clone (the `policies/roll_cpu` run)",
-        CPU,
-        next(p for p in cards if p["name"] == "roll_cpu")["date"],
-        next(p for p in cards if p["name"] == "roll_cpu")["command"],
-      ),
-      "",
-    ]
-  if (RESULTS_DIR / "roll_cpu_default_metrics.jsonl").is_file():
-    parts += [cpu_default_section(), ""]
-  parts += [bench_section(), "", ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
+  parts += [cpu_default_section(), ""]
+  parts += [bench_section(), ""]
+  for section in physics_profile_sections():
+    parts += [section, ""]
+  parts += [ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
   parts += [robustness_section(), "", transform_section(), "", notebook_section(), ""]
