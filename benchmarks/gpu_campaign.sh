@@ -16,9 +16,9 @@
 #   randomized_roll, nominal_roll (likewise walk)
 #             one of those two runs each, for sharing the card (PARALLEL=1)
 #   terrain_bench
-#             `tars3d bench` of roll and terrain (its sphere-feet variants beside it) at 2048 and
-#             8192 envs against Brax's MJX ant, and benchmarks/physics_profile.py of the same envs:
-#             where a physics step's time goes. Timings: run it alone on the card (not PARALLEL)
+#             `tars3d bench` of terrain with each heightfield collider ($BENCH_VARIANTS) at 2048 and
+#             8192 envs against Brax's MJX ant, then benchmarks/physics_profile.py of roll and
+#             those at 2048: where a physics step's time goes. Timings: run it alone on the card
 #   transform the default `tars3d train --task transform`, seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
@@ -122,10 +122,10 @@ stage() {  # NAME: one stage
         --mode-schedule walk:5,roll:5,walk:5,roll:5 > "$OUT/transform_sim.txt" 2>&1
       echo "transform: runtime sim exit $?" >&2 ;;
     terrain_bench)
-      local variants="roll terrain terrain:physics.terrain_foot_spheres=3 terrain:physics.terrain_foot_spheres=2"
+      local variants=${BENCH_VARIANTS:-"terrain terrain:physics.heightfield_collider=mjx"}
       timeout "${BENCH_S:-420}" python3 -m tars3d_mjx.cli bench --envs $variants --num-envs ${BENCH_ENVS:-2048 8192} \
         --json "$OUT/bench_terrain.json" > "$OUT/bench_terrain.txt" 2>&1; echo "terrain_bench: bench exit $?" >&2
-      timeout "${PROFILE_S:-240}" python3 benchmarks/physics_profile.py --envs $variants --num-envs ${BENCH_ENVS:-2048 8192} \
+      timeout "${PROFILE_S:-240}" python3 benchmarks/physics_profile.py --envs roll $variants --num-envs ${PROFILE_ENVS:-2048} \
         --json "$OUT/physics_profile.json" > "$OUT/physics_profile.txt" 2>&1; echo "terrain_bench: profile exit $?" >&2 ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;

@@ -1,7 +1,7 @@
 """What an MJX physics setting does to the robot: a 2 cm drop, and uniform random actions.
 
 For each setting (env config overrides, e.g. "physics.integrator=implicitfast,physics.solver_iterations=2"):
-- drop: the `walk` env's own `mjx.step` for 3 s from 2 cm above the standing pose, zero targets;
+- drop: the `walk` env's own `mjx.step` (and heightfield collider) for 3 s from 2 cm above the standing pose, zero targets;
   the axle height at the end, the deepest penetration, and each joint's RMS velocity over the
   last second (the block on arc feet may roll slowly; the joints should hold still);
 - random: N envs x 1,000 control steps of uniform random actions in each task, resetting ended
@@ -20,12 +20,18 @@ from mujoco import mjx
 import numpy as np
 
 import tars3d_mjx
+from tars3d_mjx import heightfield
 from tars3d_mjx.config import parse_assignments
 from tars3d_mjx.io import atomic_write_text
 
 
 def drop(overrides: dict, seconds: float = 3.0) -> dict:
   env = tars3d_mjx.make_env("walk", overrides=overrides or None)
+  with heightfield.sphere_collider(env.heightfield_collider):  # the env's own ground contact
+    return _drop(env, seconds)
+
+
+def _drop(env, seconds: float) -> dict:
   m = env.mj_model
   data = mjx.make_data(m).replace(qpos=jnp.asarray(m.qpos0).at[2].add(0.02), ctrl=jnp.zeros(m.nu))
 

@@ -26,7 +26,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from tars3d_mjx import bench, compat
+from tars3d_mjx import bench, compat, heightfield
 from tars3d_mjx.rollout import rollout
 
 PHASES = ("kinematics", "+ collision", "forward", "step")
@@ -60,6 +60,12 @@ def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, sett
   env, substeps = bench._make(name)
   if name == "ant":
     raise ValueError("profile a tars3d env (walk, roll, terrain, transform), not 'ant'")
+  with heightfield.sphere_collider(env.heightfield_collider):  # the env's heightfield collider, as its step has it
+    return _profile(env, name, num_envs, repeat, calls, settle)
+
+
+def _profile(env, name, num_envs, repeat, calls, settle):
+  mjx = compat.import_mjx()
   model = env.mjx_model
   data = settled_states(env, num_envs, settle)
   row = {

@@ -156,7 +156,9 @@ def bench_section() -> str:
       if "physics" in r["env"]:
         continue  # variant rows (other solver settings) are not the default's figures
       ratio = "1 (baseline)" if r["ratio_to_ant"] is None else f"**{r['ratio_to_ant']:.2f}**"
-      rows.append([r["env"], str(r["num_envs"]), f"{r['physics_steps_per_s'] / 1e6:.2f} M", ratio])
+      # These terrain rows collided the spheres by MJX's prism collider, the env's default then.
+      env = "terrain, `heightfield_collider=mjx`" if r["env"] == "terrain" else r["env"]
+      rows.append([env, str(r["num_envs"]), f"{r['physics_steps_per_s'] / 1e6:.2f} M", ratio])
   command = (
     "python3 -m tars3d_mjx.cli bench --envs walk roll terrain --num-envs 2048 --json bench_h100_2048.json\n"
     "python3 -m tars3d_mjx.cli bench --envs walk roll terrain --num-envs 8192 --json bench_h100_8192.json"
@@ -165,10 +167,15 @@ def bench_section() -> str:
     "## Physics throughput against Brax's MJX ant (`tars3d bench`)\n\n"
     "Random actions under `jit(vmap(step))`, 100 control steps per call, timed after a compile call and a "
     "warm-up call; Brax's MJX `ant` in the same command is the baseline. The default physics (Euler, 1 Newton "
-    "iteration, the settings Brax's ant uses); terrain on its sphere feet.\n\n"
+    "iteration, the settings Brax's ant uses); terrain on its sphere feet, here with MJX's own heightfield "
+    "collider (`physics.heightfield_collider=mjx`).\n\n"
     + _table(["env", "envs", "physics steps/s", "× ant"], rows)
     + "\n\n"
-    + _source(H100, "2026-12-15", command, *paths)
+    + _source(H100, "2026-12-15", command.replace("terrain", "terrain:physics.heightfield_collider=mjx"), *paths)
+    + "\n\nThe terrain env's default, the closed-form collider (`tars3d_mjx/heightfield.py`), is **not measured** "
+    "on a GPU yet; on the CPU it steps the terrain as fast as the plane (the profile below). The command, "
+    "terrain beside MJX's collider against the ant at both sizes, then the profile: "
+    "`STAGES=terrain_bench bash benchmarks/gpu_campaign.sh`."
   )
 
 
@@ -200,8 +207,11 @@ def physics_profile_sections() -> list[str]:
       f"## Where a physics step's time goes on {data['card']} (`benchmarks/physics_profile.py`)\n\n"
       "One `mjx.step` of a batch of envs, split by timing its prefixes (kinematics; + collision; "
       "`mjx.forward`; `mjx.step`) on states after 50 control steps of random actions. \"contacts\" are the "
-      "contact slots MJX keeps (`physics.max_contact_points`), \"touching\" the mean of those in contact. "
-      + data.get("note", "")
+      "contact slots MJX keeps (`physics.max_contact_points`), \"touching\" the mean of those in contact; a share "
+      "is a difference of two timings, so a small one can come out below zero. `terrain` is the env's default "
+      "(the closed-form heightfield collider). "
+      + ("A GPU splits the step differently: `STAGES=terrain_bench bash benchmarks/gpu_campaign.sh` profiles it there. "
+         if data["card"] == CPU else "")
       + "\n\n"
       + _table(head, rows, "llrrrrrrrr")
       + "\n\n"
@@ -570,8 +580,9 @@ def readme_block() -> str:
   lines += [
     "",
     f"Physics on one {H100}: {bench[('roll', 2048)]['ratio_to_ant']:.2f}× Brax's MJX ant at 2048 envs and "
-    f"{bench[('roll', 8192)]['ratio_to_ant']:.2f}× at 8192 (roll); terrain "
-    f"{bench[('terrain', 2048)]['ratio_to_ant']:.2f}× and {bench[('terrain', 8192)]['ratio_to_ant']:.2f}×. "
+    f"{bench[('roll', 8192)]['ratio_to_ant']:.2f}× at 8192 (roll); terrain with MJX's heightfield collider "
+    f"{bench[('terrain', 2048)]['ratio_to_ant']:.2f}× and {bench[('terrain', 8192)]['ratio_to_ant']:.2f}× (its "
+    "closed-form default: not measured on a GPU; on 2 CPU cores as fast as the plane). "
     "Commands and JSON: [`benchmarks/RESULTS.md`](benchmarks/RESULTS.md).",
     "",
     README_END,

@@ -303,6 +303,7 @@ ADDED_ENV_KEYS = {
   # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
   "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
   "physics.terrain_foot_spheres": 5,  # every sphere collided before the key existed
+  "physics.heightfield_collider": "mjx",  # MJX's prism collider before the closed form
   # Runs before domain randomization trained the nominal robot.
   "randomize": lambda cfg: _randomize_off(),
 }

@@ -81,9 +81,13 @@ def test_runs_saved_before_a_key_existed_load_as_trained(task):
   # run trained on the heightfield before the spheres came keeps the plates it trained on.
   assert env.config.physics.terrain_feet == "spheres"
   on_terrain = dict(saved, env_config=dict(saved["env_config"], scene="terrain"))
-  assert rundir.env_from_run(on_terrain).config.physics.terrain_feet == "mesh"
+  old_terrain = rundir.env_from_run(on_terrain)
+  assert old_terrain.config.physics.terrain_feet == "mesh"
+  # ... every one of them, by MJX's own heightfield collider.
+  assert (env.config.physics.terrain_foot_spheres, old_terrain.heightfield_collider) == (5, "mjx")
   today = tars3d_mjx.default_config(saved["task"]).physics
   assert (today.integrator, today.solver_iterations, today.terrain_feet) == ("euler", 1, "spheres")
+  assert (today.terrain_foot_spheres, today.heightfield_collider) == (5, "closed_form")
 
 
 def _count(x):

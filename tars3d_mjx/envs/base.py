@@ -30,6 +30,7 @@ from brax.envs.base import Env, State  # noqa: E402
 
 from tars3d_mjx import actions as actions_lib  # noqa: E402
 from tars3d_mjx import constants as c  # noqa: E402
+from tars3d_mjx import heightfield  # noqa: E402
 from tars3d_mjx import model as robot_model  # noqa: E402
 from tars3d_mjx import observation as obs_lib  # noqa: E402
 from tars3d_mjx import randomize, rewards  # noqa: E402
@@ -80,6 +81,9 @@ def default_config() -> ml_collections.ConfigDict:
         "terrain_feet": c.TERRAIN_FEET[0],
         # Of each row of terrain spheres, this many collide (constants.TERRAIN_FOOT_SPHERE_CHOICES).
         "terrain_foot_spheres": c.TERRAIN_FOOT_SPHERES_PER_ROW,
+        # How MJX collides those spheres with the heightfield: the triangle under each sphere in
+        # closed form (one contact), or MJX's prism collider (tars3d_mjx/heightfield.py).
+        "heightfield_collider": heightfield.COLLIDERS[0],
       },
       "task": {
         "heading_offset_deg": 0.0,  # target direction relative to the start heading
@@ -151,6 +155,19 @@ class Kinematics(NamedTuple):
   legs_z: jax.Array  # [4, 3] each leg's long axis (world)
 
 
+def _with_collider(fn, collider: str):
+  """`fn(model, data)` traced with MJX colliding heightfield spheres by `collider` (see
+  tars3d_mjx/heightfield.py); `fn` itself for MJX's own collider."""
+  if collider == "mjx":
+    return fn
+
+  def traced(model, data):
+    with heightfield.sphere_collider(collider):
+      return fn(model, data)
+
+  return traced
+
+
 def k_episode_command(rng):
   """The key of a commanded task's per-episode draws: folded from the reset key, so that the
   other draws of `reset` stay what they are without a command."""
@@ -194,8 +211,10 @@ class Tars3dEnv(Env):
     # argument shape and reuses the jaxpr in every program that calls it (training epoch, env
     # reset, evaluation), where a fresh closure per call would be traced again in each (seconds
     # of Python a trace on start-up).
-    self._mjx_step = jax.jit(mjx.step)
-    self._mjx_forward = jax.jit(mjx.forward)
+    robot_model.check_choice("physics.heightfield_collider", cfg.physics.heightfield_collider, heightfield.COLLIDERS)
+    self._collider = cfg.physics.heightfield_collider if cfg.scene == "terrain" else "mjx"
+    self._mjx_step = jax.jit(_with_collider(mjx.step, self._collider))
+    self._mjx_forward = jax.jit(_with_collider(mjx.forward, self._collider))
     self._randomized = bool(cfg.randomize.enabled)
     randomize.check_config(cfg.randomize)
     # The env's own draw ranges, also read when traced (a robustness case swaps them).
@@ -248,6 +267,11 @@ class Tars3dEnv(Env):
   @property
   def mj_model(self) -> mujoco.MjModel:
     return self._mj_model
+
+  @property
+  def heightfield_collider(self) -> str:
+    """How this env's MJX programs collide the foot spheres with the ground: "mjx" on the plane."""
+    return self._collider
 
   @property
   def mjx_model(self):
@@ -460,7 +484,9 @@ class Tars3dEnv(Env):
     root = jnp.array([spawn[0] - y1 * -jnp.sin(yaw), spawn[1] + y1 * jnp.cos(yaw), self._spawn_z])
     qpos = self._init_qpos.at[0:3].set(root).at[3:7].set(quat).at[self._qpos_idx].set(joints)
     qvel = jax.random.uniform(k_v, (self._mj_model.nv,), minval=-1.0, maxval=1.0) * cfg.noise.init_vel
-    data = mjx.make_data(self._mjx_model).replace(qpos=qpos, qvel=qvel, ctrl=joints)
+    with heightfield.sphere_collider(self._collider):  # the contact arrays it collides into
+      data = mjx.make_data(self._mjx_model)
+    data = data.replace(qpos=qpos, qvel=qvel, ctrl=joints)
     data = self._mjx_forward(self.sys, data)
     target_xy = spawn + cfg.task.target_distance_m * self._target_dir
     kin = self._kinematics(data)
