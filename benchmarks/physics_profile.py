@@ -56,7 +56,6 @@ def settled_states(env, num_envs: int, settle: int, seed: int = 0):
 
 
 def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, settle: int = 50) -> dict:
-  mjx = compat.import_mjx()
   env, substeps = bench._make(name)
   if name == "ant":
     raise ValueError("profile a tars3d env (walk, roll, terrain, transform), not 'ant'")
@@ -99,9 +98,12 @@ def _profile(env, name, num_envs, repeat, calls, settle):
     per_step = (time.perf_counter() - t0) / (calls * repeat)
     row[phase] = {"s_per_batch_step": per_step, "compile_s": compile_s}
   cumulative = [row[p]["s_per_batch_step"] for p in PHASES]
-  parts = dict(zip(("kinematics", "collision", "forward rest", "integrate"), [cumulative[0]] + [
-    b - a for a, b in zip(cumulative, cumulative[1:])
-  ]))
+  parts = dict(
+    zip(
+      ("kinematics", "collision", "forward rest", "integrate"),
+      [cumulative[0]] + [b - a for a, b in zip(cumulative, cumulative[1:])],
+    )
+  )
   row["parts_s"] = parts
   row["physics_steps_per_s"] = num_envs / cumulative[-1]
   return row
@@ -115,7 +117,7 @@ def format_table(rows) -> str:
   lines = [head, "-" * len(head)]
   for r in rows:
     p, total = r["parts_s"], r["step"]["s_per_batch_step"]
-    share = lambda k: f"{100 * p[k] / total:.0f}%"
+    share = lambda k, p=p, total=total: f"{100 * p[k] / total:.0f}%"
     lines.append(
       f"{r['env']:<40} {r['num_envs']:>6} {r['contacts']:>8} {r['constraint_rows']:>5} {share('kinematics'):>11} "
       f"{share('collision'):>10} {share('forward rest'):>12} {share('integrate'):>10} {r['physics_steps_per_s']:>13,.0f}"
@@ -146,9 +148,14 @@ def main(argv=None) -> int:
       rows.append(profile_env(name, n, args.repeat, args.calls, args.settle))
       print(f"{name} x{n}: {rows[-1]['physics_steps_per_s']:,.0f} physics steps/s", file=sys.stderr, flush=True)
       if args.json:
-        payload = {"card": _card(), "device": str(jax.devices()[0]), "jax": jax.__version__,
-                   "command": " ".join(["python3", "benchmarks/physics_profile.py"] + (argv or sys.argv[1:])),
-                   "date": time.strftime("%Y-%m-%d"), "rows": rows}
+        payload = {
+          "card": _card(),
+          "device": str(jax.devices()[0]),
+          "jax": jax.__version__,
+          "command": " ".join(["python3", "benchmarks/physics_profile.py"] + (argv or sys.argv[1:])),
+          "date": time.strftime("%Y-%m-%d"),
+          "rows": rows,
+        }
         atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
   print(format_table(rows))
   return 0

@@ -187,7 +187,7 @@ def physics_profile_sections() -> list[str]:
     rows = []
     for r in data["rows"]:
       total, parts = r["step"]["s_per_batch_step"], r["parts_s"]
-      share = lambda k: f"{100 * parts[k] / total:.0f}%"
+      share = lambda k, parts=parts, total=total: f"{100 * parts[k] / total:.0f}%"
       rows.append(
         [
           r["env"],
@@ -202,16 +202,30 @@ def physics_profile_sections() -> list[str]:
           share("integrate"),
         ]
       )
-    head = ["env", "envs", "contacts", "touching", "constraint rows", "step", "kinematics", "collision", "rest of forward", "integrator"]
+    head = [
+      "env",
+      "envs",
+      "contacts",
+      "touching",
+      "constraint rows",
+      "step",
+      "kinematics",
+      "collision",
+      "rest of forward",
+      "integrator",
+    ]
     out.append(
       f"## Where a physics step's time goes on {data['card']} (`benchmarks/physics_profile.py`)\n\n"
       "One `mjx.step` of a batch of envs, split by timing its prefixes (kinematics; + collision; "
-      "`mjx.forward`; `mjx.step`) on states after 50 control steps of random actions. \"contacts\" are the "
-      "contact slots MJX keeps (`physics.max_contact_points`), \"touching\" the mean of those in contact; a share "
+      '`mjx.forward`; `mjx.step`) on states after 50 control steps of random actions. "contacts" are the '
+      'contact slots MJX keeps (`physics.max_contact_points`), "touching" the mean of those in contact; a share '
       "is a difference of two timings, so a small one can come out below zero. `terrain` is the env's default "
       "(the closed-form heightfield collider). "
-      + ("A GPU splits the step differently: `STAGES=terrain_bench bash benchmarks/gpu_campaign.sh` profiles it there. "
-         if data["card"] == CPU else "")
+      + (
+        "A GPU splits the step differently: `STAGES=terrain_bench bash benchmarks/gpu_campaign.sh` profiles it there. "
+        if data["card"] == CPU
+        else ""
+      )
       + "\n\n"
       + _table(head, rows, "llrrrrrrrr")
       + "\n\n"

@@ -30,10 +30,9 @@ from brax.envs.base import Env, State  # noqa: E402
 
 from tars3d_mjx import actions as actions_lib  # noqa: E402
 from tars3d_mjx import constants as c  # noqa: E402
-from tars3d_mjx import heightfield  # noqa: E402
+from tars3d_mjx import heightfield, randomize, rewards  # noqa: E402
 from tars3d_mjx import model as robot_model  # noqa: E402
 from tars3d_mjx import observation as obs_lib  # noqa: E402
-from tars3d_mjx import randomize, rewards  # noqa: E402
 from tars3d_mjx import spec as spec_lib  # noqa: E402
 from tars3d_mjx.config import apply_overrides  # noqa: E402
 
