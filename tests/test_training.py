@@ -212,8 +212,8 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
     evaluate.evaluate(run_dir, episodes=2, seconds=0.3, step=170)
   with pytest.raises(
     ValueError,
-    match=r"physics.\* settings only, got reward.scales.alive; valid: physics.integrator, "
-    r"physics.max_contact_points, physics.solver_iterations",
+    match=r"physics.\* settings only, got reward.scales.alive; valid: physics.heightfield_collider, "
+    r"physics.integrator, physics.max_contact_points, physics.solver_iterations",
   ):
     evaluate.evaluate(run_dir, physics={"reward.scales.alive": 1.0})
   metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.3, seed=1, step=480)
