@@ -172,6 +172,26 @@ def _cmd_robustness(args) -> int:
   return 0
 
 
+def _cmd_terrain_transfer(args) -> int:
+  from tars3d_mjx import rundir, terrain_transfer
+
+  _compilation_cache()
+  try:
+    for name in args.run_dirs:
+      if not (pathlib.Path(name) / rundir.CONFIG_FILE).is_file():
+        raise ValueError(f"{name} is not a run directory (no config.json)")
+    amplitudes = args.amplitudes or terrain_transfer.AMPLITUDES_M
+    table = terrain_transfer.transfer_table(args.run_dirs, amplitudes, args.episodes, args.seconds, args.seed)
+  except (ValueError, FileNotFoundError) as e:
+    raise SystemExit(f"tars3d terrain-transfer: {e}") from None
+  table["command"] = "tars3d " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["terrain-transfer"] else None
+  print(terrain_transfer.markdown(table))
+  terrain_transfer.write(table, args.json, args.markdown)
+  if args.plot:
+    terrain_transfer.plot(table, args.plot)
+  return 0
+
+
 def _cmd_sweep(args) -> int:
   from tars3d_mjx import sweep
   from tars3d_mjx.config import parse_assignments
@@ -541,6 +561,25 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--markdown", help="write the tables here")
   p.add_argument("--plot", metavar="OUT.png", help="bars of speed relative to nominal per case")
   p.set_defaults(fn=_cmd_robustness)
+
+  p = sub.add_parser(
+    "terrain-transfer", help="runs' policies on rough ground of growing amplitude, beside the paper's Table I"
+  )
+  p.add_argument("run_dirs", nargs="+", metavar="RUN", help="one or more runs, side by side")
+  p.add_argument(
+    "--amplitudes",
+    type=float,
+    nargs="+",
+    metavar="M",
+    help="terrain amplitudes in metres (default: the paper's table, 0 to +-2 cm)",
+  )
+  p.add_argument("--episodes", type=int, default=256, help="episodes per run and amplitude")
+  p.add_argument("--seconds", type=float, default=10.0)
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--json", help="write the table here")
+  p.add_argument("--markdown", help="write the markdown table here")
+  p.add_argument("--plot", metavar="OUT.png", help="success and speed against amplitude")
+  p.set_defaults(fn=_cmd_terrain_transfer)
 
   p = sub.add_parser("sweep", help="training runs over a grid of env settings, evaluated and gait-labelled, as a table")
   p.add_argument("--task", choices=TASKS, default="roll")
