@@ -303,7 +303,9 @@ ADDED_ENV_KEYS = {
   # the truer contact, the spheres (the plates sink 8 mm into a heightfield in MJX).
   "physics.terrain_feet": lambda cfg: "mesh" if cfg.scene == "terrain" else "spheres",
   "physics.terrain_foot_spheres": 5,  # every sphere collided before the key existed
-  "physics.heightfield_collider": "mjx",  # MJX's prism collider before the closed form
+  # Runs trained on a heightfield before the closed form keep MJX's prism collider; on the plane
+  # the collider never mattered, so on rough ground (eval --terrain-amplitude) they get today's.
+  "physics.heightfield_collider": lambda cfg: "mjx" if cfg.scene == "terrain" else "closed_form",
   # Runs before domain randomization trained the nominal robot.
   "randomize": lambda cfg: _randomize_off(),
 }

@@ -83,8 +83,9 @@ def test_runs_saved_before_a_key_existed_load_as_trained(task):
   on_terrain = dict(saved, env_config=dict(saved["env_config"], scene="terrain"))
   old_terrain = rundir.env_from_run(on_terrain)
   assert old_terrain.config.physics.terrain_feet == "mesh"
-  # ... every one of them, by MJX's own heightfield collider.
+  # ... every sphere, and by MJX's own heightfield collider where they trained on the heightfield.
   assert (env.config.physics.terrain_foot_spheres, old_terrain.heightfield_collider) == (5, "mjx")
+  assert env.config.physics.heightfield_collider == "closed_form"
   today = tars3d_mjx.default_config(saved["task"]).physics
   assert (today.integrator, today.solver_iterations, today.terrain_feet) == ("euler", 1, "spheres")
   assert (today.terrain_foot_spheres, today.heightfield_collider) == (5, "closed_form")
