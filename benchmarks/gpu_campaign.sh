@@ -19,6 +19,9 @@
 #             `tars3d bench` of terrain with each heightfield collider ($BENCH_VARIANTS) at 2048 and
 #             8192 envs against Brax's MJX ant, then benchmarks/physics_profile.py of roll and
 #             those at 2048: where a physics step's time goes. Timings: run it alone on the card
+#   terrain   the default `tars3d train --task terrain`, seed 0 ($TERRAIN_S seconds), then
+#             `tars3d terrain-transfer` of it beside the flat-ground roll runs of this campaign
+#             (roll_s0, roll_nominal_s0, where they exist): 256 episodes at 0 to +-2 cm
 #   transform the default `tars3d train --task transform`, seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
@@ -127,6 +130,15 @@ stage() {  # NAME: one stage
         --json "$OUT/bench_terrain.json" > "$OUT/bench_terrain.txt" 2>&1; echo "terrain_bench: bench exit $?" >&2
       timeout "${PROFILE_S:-240}" python3 benchmarks/physics_profile.py --envs roll $variants --num-envs ${PROFILE_ENVS:-2048} \
         --json "$OUT/physics_profile.json" > "$OUT/physics_profile.txt" 2>&1; echo "terrain_bench: profile exit $?" >&2 ;;
+    terrain)
+      TARS3D_COMPILE_CACHE=/tmp/cache_terrain train terrain_s0 "${TERRAIN_S:-480}" --task terrain --seed 0 ${EXTRA:-}
+      keep runs/terrain_s0
+      summarise terrain --speed 0.3 runs/terrain_s0
+      runs=()
+      for run in runs/roll_s0 runs/roll_nominal_s0 runs/terrain_s0; do [ -f "$run/config.json" ] && runs+=("$run"); done
+      timeout "${TRANSFER_S:-300}" python3 -m tars3d_mjx.cli terrain-transfer "${runs[@]}" --episodes "${TRANSFER_EPISODES:-256}" \
+        --json "$OUT/terrain_transfer.json" --plot "$OUT/terrain_transfer.png" > "$OUT/terrain_transfer.txt" 2>&1
+      echo "terrain: transfer exit $?" >&2 ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
@@ -137,7 +149,7 @@ stage() {  # NAME: one stage
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk ppo terrain_bench robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk ppo terrain_bench terrain robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

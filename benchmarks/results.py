@@ -234,6 +234,29 @@ def physics_profile_sections() -> list[str]:
   return out
 
 
+def terrain_transfer_sections() -> list[str]:
+  """One section per `benchmarks/results/terrain_transfer_<card>.json` (`tars3d terrain-transfer`)."""
+  from tars3d_mjx import terrain_transfer
+
+  out = []
+  for path in sorted(RESULTS_DIR.glob("terrain_transfer_*.json")):
+    data = _load(path)
+    plot = path.with_suffix(".png")
+    out.append(
+      f"## Rough ground beside the paper's Table I on {data['card']} (`tars3d terrain-transfer`)\n\n"
+      f"{data['episodes']} deterministic episodes of {data['seconds']:g} s per row (seed {data['seed']}), the "
+      "run's latest checkpoint in its own task on the heightfield; success is an episode without a fall. "
+      "`/ l0` uses the paper's leg length of 0.124 m (the paper prints +-1.0 cm as ~0.16 l0). "
+      + data.get("about", "")
+      + "\n\n"
+      + terrain_transfer.markdown(data).rstrip("\n")
+      + (f"\n\n![success and speed against amplitude]({_rel(plot).replace('benchmarks/', '')})" if plot.is_file() else "")
+      + "\n\n"
+      + _source(data["card"], data["date"], data["command"], path)
+    )
+  return out
+
+
 def ppo_section() -> str:
   paths = [RESULTS_DIR / "ppo_throughput_h100_2048.json", RESULTS_DIR / "ppo_throughput_h100_8192.json"]
   rows = []
@@ -561,7 +584,7 @@ def results_page() -> str:
   ]
   parts += [cpu_default_section(), ""]
   parts += [bench_section(), ""]
-  for section in physics_profile_sections():
+  for section in physics_profile_sections() + terrain_transfer_sections():
     parts += [section, ""]
   parts += [ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
