@@ -250,7 +250,9 @@ def terrain_transfer_sections() -> list[str]:
       + data.get("about", "")
       + "\n\n"
       + terrain_transfer.markdown(data).rstrip("\n")
-      + (f"\n\n![success and speed against amplitude]({_rel(plot).replace('benchmarks/', '')})" if plot.is_file() else "")
+      + (
+        f"\n\n![success and speed against amplitude]({_rel(plot).replace('benchmarks/', '')})" if plot.is_file() else ""
+      )
       + "\n\n"
       + _source(data["card"], data["date"], data["command"], path)
     )
