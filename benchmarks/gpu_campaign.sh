@@ -137,7 +137,7 @@ stage() {  # NAME: one stage
       runs=()
       for run in runs/roll_s0 runs/roll_nominal_s0 runs/terrain_s0; do [ -f "$run/config.json" ] && runs+=("$run"); done
       timeout "${TRANSFER_S:-300}" python3 -m tars3d_mjx.cli terrain-transfer "${runs[@]}" --episodes "${TRANSFER_EPISODES:-256}" \
-        --json "$OUT/terrain_transfer.json" --plot "$OUT/terrain_transfer.png" > "$OUT/terrain_transfer.txt" 2>&1
+        --amplitudes ${TRANSFER_AMPLITUDES:-0 0.005 0.01 0.0125 0.015 0.02} --json "$OUT/terrain_transfer.json" --plot "$OUT/terrain_transfer.png" > "$OUT/terrain_transfer.txt" 2>&1
       echo "terrain: transfer exit $?" >&2 ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
