@@ -158,6 +158,7 @@ def scripted_fold():
   return env, np.asarray(obs0), jax.tree_util.tree_map(np.asarray, out)
 
 
+@pytest.mark.xdist_group("scripted_fold")  # one worker builds the module fixture once
 def test_the_env_under_jit_vmap_follows_its_schedule(scripted_fold):
   env, obs0, out = scripted_fold
   assert obs0.shape == (4, obs_lib.OBS_SIZE + modes.COMMAND_SIZE) == (4, env.policy_observation_size)
@@ -172,6 +173,7 @@ def test_the_env_under_jit_vmap_follows_its_schedule(scripted_fold):
   assert np.all(np.isfinite(out["reward"]))
 
 
+@pytest.mark.xdist_group("scripted_fold")  # one worker builds the module fixture once
 def test_the_scripted_fold_is_labelled_and_rewarded_as_it_goes(scripted_fold):
   env, _, out = scripted_fold
   performed, done = out["performed"], out["done"]
