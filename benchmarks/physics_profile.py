@@ -56,9 +56,9 @@ def settled_states(env, num_envs: int, settle: int, seed: int = 0):
 
 
 def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, settle: int = 50) -> dict:
-  env, substeps = bench._make(name)
   if name == "ant":
     raise ValueError("profile a tars3d env (walk, roll, terrain, transform), not 'ant'")
+  env, _ = bench._make(name)
   with heightfield.sphere_collider(env.heightfield_collider):  # the env's heightfield collider, as its step has it
     return _profile(env, name, num_envs, repeat, calls, settle)
 

@@ -136,15 +136,21 @@ def _cmd_eval(args) -> int:
   return 0
 
 
+def _check_run_dirs(names) -> None:
+  from tars3d_mjx import rundir
+
+  for name in names:
+    if not (pathlib.Path(name) / rundir.CONFIG_FILE).is_file():
+      raise ValueError(f"{name} is not a run directory (no config.json)")
+
+
 def _cmd_robustness(args) -> int:
-  from tars3d_mjx import robustness, rundir
+  from tars3d_mjx import robustness
 
   _compilation_cache()
   try:
     names = robustness.check_cases(args.cases)
-    for name in args.run_dirs:
-      if not (pathlib.Path(name) / rundir.CONFIG_FILE).is_file():
-        raise ValueError(f"{name} is not a run directory (no config.json)")
+    _check_run_dirs(args.run_dirs)
     reports = {}
     for run_dir in args.run_dirs:
       rep = robustness.report(
@@ -173,20 +179,19 @@ def _cmd_robustness(args) -> int:
 
 
 def _cmd_terrain_transfer(args) -> int:
-  from tars3d_mjx import rundir, terrain_transfer
+  from tars3d_mjx import terrain_transfer
+  from tars3d_mjx.io import write_report
 
   _compilation_cache()
   try:
-    for name in args.run_dirs:
-      if not (pathlib.Path(name) / rundir.CONFIG_FILE).is_file():
-        raise ValueError(f"{name} is not a run directory (no config.json)")
+    _check_run_dirs(args.run_dirs)
     amplitudes = args.amplitudes or terrain_transfer.AMPLITUDES_M
     table = terrain_transfer.transfer_table(args.run_dirs, amplitudes, args.episodes, args.seconds, args.seed)
   except (ValueError, FileNotFoundError) as e:
     raise SystemExit(f"tars3d terrain-transfer: {e}") from None
   table["command"] = "tars3d " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["terrain-transfer"] else None
   print(terrain_transfer.markdown(table))
-  terrain_transfer.write(table, args.json, args.markdown)
+  write_report(table, args.json, args.markdown, terrain_transfer.markdown)
   if args.plot:
     terrain_transfer.plot(table, args.plot)
   return 0

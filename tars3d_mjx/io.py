@@ -36,3 +36,14 @@ def atomic_save_figure(fig, path, dpi: int = 120) -> None:
   fig.savefig(buf, format="png", dpi=dpi)
   plt.close(fig)
   atomic_write_bytes(path, buf.getvalue())
+
+
+def write_report(report: dict, json_path=None, markdown_path=None, to_markdown=None) -> None:
+  """`report` as indented JSON at `json_path` and `to_markdown(report)` at `markdown_path`, each
+  written atomically where its path is given."""
+  import json
+
+  if json_path:
+    atomic_write_text(json_path, json.dumps(report, indent=2))
+  if markdown_path:
+    atomic_write_text(markdown_path, to_markdown(report))

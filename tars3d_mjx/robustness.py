@@ -16,7 +16,6 @@ the nominal case.
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -384,9 +383,6 @@ def plot(reports: dict, path) -> None:
 
 
 def write(report_: dict, json_path=None, markdown_path=None) -> None:
-  from tars3d_mjx.io import atomic_write_text
+  from tars3d_mjx.io import write_report
 
-  if json_path:
-    atomic_write_text(json_path, json.dumps(report_, indent=2))
-  if markdown_path:
-    atomic_write_text(markdown_path, markdown(report_))
+  write_report(report_, json_path, markdown_path, markdown)

@@ -15,7 +15,6 @@ paper's by a factor of about 2.
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -63,9 +62,10 @@ def transfer_table(
   bar = tqdm(total=len(run_dirs) * len(amplitudes), desc="terrain transfer", disable=not progress)
   for run_dir in run_dirs:
     run = rundir.read_run_config(run_dir)
+    step = None  # the latest checkpoint, then that one at every amplitude
     for amplitude in amplitudes:
       bar.set_postfix_str(f"{run_dir} +-{amplitude * 100:g} cm")
-      env, policy, step = evaluate.load_policy(run_dir, None, {"scene": "terrain", "terrain.amplitude_m": amplitude})
+      env, policy, step = evaluate.load_policy(run_dir, step, {"scene": "terrain", "terrain.amplitude_m": amplitude})
       m = evaluate.rollout_metrics(env, policy, episodes, seconds, seed)
       rows.append(
         {
@@ -128,12 +128,3 @@ def plot(table: dict, path) -> None:
   ax_s.legend(fontsize=7)
   fig.tight_layout()
   atomic_save_figure(fig, path)
-
-
-def write(table: dict, json_path=None, markdown_path=None) -> None:
-  from tars3d_mjx.io import atomic_write_text
-
-  if json_path:
-    atomic_write_text(json_path, json.dumps(table, indent=2))
-  if markdown_path:
-    atomic_write_text(markdown_path, markdown(table))
