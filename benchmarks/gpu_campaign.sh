@@ -22,6 +22,10 @@
 #   terrain   the default `tars3d train --task terrain`, seed 0 ($TERRAIN_S seconds), then
 #             `tars3d terrain-transfer` of it beside the flat-ground roll runs of this campaign
 #             (roll_s0, roll_nominal_s0, where they exist): 256 episodes at 0 to +-2 cm
+#   catalogue benchmarks/catalogue.py: the walk and roll behaviour points and the roll's energy
+#             front (docs/gaits.md), every point at once on the card; CATALOGUE_WALK_STEPS /
+#             CATALOGUE_ROLL_STEPS env steps per point (30M / 20M), CATALOGUE_S seconds (540);
+#             results (no checkpoints) in $OUT/catalogue/catalogue.tgz
 #   transform the default `tars3d train --task transform`, seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
@@ -139,6 +143,23 @@ stage() {  # NAME: one stage
       timeout "${TRANSFER_S:-300}" python3 -m tars3d_mjx.cli terrain-transfer "${runs[@]}" --episodes "${TRANSFER_EPISODES:-256}" \
         --amplitudes ${TRANSFER_AMPLITUDES:-0 0.005 0.01 0.0125 0.015 0.02} --json "$OUT/terrain_transfer.json" --plot "$OUT/terrain_transfer.png" > "$OUT/terrain_transfer.txt" 2>&1
       echo "terrain: transfer exit $?" >&2 ;;
+    catalogue)
+      # The walk and the roll sweeps side by side on the card, each point of both at once.
+      local walk_n roll_n
+      walk_n=$(python3 -c "import sys; sys.path.insert(0, 'benchmarks'); import catalogue; print(len(catalogue.points('walk')))")
+      roll_n=$(python3 -c "import sys; sys.path.insert(0, 'benchmarks'); import catalogue; print(len(catalogue.points('roll')))")
+      for task in walk roll; do
+        local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-30000000}
+        [ "$task" = roll ] && n=$roll_n steps=${CATALOGUE_ROLL_STEPS:-20000000}
+        TARS3D_SWEEP_MEMORY=$(python3 -c "print(round(0.85 * $n / ($walk_n + $roll_n), 3))") \
+          timeout "${CATALOGUE_S:-540}" python3 benchmarks/catalogue.py run --task "$task" --out catalogue \
+          --parallel "$n" --timesteps "$steps" ${EXTRA:-} > "$OUT/catalogue_$task.log" 2>&1 &
+      done
+      wait
+      echo "catalogue: sweeps done" >&2
+      mkdir -p "$OUT/catalogue"
+      (cd catalogue && find . \( -name result.json -o -name sweep.json -o -name 'results.*' -o -name '*.log' \
+        -o -name config.json -o -name metrics.jsonl \) -print0 | tar czf "$OUT/catalogue/catalogue.tgz" --null -T -) ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
@@ -149,7 +170,7 @@ stage() {  # NAME: one stage
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk ppo terrain_bench terrain robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk ppo terrain_bench terrain catalogue robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

@@ -22,8 +22,11 @@ def flat_keys(config: ml_collections.ConfigDict, prefix: str = "") -> list[str]:
 
 def parse_value(text: str) -> Any:
   """A command-line value: int, float, bool, None or a plain string, in that order; a value
-  with commas is a tuple of such values (e.g. policy_layers=200,100,50 or (200, 100, 50))."""
+  with commas is a tuple of such values (e.g. policy_layers=200,100,50 or (200, 100, 50)); "()" or
+  "[]" is the empty tuple (e.g. task.locked_hips=())."""
   stripped = text.strip()
+  if stripped.replace(" ", "") in ("()", "[]"):
+    return ()
   if "," in stripped:
     inner = stripped[1:-1] if stripped[:1] in "([" and stripped[-1:] in ")]" else stripped
     return tuple(parse_value(part) for part in inner.split(",") if part.strip())

@@ -139,7 +139,7 @@ def _train_command(task, run_dir, point, size, ppo) -> list[str]:
 
 def _cli_value(v) -> str:
   if isinstance(v, (tuple, list)):
-    return ",".join(map(str, v))
+    return ",".join(map(str, v)) if v else "()"
   return str(v)
 
 
@@ -307,12 +307,23 @@ def visible_gpus() -> list[str]:
   return [str(i) for i, line in enumerate(line for line in listing.splitlines() if line.startswith("GPU "))]
 
 
+MEMORY_ENV = "TARS3D_SWEEP_MEMORY"  # share of each GPU's memory the sweep's trainings split (0.8)
+
+
 def slot_env(slot: int, parallel: int, gpus: list[str]) -> dict:
   """Environment of the training process in `slot` of `parallel`: with several GPUs, processes go
   round-robin one per GPU (CUDA_VISIBLE_DEVICES); those sharing one split 80 % of its memory (the
-  sweep's own process evaluates finished points beside them, allocating as it goes)."""
+  sweep's own process evaluates finished points beside them, allocating as it goes), or the share
+  that $TARS3D_SWEEP_MEMORY gives (two sweeps sharing a card: 0.4 each)."""
+  text = os.environ.get(MEMORY_ENV, "0.8")
+  try:
+    share = float(text)
+  except ValueError:
+    share = -1.0
+  if not 0.0 < share <= 1.0:
+    raise ValueError(f"${MEMORY_ENV}={text!r}: a share of the GPU's memory in (0, 1], e.g. 0.4")
   per_device = -(-parallel // len(gpus)) if gpus else parallel
-  env = {"XLA_PYTHON_CLIENT_MEM_FRACTION": f"{0.8 / per_device:.3f}"}
+  env = {"XLA_PYTHON_CLIENT_MEM_FRACTION": f"{share / per_device:.3f}"}
   if gpus:
     env["CUDA_VISIBLE_DEVICES"] = gpus[slot % len(gpus)]
   return env

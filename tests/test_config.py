@@ -12,6 +12,7 @@ def test_values_parse_to_the_types_the_configs_hold():
   assert parse_value("3") == 3 and parse_value("0.5") == 0.5 and parse_value("true") is True
   assert parse_value("none") is None and parse_value("euler") == "euler"
   assert parse_value("200,100,50") == (200, 100, 50) and parse_value("(200, 100, 50)") == (200, 100, 50)
+  assert parse_value("()") == () and parse_value("[ ]") == ()
   assert parse_assignments(["a.b=1", "c=x,y"]) == {"a.b": 1, "c": ("x", "y")}
   with pytest.raises(ValueError, match=r"'alive' is not of the form key=value"):
     parse_assignments(["alive"])

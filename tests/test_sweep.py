@@ -91,6 +91,14 @@ def test_parallel_points_go_one_per_gpu_and_share_its_memory(monkeypatch):
   # One GPU (or a CPU): every process on it, 80 % split three ways; no device pinning on a CPU.
   assert sweep.slot_env(2, 3, ["0"]) == {"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.267", "CUDA_VISIBLE_DEVICES": "0"}
   assert sweep.slot_env(0, 2, []) == {"XLA_PYTHON_CLIENT_MEM_FRACTION": "0.400"}
+  # Two sweeps sharing the card: each splits its own share.
+  monkeypatch.setenv(sweep.MEMORY_ENV, "0.3")
+  assert sweep.slot_env(0, 3, ["0"])["XLA_PYTHON_CLIENT_MEM_FRACTION"] == "0.100"
+  for bad in ("0", "1.5", "half"):
+    monkeypatch.setenv(sweep.MEMORY_ENV, bad)
+    with pytest.raises(ValueError, match=f"TARS3D_SWEEP_MEMORY={bad!r}"):
+      sweep.slot_env(0, 3, ["0"])
+  monkeypatch.delenv(sweep.MEMORY_ENV)
   monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "2,5")
   assert sweep.visible_gpus() == ["2", "5"]
   monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "")

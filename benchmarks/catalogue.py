@@ -1,0 +1,351 @@
+"""The paper's behaviour catalogue (Sec. IV-B, V): the gaits PPO finds with and without the
+structural priors, and a speed / cost-of-transport front of rolling policies, as `docs/gaits.md`.
+
+Each behaviour is one `tars3d sweep` point: a task and the env settings that should bring it
+out. The sweeps train every point (`--parallel` at once, sharing the card), evaluate it
+deterministically and label its gait (`tars3d_mjx.gaits`); `docs` turns their results into the
+page, stating for each behaviour whether the gait the paper reports is the one that emerged.
+
+  python3 benchmarks/catalogue.py run --task walk --out catalogue --parallel 3 --timesteps 40000000
+  python3 benchmarks/catalogue.py run --task roll --out catalogue --parallel 6 --timesteps 30000000
+  python3 benchmarks/catalogue.py docs catalogue --card "NVIDIA H100 80GB HBM3" \
+      --terrain benchmarks/results/terrain_transfer_h100.json -o docs/gaits.md
+
+`run` resumes: run the same command again after an interruption (`tars3d sweep` semantics).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import pathlib
+import sys
+
+# Without the priors: no hips locked and the robot starting from its stand, so rolling has to be
+# found by the policy instead of being built into the pose (the paper's "without joint angle priors").
+NO_PRIORS = {"task.locked_hips": (), "task.initial_hips_rad": (0.0, 0.0, 0.0)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Behaviour:
+  name: str
+  task: str
+  env: dict  # env overrides of the point (a `tars3d sweep` point)
+  paper: str  # what the paper reports for this setting
+  expected: str  # the gaits.LABELS label of that behaviour
+
+
+BEHAVIOURS = (
+  Behaviour(
+    "walk", "walk", {}, "bipedal walk, the inner legs mostly hovering while the outer legs step (Fig. 5a)", "walk"
+  ),
+  Behaviour(
+    "misaligned heading",
+    "walk",
+    {"task.heading_offset_deg": 45.0},
+    "target heading misaligned with the start: an asymmetric gait, one side upright, the other oscillating (Fig. 5b)",
+    "asymmetric",
+  ),
+  Behaviour(
+    "low target speed",
+    "walk",
+    {"reward.target_speed_m_s": 0.1},
+    "at low target speeds (< 0.5 m/s): diagonal pacing (Sec. V)",
+    "pacing",
+  ),
+  Behaviour(
+    "roll", "roll", {}, "rolling with the priors (outer hips at 90 deg): v ~ 0.51 m/s, CoT 0.18 (Fig. 5c)", "roll"
+  ),
+  Behaviour(
+    "no priors, heading dominant",
+    "roll",
+    {**NO_PRIORS, "reward.scales.heading": 2.0, "reward.scales.spin": 0.02},
+    "without joint priors, heading reward dominant: a frog-like hop twisting toward the goal (Fig. 5d)",
+    "hop",
+  ),
+  Behaviour(
+    "no priors, spin dominant",
+    "roll",
+    {**NO_PRIORS, "reward.scales.spin": 1.0, "reward.scales.heading": 0.1},
+    "without joint priors, angular-velocity reward dominant: rocking in place, no forward progress (Fig. 5e)",
+    "rock",
+  ),
+)
+# The roll's energy weight for the speed / CoT front (the env default, -0.05, is the "roll" point).
+ENERGY_WEIGHTS = (-0.05, -0.2, -0.5, -1.0, -2.0)
+PAPER_ROLL = {"forward_speed_m_s": 0.51, "cost_of_transport": 0.18}
+TASKS = ("walk", "roll")
+
+
+def points(task: str) -> list[dict]:
+  """The sweep points of `task`: its behaviours, then (roll) the energy weights not yet among them."""
+  if task not in TASKS:
+    raise ValueError(f"task {task!r}: the catalogue has {', '.join(TASKS)}")
+  out = [dict(b.env) for b in BEHAVIOURS if b.task == task]
+  if task == "roll":
+    for w in ENERGY_WEIGHTS:
+      p = {"reward.scales.energy": w}
+      if w != -0.05 and p not in out:
+        out.append(p)
+  return out
+
+
+def load_sweep(folder: pathlib.Path) -> tuple[dict | None, dict]:
+  """(the sweep's plan or None, {point name: result}) of one task's sweep folder."""
+  from tars3d_mjx import sweep
+
+  plan_path = folder / sweep.PLAN_FILE
+  if not plan_path.is_file():
+    return None, {}
+  plan = json.loads(plan_path.read_text())
+  results = {}
+  for p in plan["points"]:
+    path = folder / "points" / p["name"] / sweep.RESULT_FILE
+    if path.is_file():
+      results[p["name"]] = json.loads(path.read_text())
+  return plan, results
+
+
+def _rows_for(plan: dict | None, results: dict, env: dict) -> list[dict]:
+  """The results of every seed of the point with settings `env` (compared as JSON: tuples are lists there)."""
+  if plan is None:
+    return []
+  want = json.loads(json.dumps(env, sort_keys=True))
+  return [results[p["name"]] for p in plan["points"] if p["env"] == want and p["name"] in results]
+
+
+def front(rows: list[dict]) -> list[dict]:
+  """The non-dominated rolls (faster, or cheaper): sorted by CoT, each faster than every cheaper one."""
+  rolls = sorted(
+    (r for r in rows if r.get("gait") == "roll" and r.get("cost_of_transport") is not None),
+    key=lambda r: (r["cost_of_transport"], -r["forward_speed_m_s"]),
+  )
+  out, best = [], -float("inf")
+  for r in rolls:
+    if r["forward_speed_m_s"] > best:
+      out.append(r)
+      best = r["forward_speed_m_s"]
+  return out
+
+
+def _fmt(v, spec=".3f"):
+  return "—" if v is None else format(v, spec)
+
+
+def _settings(env: dict) -> str:
+  if not env:
+    return "the task's defaults"
+  text = lambda v: "()" if v == () or v == [] else ",".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
+  return " ".join(f"`{k}={text(v)}`" for k, v in env.items())
+
+
+def _sweep_command(task: str, folder: str, plan: dict | None) -> str:
+  extra = ""
+  if plan is not None and plan.get("ppo"):
+    if "num_timesteps" in plan["ppo"]:
+      extra += f" --timesteps {plan['ppo']['num_timesteps']}"
+  return f"python3 benchmarks/catalogue.py run --task {task} --out {folder}{extra}"
+
+
+def markdown(folder, card: str | None, date: str | None, terrain: dict | None = None) -> str:
+  """docs/gaits.md from the catalogue's sweep folders (`<folder>/walk`, `<folder>/roll`)."""
+  folder = pathlib.Path(folder)
+  sweeps = {task: load_sweep(folder / task) for task in TASKS}
+  measured = any(results for _, results in sweeps.values())
+  where = f"Card: {card or 'not recorded'}. Date: {date or 'not recorded'}."
+  lines = [
+    "# The behaviour catalogue",
+    "",
+    "The gaits PPO finds on TARS3D with and without the paper's structural priors (Sec. IV-B and V of the paper),",
+    "each a `tars3d sweep` point trained on the GPU, evaluated deterministically and labelled by",
+    "`tars3d_mjx.gaits.classify` (speed, falls, CoT from actuator power, heading drift, turns about the axle).",
+    "Generated by `python3 benchmarks/catalogue.py docs` from the sweeps' `result.json` files.",
+    "",
+  ]
+  if not measured:
+    lines += [
+      "**Not measured yet**: no catalogue sweep has run on a GPU. The commands below produce every row.",
+      "",
+    ]
+  else:
+    lines += [where, ""]
+  lines += [
+    "## Behaviours",
+    "",
+    "| behaviour | task | settings | paper | expected | found (episodes per label) | emerged | forward speed | falls | CoT (mech.) | heading drift | seeds |",
+    "| --- | --- | --- | --- | --- | --- | --- | ---: | ---: | ---: | ---: | --- |",
+  ]
+  for b in BEHAVIOURS:
+    plan, results = sweeps[b.task]
+    rows = _rows_for(plan, results, b.env)
+    if not rows:
+      lines.append(
+        f"| {b.name} | {b.task} | {_settings(b.env)} | {b.paper} | {b.expected} | not measured | — | — | — | — | — | — |"
+      )
+      continue
+    labels: dict[str, int] = {}
+    for r in rows:
+      for label, n in r["gaits"].items():
+        labels[label] = labels.get(label, 0) + n
+    found = ", ".join(f"{k} {v}" for k, v in sorted(labels.items(), key=lambda kv: -kv[1]))
+    emerged = "yes" if max(labels, key=labels.get) == b.expected else "no"
+    mean = lambda key, rows=rows: sum(r[key] for r in rows) / len(rows)
+    cots = [r["cost_of_transport"] for r in rows if r["cost_of_transport"] is not None]
+    lines.append(
+      f"| {b.name} | {b.task} | {_settings(b.env)} | {b.paper} | {b.expected} | {found} | {emerged} | "
+      f"{mean('forward_speed_m_s'):.3f} m/s | {mean('fall_rate'):.0%} | {_fmt(sum(cots) / len(cots) if cots else None, '.2f')} | "
+      f"{mean('heading_drift_deg'):.1f}° | {', '.join(str(r['seed']) for r in rows)} |"
+    )
+  lines += ["", "Where a behaviour did not emerge, the row shows what did (the labels found, most frequent first).", ""]
+
+  plan, results = sweeps["roll"]
+  energy = []
+  for w in ENERGY_WEIGHTS:
+    for r in _rows_for(plan, results, {} if w == -0.05 else {"reward.scales.energy": w}):
+      energy.append({**r, "energy_weight": w})
+  lines += [
+    "## Rolling: speed against cost of transport over the energy weight",
+    "",
+    f"The aim is a roll at ≥ {PAPER_ROLL['forward_speed_m_s']} m/s with CoT ≤ {PAPER_ROLL['cost_of_transport']} "
+    "(the paper's learned roll). `reward.scales.energy` weights IsaacLab's energy cost (target × joint velocity).",
+    "",
+    "| energy weight | gait | forward speed | falls | CoT (mech.) | on the front | meets the paper | seed |",
+    "| ---: | --- | ---: | ---: | ---: | --- | --- | --- |",
+  ]
+  on_front = {id(r) for r in front(energy)}
+  for r in energy:
+    meets = (
+      r["gait"] == "roll"
+      and r["cost_of_transport"] is not None
+      and r["forward_speed_m_s"] >= PAPER_ROLL["forward_speed_m_s"]
+      and r["cost_of_transport"] <= PAPER_ROLL["cost_of_transport"]
+    )
+    lines.append(
+      f"| {r['energy_weight']} | {r['gait']} | {r['forward_speed_m_s']:.3f} m/s | {r['fall_rate']:.0%} | "
+      f"{_fmt(r['cost_of_transport'], '.2f')} | {'yes' if id(r) in on_front else 'no'} | {'yes' if meets else 'no'} | {r['seed']} |"
+    )
+  if not energy:
+    lines.append("| " + ", ".join(map(str, ENERGY_WEIGHTS)) + " | not measured | — | — | — | — | — | — |")
+  if energy:
+    lines += ["", "![speed against CoT](gaits_front.png)"]
+  lines += ["", "## Rough ground (the paper's Table I)", ""]
+  if terrain:
+    from tars3d_mjx import terrain_transfer
+
+    lines += [
+      f"Card: {terrain.get('card', 'not recorded')}. Date: {terrain.get('date', 'not recorded')}. "
+      f"{terrain.get('episodes', '?')} episodes per amplitude.",
+      "",
+      terrain_transfer.markdown(terrain),
+      "",
+      f"```bash\n{terrain.get('command', 'tars3d terrain-transfer RUN...')}\n```",
+    ]
+  else:
+    lines += ["Not measured on a GPU yet: `STAGES=terrain bash benchmarks/gpu_campaign.sh`."]
+  lines += ["", "## Commands", "", "```bash"]
+  for task in TASKS:
+    lines.append(_sweep_command(task, str(folder), sweeps[task][0]))
+  lines += [f"python3 benchmarks/catalogue.py docs {folder} -o docs/gaits.md", "```", ""]
+  return "\n".join(lines)
+
+
+def plot_front(folder, path) -> bool:
+  """Speed against CoT of the energy sweep's points, the front joined, the paper's roll marked."""
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  from tars3d_mjx.io import atomic_save_figure
+
+  plan, results = load_sweep(pathlib.Path(folder) / "roll")
+  rows = []
+  for w in ENERGY_WEIGHTS:
+    rows += [
+      {**r, "energy_weight": w} for r in _rows_for(plan, results, {} if w == -0.05 else {"reward.scales.energy": w})
+    ]
+  rows = [r for r in rows if r["cost_of_transport"] is not None]
+  if not rows:
+    return False
+  fig, ax = plt.subplots(figsize=(6, 4))
+  for gait in sorted({r["gait"] for r in rows}):
+    mine = [r for r in rows if r["gait"] == gait]
+    ax.scatter([r["cost_of_transport"] for r in mine], [r["forward_speed_m_s"] for r in mine], label=gait)
+    for r in mine:
+      ax.annotate(f"{r['energy_weight']}", (r["cost_of_transport"], r["forward_speed_m_s"]), fontsize=7)
+  f = front(rows)
+  if f:
+    ax.plot([r["cost_of_transport"] for r in f], [r["forward_speed_m_s"] for r in f], "k--", lw=1, label="front")
+  ax.scatter(
+    [PAPER_ROLL["cost_of_transport"]], [PAPER_ROLL["forward_speed_m_s"]], marker="*", s=150, c="red", label="paper"
+  )
+  ax.set_xlabel("cost of transport (mechanical)")
+  ax.set_ylabel("forward speed (m/s)")
+  ax.set_title("roll over the energy weight (labels)")
+  ax.legend(fontsize=8)
+  fig.tight_layout()
+  atomic_save_figure(fig, path)
+  return True
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  sub = parser.add_subparsers(dest="cmd", required=True)
+  p = sub.add_parser("run", help="train, evaluate and label one task's catalogue points (resumable)")
+  p.add_argument("--task", choices=TASKS, required=True)
+  p.add_argument("--out", required=True, help="the catalogue folder (the sweep goes to <out>/<task>)")
+  p.add_argument("--parallel", type=int, default=1)
+  p.add_argument("--timesteps", type=int, help="env steps per point (default: the config's)")
+  p.add_argument("--size", choices=("auto", "full", "small", "tiny"), default="auto")
+  p.add_argument("--seeds", type=int, default=1)
+  p.add_argument("--episodes", type=int, default=64)
+  p.add_argument("--seconds", type=float, default=10.0)
+  p = sub.add_parser("docs", help="docs/gaits.md (and its front plot) from a catalogue folder")
+  p.add_argument("folder")
+  p.add_argument("--card", help="the card the sweeps trained on")
+  p.add_argument("--date", help="the date of the sweeps (default: today, UTC)")
+  p.add_argument("--terrain", help="`tars3d terrain-transfer --json` of the GPU runs")
+  p.add_argument("-o", "--output", default="docs/gaits.md")
+  args = parser.parse_args(argv)
+
+  from tars3d_mjx.io import atomic_write_text
+
+  if args.cmd == "run":
+    import os
+
+    from tars3d_mjx import sweep
+
+    ppo = {"num_timesteps": args.timesteps} if args.timesteps else {}
+    if args.parallel > 1:
+      os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # as `tars3d sweep --parallel`
+    try:
+      sweep.run_sweep(
+        args.task,
+        pathlib.Path(args.out) / args.task,
+        points(args.task),
+        seeds=args.seeds,
+        ppo=ppo,
+        size=None if args.size == "auto" else args.size,
+        parallel=args.parallel,
+        episodes=args.episodes,
+        seconds=args.seconds,
+      )
+    except (ValueError, RuntimeError) as e:
+      raise SystemExit(f"catalogue run: {e}") from None
+    print((pathlib.Path(args.out) / args.task / "results.md").read_text())
+    return 0
+  terrain = json.loads(pathlib.Path(args.terrain).read_text()) if args.terrain else None
+  date = args.date or datetime.datetime.now(datetime.timezone.utc).date().isoformat()
+  out = pathlib.Path(args.output)
+  text = markdown(args.folder, args.card, date, terrain)
+  if plot_front(args.folder, out.parent / "gaits_front.png"):
+    print(f"plot {out.parent / 'gaits_front.png'}")
+  atomic_write_text(out, text)
+  print(f"wrote {out}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,96 @@
+"""benchmarks/catalogue.py: its points are valid sweep points, and docs/gaits.md states what emerged.
+
+The page is built from sweep folders written here by hand (a plan and each point's result.json,
+as `tars3d sweep` leaves them), so no training runs."""
+
+import json
+import pathlib
+import sys
+
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
+import catalogue  # noqa: E402
+
+from tars3d_mjx import sweep  # noqa: E402
+
+
+def _result(name, env, seed, gait, speed, cot, gaits=None):
+  return {
+    "name": name,
+    "env": env,
+    "seed": seed,
+    "gait": gait,
+    "gaits": gaits or {gait: 8},
+    "forward_speed_m_s": speed,
+    "fall_rate": 0.0,
+    "cost_of_transport": cot,
+    "heading_drift_deg": 5.0,
+    "axle_turns": 1.0,
+  }
+
+
+def _write_sweep(folder, task, found):
+  """A sweep folder of `task`'s catalogue points; `found`: {point index: (gait, speed, cot)}."""
+  plan = sweep.plan(task, catalogue.points(task), 1, {"num_timesteps": 1000}, "tiny")
+  plan = json.loads(json.dumps(plan))  # as read back from sweep.json (tuples are lists)
+  (folder / task).mkdir(parents=True)
+  (folder / task / sweep.PLAN_FILE).write_text(json.dumps(plan))
+  for i, (gait, speed, cot) in found.items():
+    p = plan["points"][i]
+    (folder / task / "points" / p["name"]).mkdir(parents=True)
+    row = _result(p["name"], p["env"], p["seed"], gait, speed, cot)
+    (folder / task / "points" / p["name"] / sweep.RESULT_FILE).write_text(json.dumps(row))
+
+
+def test_points_are_valid_sweep_points_and_cover_every_behaviour():
+  for task in catalogue.TASKS:
+    plan = sweep.plan(task, catalogue.points(task), 1, {}, "tiny")  # validates every override
+    assert len({p["name"] for p in plan["points"]}) == len(plan["points"])
+  roll = catalogue.points("roll")
+  assert {} in roll and all({"reward.scales.energy": w} in roll for w in catalogue.ENERGY_WEIGHTS if w != -0.05)
+  assert (
+    sum(len(catalogue.points(t)) for t in catalogue.TASKS)
+    == len(catalogue.BEHAVIOURS) + len(catalogue.ENERGY_WEIGHTS) - 1
+  )
+  # Without the priors no hip is locked: the point's command line carries the empty tuple.
+  hop = next(b for b in catalogue.BEHAVIOURS if b.expected == "hop")
+  cmd = sweep._train_command("roll", pathlib.Path("x"), {"env": hop.env, "seed": 0}, "tiny", {})
+  assert "task.locked_hips=()" in cmd
+  with pytest.raises(ValueError, match="'terrain': the catalogue has walk, roll"):
+    catalogue.points("terrain")
+
+
+def test_front_keeps_only_the_rolls_no_other_is_faster_and_cheaper():
+  rows = [
+    {"gait": "roll", "forward_speed_m_s": 0.5, "cost_of_transport": 0.3},
+    {"gait": "roll", "forward_speed_m_s": 0.4, "cost_of_transport": 0.35},  # dominated
+    {"gait": "roll", "forward_speed_m_s": 0.7, "cost_of_transport": 0.5},
+    {"gait": "hop", "forward_speed_m_s": 0.9, "cost_of_transport": 0.1},  # not a roll
+    {"gait": "roll", "forward_speed_m_s": 0.2, "cost_of_transport": 0.2},
+  ]
+  assert [r["forward_speed_m_s"] for r in catalogue.front(rows)] == [0.2, 0.5, 0.7]
+
+
+def test_the_page_says_what_emerged_and_what_was_not_measured(tmp_path):
+  empty = catalogue.markdown(tmp_path / "none", None, None)
+  # One row per behaviour and one for the energy front.
+  assert "**Not measured yet**" in empty and empty.count("| not measured |") == len(catalogue.BEHAVIOURS) + 1
+  # Walk: the walk emerged, the misaligned heading gave a walk (not the asymmetric gait), the
+  # slow point is missing. Roll: the roll, and two energy points, one meeting the paper's aim.
+  _write_sweep(tmp_path, "walk", {0: ("walk", 0.35, 1.2), 1: ("walk", 0.3, 1.3)})
+  roll_points = catalogue.points("roll")
+  i_energy = roll_points.index({"reward.scales.energy": -0.5})
+  _write_sweep(tmp_path, "roll", {0: ("roll", 0.72, 0.37), i_energy: ("roll", 0.55, 0.17)})
+  page = catalogue.markdown(tmp_path, "NVIDIA H100 80GB HBM3", "2026-12-18")
+  assert "Card: NVIDIA H100 80GB HBM3. Date: 2026-12-18." in page and "Not measured yet" not in page
+  rows = {line.split(" | ")[0].lstrip("| "): line for line in page.splitlines() if line.startswith("| ")}
+  assert "| walk 8 | yes |" in rows["walk"]
+  assert "| asymmetric | walk 8 | no |" in rows["misaligned heading"]
+  assert "not measured" in rows["low target speed"] and "not measured" in rows["no priors, spin dominant"]
+  assert "`task.locked_hips=()`" in rows["no priors, heading dominant"]
+  assert "| -0.5 | roll | 0.550 m/s | 0% | 0.17 | yes | yes | 0 |" in page
+  assert "| -0.05 | roll | 0.720 m/s | 0% | 0.37 | yes | no | 0 |" in page
+  assert catalogue.plot_front(tmp_path, tmp_path / "front.png")
+  assert (tmp_path / "front.png").read_bytes()[:4] == b"\x89PNG"
+  assert not catalogue.plot_front(tmp_path / "none", tmp_path / "none.png")
