@@ -48,7 +48,10 @@ def test_points_are_valid_sweep_points_and_cover_every_behaviour():
     plan = sweep.plan(task, catalogue.points(task), 1, {}, "tiny")  # validates every override
     assert len({p["name"] for p in plan["points"]}) == len(plan["points"])
   roll = catalogue.points("roll")
-  assert {} in roll and all({"reward.scales.energy": w} in roll for w in catalogue.ENERGY_WEIGHTS if w != -0.05)
+  base = catalogue.BASE
+  assert base in roll and all(
+    {**base, "reward.scales.energy": w} in roll for w in catalogue.ENERGY_WEIGHTS if w != -0.05
+  )
   assert (
     sum(len(catalogue.points(t)) for t in catalogue.TASKS)
     == len(catalogue.BEHAVIOURS) + len(catalogue.ENERGY_WEIGHTS) - 1
@@ -80,7 +83,7 @@ def test_the_page_says_what_emerged_and_what_was_not_measured(tmp_path):
   # slow point is missing. Roll: the roll, and two energy points, one meeting the paper's aim.
   _write_sweep(tmp_path, "walk", {0: ("walk", 0.35, 1.2), 1: ("walk", 0.3, 1.3)})
   roll_points = catalogue.points("roll")
-  i_energy = roll_points.index({"reward.scales.energy": -0.5})
+  i_energy = roll_points.index({**catalogue.BASE, "reward.scales.energy": -0.5})
   _write_sweep(tmp_path, "roll", {0: ("roll", 0.72, 0.37), i_energy: ("roll", 0.55, 0.17)})
   page = catalogue.markdown(tmp_path, "NVIDIA H100 80GB HBM3", "2026-12-18")
   assert "Card: NVIDIA H100 80GB HBM3. Date: 2026-12-18." in page and "Not measured yet" not in page
