@@ -240,15 +240,29 @@ def markdown(folder, card: str | None, date: str | None, terrain: dict | None = 
 
     lines += [
       f"Card: {terrain.get('card', 'not recorded')}. Date: {terrain.get('date', 'not recorded')}. "
-      f"{terrain.get('episodes', '?')} episodes per amplitude.",
+      f"{terrain.get('episodes', '?')} episodes per amplitude. {terrain.get('about', '')}".rstrip(),
       "",
       terrain_transfer.markdown(terrain),
       "",
       f"```bash\n{terrain.get('command', 'tars3d terrain-transfer RUN...')}\n```",
     ]
+    if not any(r.get("trained_on") != "flat" for r in terrain["rows"]):
+      lines += [
+        "",
+        "A policy trained on rough ground, and this table from GPU policies: not measured yet "
+        "(`STAGES=terrain bash benchmarks/gpu_campaign.sh`).",
+      ]
   else:
     lines += ["Not measured on a GPU yet: `STAGES=terrain bash benchmarks/gpu_campaign.sh`."]
-  lines += ["", "## Commands", "", "```bash"]
+  lines += [
+    "",
+    "## Commands",
+    "",
+    "On one GPU, both sweeps at once (every point sharing the card): `STAGES=catalogue bash benchmarks/gpu_campaign.sh`;",
+    "the sweeps alone:",
+    "",
+    "```bash",
+  ]
   for task in TASKS:
     lines.append(_sweep_command(task, str(folder), sweeps[task][0]))
   lines += [f"python3 benchmarks/catalogue.py docs {folder} -o docs/gaits.md", "```", ""]
