@@ -23,6 +23,19 @@ if not (os.environ.get("PYTEST_XDIST_WORKER") and os.environ.get(_SESSION_CACHE)
 os.environ[compat.CACHE_ENV] = os.environ[_SESSION_CACHE]
 compat.enable_compilation_cache(os.environ[compat.CACHE_ENV])
 
+# TARS3D_TEST_COMPILE_LOG=FILE: one line per XLA compilation (or persistent-cache load) in the
+# test processes, with its test, function and seconds: where the suite's time goes.
+if os.environ.get("TARS3D_TEST_COMPILE_LOG"):
+  from jax import monitoring
+
+  def _log_compile(event, duration, fun_name="?", **_):
+    if event == "/jax/core/compile/backend_compile_duration":
+      test = os.environ.get("PYTEST_CURRENT_TEST", "(collection)").rsplit(" ", 1)[0]
+      with open(os.environ["TARS3D_TEST_COMPILE_LOG"], "a") as f:
+        f.write(f"{duration:.2f}\t{os.getpid()}\t{test}\t{fun_name}\n")
+
+  monitoring.register_event_duration_secs_listener(_log_compile)
+
 NUM_ENVS = 4
 TINY_RUN_PPO = {"num_evals": 4, "num_timesteps": 480}  # 3 epochs of 160 steps
 

@@ -211,7 +211,7 @@ def test_progress_is_isaaclabs_potential_over_the_physics_step(compiled_env):
   site = env.axle_site_id
   for _ in range(3):
     before = np.asarray(state.pipeline_state.site_xpos[:, site, :2])
-    state = step(state, jnp.full((NUM_ENVS, env.action_size), 0.5))
+    state = step(state, jnp.full((NUM_ENVS, env.action_size), 0.5, jnp.float32))  # not weak: the compiled step
     after = np.asarray(state.pipeline_state.site_xpos[:, site, :2])
     target = np.asarray(state.info["target_xy"])
     dist = functools.partial(lambda xy, to: np.linalg.norm(to - xy, axis=-1), to=target)
@@ -328,7 +328,7 @@ def test_the_first_step_after_an_auto_reset_starts_from_the_reset_state(compiled
   ended (after a 10 s roll, a potential jump of the whole episode's distance)."""
   env, reset, step = compiled_env("roll")
   first = reset(jax.random.split(jax.random.PRNGKey(0), NUM_ENVS))
-  action = jnp.full((NUM_ENVS, env.action_size), 0.5)
+  action = jnp.full((NUM_ENVS, env.action_size), 0.5, jnp.float32)  # not weak: the compiled step
   ended = step(step(first, action), action)
   # What a long episode leaves in info: a potential 0.2 m nearer the target, other targets.
   info = dict(ended.info, potential=ended.info["potential"] + 0.2 / c.PHYSICS_DT_S)

@@ -14,7 +14,7 @@ def test_checkpoints_of_one_network_share_their_evaluation_programs(tiny_roll_ru
   after the first compiles nothing new (the weights are an argument of the programs, not
   constants folded into them), and gives the metrics of the second's own weights."""
   steps = rundir.checkpoint_steps(tiny_roll_run)
-  (_, first, _), (env, last, _) = (evaluate.load_policy(tiny_roll_run, s) for s in (steps[0], steps[-1]))
+  (_, first, _), (_, last, _) = (evaluate.load_policy(tiny_roll_run, s) for s in (steps[0], steps[-1]))
   assert isinstance(first, NetworkPolicy) and isinstance(last, NetworkPolicy)
   leaves = [jax.tree_util.tree_leaves(p.params) for p in (first, last)]
   assert any(not np.array_equal(a, b) for a, b in zip(*leaves))
@@ -22,7 +22,7 @@ def test_checkpoints_of_one_network_share_their_evaluation_programs(tiny_roll_ru
   writes, listening = [], [True]
   jax.monitoring.register_event_listener(lambda event, **_: listening[0] and event == CACHE_WRITE and writes.append(1))
   try:
-    evaluate.evaluate(tiny_roll_run, episodes=2, seconds=0.3, step=steps[0])
+    first_metrics = evaluate.evaluate(tiny_roll_run, episodes=2, seconds=0.3, step=steps[0])
     writes.clear()
     second = evaluate.evaluate(tiny_roll_run, episodes=2, seconds=0.3, step=steps[-1])
   finally:
@@ -30,10 +30,10 @@ def test_checkpoints_of_one_network_share_their_evaluation_programs(tiny_roll_ru
   assert writes == [], f"the second checkpoint's evaluation compiled {len(writes)} programs"
   assert second["step"] == steps[-1]
 
-  # The same metrics as the last policy's weights traced into the program as constants.
-  folded = evaluate.rollout_metrics(env, lambda obs: last(obs), 2, 0.3)
-  bound = evaluate.rollout_metrics(env, last, 2, 0.3)
-  assert folded["forward_speed_m_s"] == bound["forward_speed_m_s"] and folded["fall_rate"] == bound["fall_rate"]
+  # The program ran on the second's weights, not on constants of the first folded into it: the
+  # same episodes (seed 0) move differently.
+  moved = lambda m: (m["forward_speed_m_s"], m["heading_drift_deg"], m["cost_of_transport"])
+  assert moved(second) != moved(first_metrics)
 
 
 def test_jit_with_policy_passes_network_params_and_traces_controllers():

@@ -110,6 +110,7 @@ def _nominal(compiled_env, actions):
   return out
 
 
+@pytest.mark.xdist_group("randomized_env")  # one worker compiles _randomized()'s program once
 def test_with_every_range_at_zero_the_env_is_the_nominal_env_bit_for_bit(compiled_env):
   env, run = _randomized()
   actions = _actions()
@@ -130,6 +131,7 @@ def test_with_every_range_at_zero_the_env_is_the_nominal_env_bit_for_bit(compile
   np.testing.assert_allclose(privileged[:, 1], env.mj_model.body_mass.sum(), rtol=1e-6)
 
 
+@pytest.mark.xdist_group("randomized_env")  # one worker compiles _randomized()'s program once
 def test_latency_delays_the_action_by_whole_control_periods():
   _, run = _randomized()
   actions = _actions()
@@ -145,6 +147,7 @@ def test_latency_delays_the_action_by_whole_control_periods():
   np.testing.assert_array_equal(np.asarray(obs["state"][:, :, last]), np.asarray(actions))
 
 
+@pytest.mark.xdist_group("randomized_env")  # one worker compiles _randomized()'s program once
 def test_observation_noise_and_imu_bias_touch_only_what_the_policy_sees():
   env, run = _randomized()
   actions = _actions()
@@ -169,6 +172,7 @@ def test_observation_noise_and_imu_bias_touch_only_what_the_policy_sees():
   )
 
 
+@pytest.mark.xdist_group("randomized_env")  # one worker compiles _randomized()'s program once
 def test_pushes_kick_the_base_horizontally():
   _, run = _randomized()
   actions = _actions()
