@@ -144,16 +144,80 @@ def _settings(env: dict) -> str:
   return " ".join(f"`{k}={text(v)}`" for k, v in env.items())
 
 
+# Env steps per point of the GPU campaign (`STAGES=catalogue`): enough for the full config to roll
+# well past 0.5 m/s (20M) and to walk (30M) on one card shared by every point.
+CAMPAIGN_STEPS = {"walk": 30_000_000, "roll": 20_000_000}
+
+
 def _sweep_command(task: str, folder: str, plan: dict | None) -> str:
-  extra = ""
-  if plan is not None and plan.get("ppo"):
-    if "num_timesteps" in plan["ppo"]:
-      extra += f" --timesteps {plan['ppo']['num_timesteps']}"
+  steps = CAMPAIGN_STEPS[task] if plan is None else plan.get("ppo", {}).get("num_timesteps")
+  extra = f" --parallel {len(points(task))}" + (f" --timesteps {steps}" if steps else "")
   return f"python3 benchmarks/catalogue.py run --task {task} --out {folder}{extra}"
 
 
-def markdown(folder, card: str | None, date: str | None, terrain: dict | None = None) -> str:
-  """docs/gaits.md from the catalogue's sweep folders (`<folder>/walk`, `<folder>/roll`)."""
+def label_shipped(policy_path, folder, episodes: int = 64, seconds: float = 10.0, seed: int = 0) -> pathlib.Path:
+  """A shipped policy's gait: its .npz run in the nominal env of its task, `episodes`
+  deterministic episodes labelled by `gaits.classify`; with its model card's training facts, as
+  `<folder>/shipped/<name>.json`."""
+  import tars3d_mjx
+  from tars3d_mjx import evaluate, sweep
+  from tars3d_mjx.io import atomic_write_text
+
+  policy_path = pathlib.Path(policy_path)
+  card_path = policy_path.with_suffix(".json")
+  if not card_path.is_file():
+    raise SystemExit(f"catalogue shipped: {policy_path} has no model card JSON {card_path}")
+  card = json.loads(card_path.read_text())
+  env = tars3d_mjx.make_env(card["task"])
+  row = {
+    "policy": str(policy_path),
+    "task": card["task"],
+    "card": card.get("card"),
+    "date": card.get("date"),
+    "command": card.get("command"),
+    "seed": seed,
+    **sweep.gait_metrics(env, evaluate.exported_policy(policy_path, env), episodes, seconds, seed),
+  }
+  out = pathlib.Path(folder) / "shipped" / f"{policy_path.stem}.json"
+  out.parent.mkdir(parents=True, exist_ok=True)
+  atomic_write_text(out, json.dumps(row, indent=2))
+  return out
+
+
+def _counts(counts: dict) -> str:
+  """{'walk': 63, 'pacing': 1} -> 'walk 63, pacing 1' (most frequent first)."""
+  return ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def _shipped_section(folder: pathlib.Path) -> list[str]:
+  rows = [json.loads(p.read_text()) for p in sorted((folder / "shipped").glob("*.json"))]
+  if not rows:
+    return []
+  lines = [
+    "## The shipped policies, labelled",
+    "",
+    "The pretrained GPU policies of `policies/` (trained with the commands of their model cards), run in the nominal "
+    "env of their task and labelled the same way (`python3 benchmarks/catalogue.py shipped policies/NAME.npz`).",
+    "",
+    "| policy | task | trained on | found (episodes per label) | supports, hovering legs (episodes) | forward speed | falls | CoT (mech.) | heading drift | turns about the axle | episodes |",
+    "| --- | --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+  ]
+  for r in rows:
+    found = _counts(r["gaits"])
+    legs = "; ".join(x for x in (_counts(r.get("supports", {})), _counts(r.get("hovering", {}))) if x) or "—"
+    lines.append(
+      f"| `{r['policy']}` | {r['task']} | {r['card']}, {r['date']} | {found} | {legs} | {r['forward_speed_m_s']:.3f} m/s | "
+      f"{r['fall_rate']:.0%} | {_fmt(r['cost_of_transport'], '.2f')} | {r['heading_drift_deg']:.1f}° | "
+      f"{r['axle_turns']:.2f} | {r['episodes']} × {r['seconds']:g} s |"
+    )
+  return lines + [""]
+
+
+def markdown(
+  folder, card: str | None, date: str | None, terrain: dict | None = None, terrain_path: str | None = None
+) -> str:
+  """docs/gaits.md from the catalogue's sweep folders (`<folder>/walk`, `<folder>/roll`), its
+  labelled shipped policies (`<folder>/shipped`) and a terrain-transfer table (read from `terrain_path`)."""
   folder = pathlib.Path(folder)
   sweeps = {task: load_sweep(folder / task) for task in TASKS}
   measured = any(results for _, results in sweeps.values())
@@ -193,7 +257,14 @@ def markdown(folder, card: str | None, date: str | None, terrain: dict | None = 
     for r in rows:
       for label, n in r["gaits"].items():
         labels[label] = labels.get(label, 0) + n
-    found = ", ".join(f"{k} {v}" for k, v in sorted(labels.items(), key=lambda kv: -kv[1]))
+    found = _counts(labels)
+    for key in ("supports", "hovering"):
+      merged: dict[str, int] = {}
+      for r in rows:
+        for k, n in r.get(key, {}).items():
+          merged[k] = merged.get(k, 0) + n
+      if merged:
+        found += f"; {key} {_counts(merged)}"
     emerged = "yes" if max(labels, key=labels.get) == b.expected else "no"
     mean = lambda key, rows=rows: sum(r[key] for r in rows) / len(rows)
     cots = [r["cost_of_transport"] for r in rows if r["cost_of_transport"] is not None]
@@ -203,6 +274,7 @@ def markdown(folder, card: str | None, date: str | None, terrain: dict | None = 
       f"{mean('heading_drift_deg'):.1f}° | {', '.join(str(r['seed']) for r in rows)} |"
     )
   lines += ["", "Where a behaviour did not emerge, the row shows what did (the labels found, most frequent first).", ""]
+  lines += _shipped_section(folder)
 
   plan, results = sweeps["roll"]
   energy = []
@@ -265,7 +337,10 @@ def markdown(folder, card: str | None, date: str | None, terrain: dict | None = 
   ]
   for task in TASKS:
     lines.append(_sweep_command(task, str(folder), sweeps[task][0]))
-  lines += [f"python3 benchmarks/catalogue.py docs {folder} -o docs/gaits.md", "```", ""]
+  for path in sorted((folder / "shipped").glob("*.json")):
+    lines.append(f"python3 benchmarks/catalogue.py shipped {json.loads(path.read_text())['policy']} --out {folder}")
+  terrain_arg = f" --terrain {terrain_path}" if terrain_path else ""
+  lines += [f"python3 benchmarks/catalogue.py docs {folder}{terrain_arg} -o docs/gaits.md", "```", ""]
   return "\n".join(lines)
 
 
@@ -320,6 +395,14 @@ def main(argv=None) -> int:
   p.add_argument("--seeds", type=int, default=1)
   p.add_argument("--episodes", type=int, default=64)
   p.add_argument("--seconds", type=float, default=10.0)
+  p = sub.add_parser(
+    "shipped", help="label a shipped policy (policies/NAME.npz) by its gait -> <folder>/shipped/NAME.json"
+  )
+  p.add_argument("policy", help="an exported .npz with its model card JSON beside it (policies/roll.npz)")
+  p.add_argument("--out", required=True, help="the catalogue folder")
+  p.add_argument("--episodes", type=int, default=64)
+  p.add_argument("--seconds", type=float, default=10.0)
+  p.add_argument("--seed", type=int, default=0)
   p = sub.add_parser("docs", help="docs/gaits.md (and its front plot) from a catalogue folder")
   p.add_argument("folder")
   p.add_argument("--card", help="the card the sweeps trained on")
@@ -354,10 +437,14 @@ def main(argv=None) -> int:
       raise SystemExit(f"catalogue run: {e}") from None
     print((pathlib.Path(args.out) / args.task / "results.md").read_text())
     return 0
+  if args.cmd == "shipped":
+    out = label_shipped(args.policy, args.out, args.episodes, args.seconds, args.seed)
+    print(f"wrote {out}")
+    return 0
   terrain = json.loads(pathlib.Path(args.terrain).read_text()) if args.terrain else None
   date = args.date or datetime.datetime.now(datetime.timezone.utc).date().isoformat()
   out = pathlib.Path(args.output)
-  text = markdown(args.folder, args.card, date, terrain)
+  text = markdown(args.folder, args.card, date, terrain, args.terrain)
   if plot_front(args.folder, out.parent / "gaits_front.png"):
     print(f"plot {out.parent / 'gaits_front.png'}")
   atomic_write_text(out, text)

@@ -149,7 +149,7 @@ stage() {  # NAME: one stage
       walk_n=$(python3 -c "import sys; sys.path.insert(0, 'benchmarks'); import catalogue; print(len(catalogue.points('walk')))")
       roll_n=$(python3 -c "import sys; sys.path.insert(0, 'benchmarks'); import catalogue; print(len(catalogue.points('roll')))")
       for task in walk roll; do
-        local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-30000000}
+        local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-30000000}  # catalogue.CAMPAIGN_STEPS
         [ "$task" = roll ] && n=$roll_n steps=${CATALOGUE_ROLL_STEPS:-20000000}
         TARS3D_SWEEP_MEMORY=$(python3 -c "print(round(0.85 * $n / ($walk_n + $roll_n), 3))") \
           timeout "${CATALOGUE_S:-540}" python3 benchmarks/catalogue.py run --task "$task" --out catalogue \

@@ -146,14 +146,22 @@ def _cli_value(v) -> str:
 def evaluate_point(run_dir, episodes: int, seconds: float, seed: int = 0) -> dict:
   """The deterministic evaluation of a point's policy with its gait: one rollout recording
   the whole state, speed / falls / drift / CoT from `evaluate`, the label from `gaits`."""
+  from tars3d_mjx import evaluate
+
+  env, policy, step = evaluate.load_policy(run_dir)
+  return {"step": step, **gait_metrics(env, policy, episodes, seconds, seed)}
+
+
+def gait_metrics(env, policy, episodes: int, seconds: float, seed: int = 0) -> dict:
+  """`episodes` deterministic episodes of `policy` in `env`, each labelled by its gait
+  (`gaits.classify`): the label counts and the mean speed, falls, CoT, drift and turns."""
   from collections import Counter
 
   import jax
 
-  from tars3d_mjx import evaluate, gaits
+  from tars3d_mjx import gaits
   from tars3d_mjx.rollout import jit_with_policy, rollout
 
-  env, policy, step = evaluate.load_policy(run_dir)
   steps = int(round(seconds / env.dt))
 
   def run(pi, rng):
@@ -188,7 +196,6 @@ def evaluate_point(run_dir, episodes: int, seconds: float, seed: int = 0) -> dic
   labels = Counter(r.label for r in reports)
   cots = [r.cost_of_transport for r in reports if r.cost_of_transport is not None]
   return {
-    "step": step,
     "episodes": episodes,
     "seconds": seconds,
     "gait": labels.most_common(1)[0][0],
@@ -198,6 +205,9 @@ def evaluate_point(run_dir, episodes: int, seconds: float, seed: int = 0) -> dic
     "cost_of_transport": float(np.median(cots)) if cots else None,
     "heading_drift_deg": float(np.mean([abs(r.heading_drift_deg) for r in reports])),
     "axle_turns": float(np.mean([abs(r.axle_turns) for r in reports])),
+    # Episodes per alternating support ("outer/inner pairs", ...) and per set of hovering legs.
+    "supports": dict(Counter(r.support for r in reports if r.support)),
+    "hovering": dict(Counter("+".join(r.hovering) for r in reports if r.hovering)),
   }
 
 

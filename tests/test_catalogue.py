@@ -97,3 +97,40 @@ def test_the_page_says_what_emerged_and_what_was_not_measured(tmp_path):
   assert catalogue.plot_front(tmp_path, tmp_path / "front.png")
   assert (tmp_path / "front.png").read_bytes()[:4] == b"\x89PNG"
   assert not catalogue.plot_front(tmp_path / "none", tmp_path / "none.png")
+
+
+def test_a_shipped_policy_runs_in_jax_as_the_runtime_runs_it_and_its_label_makes_a_row(tmp_path):
+  import jax
+  import numpy as np
+
+  import tars3d_mjx
+  from tars3d_mjx import evaluate
+  from tars3d_mjx.runtime.policy import Policy
+
+  path = pathlib.Path(__file__).resolve().parents[1] / "policies" / "roll.npz"
+  env = tars3d_mjx.make_env("roll")
+  policy = evaluate.exported_policy(path, env)
+  obs = np.random.default_rng(0).normal(size=(5, env.observation_size)).astype(np.float32)
+  got = np.asarray(jax.jit(lambda p, o: policy.bind(p)(o))(policy.params, obs))
+  np.testing.assert_allclose(got, Policy.load(path).action(obs), atol=1e-5)
+  row = {
+    "policy": "policies/roll.npz",
+    "task": "roll",
+    "card": "NVIDIA H200",
+    "date": "2026-12-16",
+    **_result("roll", {}, 0, "roll", 0.7, 0.37, gaits={"roll": 60, "fallen": 4}),
+    "episodes": 64,
+    "seconds": 10.0,
+  }
+  (tmp_path / "shipped").mkdir()
+  (tmp_path / "shipped" / "roll.json").write_text(json.dumps(row))
+  page = catalogue.markdown(tmp_path, None, None)
+  assert "| `policies/roll.npz` | roll | NVIDIA H200, 2026-12-16 | roll 60, fallen 4 | — | 0.700 m/s |" in page
+
+
+def test_the_committed_page_shows_the_committed_labels():
+  root = pathlib.Path(__file__).resolve().parents[1]
+  page = (root / "docs" / "gaits.md").read_text()
+  rows = catalogue._shipped_section(root / "benchmarks" / "results" / "catalogue")
+  assert rows and all(line in page for line in rows)
+  assert "policies/walk.npz" in page and "policies/roll.npz" in page
