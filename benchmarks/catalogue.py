@@ -6,8 +6,8 @@ out. The sweeps train every point (`--parallel` at once, sharing the card), eval
 deterministically and label its gait (`tars3d_mjx.gaits`); `docs` turns their results into the
 page, stating for each behaviour whether the gait the paper reports is the one that emerged.
 
-  python3 benchmarks/catalogue.py run --task walk --out catalogue --parallel 3 --timesteps 40000000
-  python3 benchmarks/catalogue.py run --task roll --out catalogue --parallel 6 --timesteps 30000000
+  python3 benchmarks/catalogue.py run --task walk --out catalogue --parallel 3 --timesteps 30000000
+  python3 benchmarks/catalogue.py run --task roll --out catalogue --parallel 7 --timesteps 20000000
   python3 benchmarks/catalogue.py docs catalogue --card "NVIDIA H100 80GB HBM3" \
       --terrain benchmarks/results/terrain_transfer_h100.json -o docs/gaits.md
 
@@ -17,6 +17,7 @@ page, stating for each behaviour whether the gait the paper reports is the one t
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 import dataclasses
 import datetime
 import json
@@ -76,7 +77,7 @@ BEHAVIOURS = (
     "rock",
   ),
 )
-# The roll's energy weight for the speed / CoT front (the env default, -0.05, is the "roll" point).
+# The roll's energy weight for the speed / CoT front; the first, the env default, is the "roll" point.
 ENERGY_WEIGHTS = (-0.05, -0.2, -0.5, -1.0, -2.0)
 PAPER_ROLL = {"forward_speed_m_s": 0.51, "cost_of_transport": 0.18}
 TASKS = ("walk", "roll")
@@ -88,11 +89,18 @@ def points(task: str) -> list[dict]:
     raise ValueError(f"task {task!r}: the catalogue has {', '.join(TASKS)}")
   out = [{**BASE, **b.env} for b in BEHAVIOURS if b.task == task]
   if task == "roll":
-    for w in ENERGY_WEIGHTS:
-      p = {**BASE, "reward.scales.energy": w}
-      if w != -0.05 and p not in out:
-        out.append(p)
+    out += [{**BASE, **_energy_env(w)} for w in ENERGY_WEIGHTS[1:]]
   return out
+
+
+def _energy_env(weight: float) -> dict:
+  """The env overrides of the energy point `weight` (none at the default: the "roll" behaviour)."""
+  return {} if weight == ENERGY_WEIGHTS[0] else {"reward.scales.energy": weight}
+
+
+def _energy_rows(plan: dict | None, results: dict) -> list[dict]:
+  """The results of the energy points, each with its `energy_weight`, in ENERGY_WEIGHTS order."""
+  return [{**r, "energy_weight": w} for w in ENERGY_WEIGHTS for r in _rows_for(plan, results, _energy_env(w))]
 
 
 def load_sweep(folder: pathlib.Path) -> tuple[dict | None, dict]:
@@ -138,10 +146,11 @@ def _fmt(v, spec=".3f"):
 
 
 def _settings(env: dict) -> str:
+  from tars3d_mjx.sweep import cli_value
+
   if not env:
     return "the task's defaults"
-  text = lambda v: "()" if v == () or v == [] else ",".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
-  return " ".join(f"`{k}={text(v)}`" for k, v in env.items())
+  return " ".join(f"`{k}={cli_value(v)}`" for k, v in env.items())
 
 
 # Env steps per point of the GPU campaign (`STAGES=catalogue`): enough for the full config to roll
@@ -186,7 +195,7 @@ def label_shipped(policy_path, folder, episodes: int = 64, seconds: float = 10.0
 
 def _counts(counts: dict) -> str:
   """{'walk': 63, 'pacing': 1} -> 'walk 63, pacing 1' (most frequent first)."""
-  return ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+  return ", ".join(f"{k} {v}" for k, v in Counter(counts).most_common())
 
 
 def _shipped_section(folder: pathlib.Path) -> list[str]:
@@ -253,19 +262,13 @@ def markdown(
         f"| {b.name} | {b.task} | {_settings(b.env)} | {b.paper} | {b.expected} | not measured | — | — | — | — | — | — |"
       )
       continue
-    labels: dict[str, int] = {}
-    for r in rows:
-      for label, n in r["gaits"].items():
-        labels[label] = labels.get(label, 0) + n
+    total = lambda key, rows=rows: sum((Counter(r.get(key, {})) for r in rows), Counter())
+    labels = total("gaits")
     found = _counts(labels)
     for key in ("supports", "hovering"):
-      merged: dict[str, int] = {}
-      for r in rows:
-        for k, n in r.get(key, {}).items():
-          merged[k] = merged.get(k, 0) + n
-      if merged:
-        found += f"; {key} {_counts(merged)}"
-    emerged = "yes" if max(labels, key=labels.get) == b.expected else "no"
+      if total(key):
+        found += f"; {key} {_counts(total(key))}"
+    emerged = "yes" if labels.most_common(1)[0][0] == b.expected else "no"
     mean = lambda key, rows=rows: sum(r[key] for r in rows) / len(rows)
     cots = [r["cost_of_transport"] for r in rows if r["cost_of_transport"] is not None]
     lines.append(
@@ -276,11 +279,7 @@ def markdown(
   lines += ["", "Where a behaviour did not emerge, the row shows what did (the labels found, most frequent first).", ""]
   lines += _shipped_section(folder)
 
-  plan, results = sweeps["roll"]
-  energy = []
-  for w in ENERGY_WEIGHTS:
-    for r in _rows_for(plan, results, {} if w == -0.05 else {"reward.scales.energy": w}):
-      energy.append({**r, "energy_weight": w})
+  energy = _energy_rows(*sweeps["roll"])
   lines += [
     "## Rolling: speed against cost of transport over the energy weight",
     "",
@@ -353,13 +352,7 @@ def plot_front(folder, path) -> bool:
 
   from tars3d_mjx.io import atomic_save_figure
 
-  plan, results = load_sweep(pathlib.Path(folder) / "roll")
-  rows = []
-  for w in ENERGY_WEIGHTS:
-    rows += [
-      {**r, "energy_weight": w} for r in _rows_for(plan, results, {} if w == -0.05 else {"reward.scales.energy": w})
-    ]
-  rows = [r for r in rows if r["cost_of_transport"] is not None]
+  rows = [r for r in _energy_rows(*load_sweep(pathlib.Path(folder) / "roll")) if r["cost_of_transport"] is not None]
   if not rows:
     return False
   fig, ax = plt.subplots(figsize=(6, 4))

@@ -145,12 +145,12 @@ stage() {  # NAME: one stage
       echo "terrain: transfer exit $?" >&2 ;;
     catalogue)
       # The walk and the roll sweeps side by side on the card, each point of both at once.
-      local walk_n roll_n
-      walk_n=$(python3 -c "import sys; sys.path.insert(0, 'benchmarks'); import catalogue; print(len(catalogue.points('walk')))")
-      roll_n=$(python3 -c "import sys; sys.path.insert(0, 'benchmarks'); import catalogue; print(len(catalogue.points('roll')))")
+      local walk_n roll_n walk_steps roll_steps
+      read -r walk_n roll_n walk_steps roll_steps < <(python3 -c "import sys; sys.path.insert(0, 'benchmarks')
+import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAMPAIGN_STEPS['walk'], c.CAMPAIGN_STEPS['roll'])")
       for task in walk roll; do
-        local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-30000000}  # catalogue.CAMPAIGN_STEPS
-        [ "$task" = roll ] && n=$roll_n steps=${CATALOGUE_ROLL_STEPS:-20000000}
+        local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-$walk_steps}
+        [ "$task" = roll ] && n=$roll_n steps=${CATALOGUE_ROLL_STEPS:-$roll_steps}
         TARS3D_SWEEP_MEMORY=$(python3 -c "print(round(0.85 * $n / ($walk_n + $roll_n), 3))") \
           timeout "${CATALOGUE_S:-540}" python3 benchmarks/catalogue.py run --task "$task" --out catalogue \
           --parallel "$n" --timesteps "$steps" ${EXTRA:-} > "$OUT/catalogue_$task.log" 2>&1 &

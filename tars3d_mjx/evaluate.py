@@ -47,22 +47,15 @@ def load_policy(run_dir, step: int | None = None, env_overrides: dict | None = N
 
 def exported_policy(path, env) -> NetworkPolicy:
   """An exported `.npz` policy (`tars3d export`) as a jax policy for MJX rollouts in `env` (the
-  env of its task): the numpy runtime's network (`runtime.policy.Policy.action`) in jnp, its
-  weights the params."""
-  from tars3d_mjx.runtime.policy import Policy
+  env of its task): the numpy runtime's network (`runtime.policy.forward`) in jnp, its weights
+  the params."""
+  from tars3d_mjx.runtime.policy import Policy, forward
 
   loaded = Policy.load(path)  # validates the file
   params = (loaded.obs_mean, loaded.obs_std, tuple(zip(loaded.kernels, loaded.biases)))
-  action_size = loaded.action_size
 
   def apply(params, obs):
-    mean, std, layers = params
-    x = (env.policy_obs(obs) - mean) / std
-    for i, (k, b) in enumerate(layers):
-      x = x @ k + b
-      if i < len(layers) - 1:
-        x = jax.nn.elu(x)
-    return jnp.tanh(x[..., :action_size])  # Brax's tanh-normal mode: tanh(loc)
+    return forward(jnp, env.policy_obs(obs), *params, loaded.action_size)
 
   return NetworkPolicy(apply, params)
 

@@ -131,13 +131,14 @@ def _train_command(task, run_dir, point, size, ppo) -> list[str]:
   if size:
     cmd += ["--size", size]
   if point["env"]:
-    cmd += ["--set"] + [f"{k}={_cli_value(v)}" for k, v in point["env"].items()]
+    cmd += ["--set"] + [f"{k}={cli_value(v)}" for k, v in point["env"].items()]
   if ppo:
-    cmd += ["--ppo"] + [f"{k}={_cli_value(v)}" for k, v in ppo.items()]
+    cmd += ["--ppo"] + [f"{k}={cli_value(v)}" for k, v in ppo.items()]
   return cmd
 
 
-def _cli_value(v) -> str:
+def cli_value(v) -> str:
+  """A setting as `--set KEY=...` takes it back (config.parse_value): tuples comma-joined, () empty."""
   if isinstance(v, (tuple, list)):
     return ",".join(map(str, v)) if v else "()"
   return str(v)

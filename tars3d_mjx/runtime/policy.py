@@ -40,8 +40,16 @@ class PolicyFileError(ValueError):
   """A policy file that is not a valid TARS3D export of this schema."""
 
 
-def _elu(x):
-  return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+def forward(xp, obs, obs_mean, obs_std, layers, action_size: int):
+  """The exported network's deterministic action in [-1, 1] from observations [..., obs], in
+  numpy (`xp=np`, the robot) or jax.numpy (`xp=jnp`, MJX rollouts of an exported policy):
+  normalise, the ELU MLP `layers` [(kernel, bias), ...], tanh of the loc half of its output."""
+  x = (obs - obs_mean) / obs_std
+  for i, (k, b) in enumerate(layers):
+    x = x @ k + b
+    if i < len(layers) - 1:
+      x = xp.where(x > 0, x, xp.expm1(xp.minimum(x, 0)))  # ELU
+  return xp.tanh(x[..., :action_size])  # Brax's tanh-normal mode: tanh(loc)
 
 
 @dataclass
@@ -136,9 +144,5 @@ class Policy:
 
   def action(self, obs) -> np.ndarray:
     """Deterministic action in [-1, 1], [..., action_size], from observations [..., obs]."""
-    x = (np.asarray(obs, np.float32) - self.obs_mean) / self.obs_std
-    for i, (k, b) in enumerate(zip(self.kernels, self.biases)):
-      x = x @ k + b
-      if i < len(self.kernels) - 1:
-        x = _elu(x)
-    return np.tanh(x[..., : self.action_size])  # Brax's tanh-normal mode: tanh(loc)
+    layers = list(zip(self.kernels, self.biases))
+    return forward(np, np.asarray(obs, np.float32), self.obs_mean, self.obs_std, layers, self.action_size)
