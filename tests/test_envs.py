@@ -344,3 +344,51 @@ def test_the_first_step_after_an_auto_reset_starts_from_the_reset_state(compiled
   assert np.all(np.abs(progress) < 50), progress  # from the stale potential it would be about -100
   moved = np.abs(np.asarray(nxt.pipeline_state.ctrl - first.pipeline_state.ctrl))
   assert np.all(moved <= np.asarray(env.task_spec.max_step) + 1e-6)  # rate-limited from the reset's targets
+
+
+_SMALL_ROBOT = """
+<mujoco>
+  <worldbody>
+    <geom type="plane" size="1 1 0.1"/>
+    <body pos="0 0 0.12">
+      <freejoint/>
+      <geom type="box" size="0.05 0.03 0.02" mass="0.5" contype="0" conaffinity="0"/>
+      <site name="centre"/>
+      <body pos="0.05 0 0">
+        <joint name="hip" axis="0 1 0" damping="0.1"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.1" size="0.01" mass="0.05" contype="0" conaffinity="0"/>
+        <geom type="sphere" pos="0 0 -0.1" size="0.012"/>
+      </body>
+      <geom type="sphere" pos="-0.05 0 -0.09" size="0.012"/>
+    </body>
+  </worldbody>
+  <actuator><position joint="hip" kp="2" forcerange="-0.5 0.5"/></actuator>
+</mujoco>
+"""
+
+
+def test_reset_forward_is_mjx_forward_for_what_a_reset_state_is_read_for():
+  """The reset's forward pass: MuJoCo's kinematics, contacts and actuator forces as mjx.forward
+  has them, and a step from it is the step from a full forward, bit for bit."""
+  from tars3d_mjx.envs import base
+
+  mj = mujoco.MjModel.from_xml_string(_SMALL_ROBOT)
+  m = base.mjx.put_model(mj, impl="jax")
+  d = base.mjx.make_data(m).replace(
+    qpos=jnp.array([0.01, 0.0, 0.1, 0.99, 0.0, 0.1, 0.0, 0.3]),
+    qvel=jnp.array([0.2, 0.0, -0.1, 0.0, 0.5, 0.0, 1.0]),
+    ctrl=jnp.array([0.6]),
+  )
+  lite, full = jax.jit(base.reset_forward)(m, d), jax.jit(base.mjx.forward)(m, d)
+  for name in ("xpos", "xmat", "site_xpos", "actuator_force", "actuator_velocity", "cvel"):
+    np.testing.assert_array_equal(np.asarray(getattr(lite, name)), np.asarray(getattr(full, name)), err_msg=name)
+  assert np.asarray(full.actuator_force).any()  # the check has teeth: a force that is not zero
+  for name in ("dist", "geom", "pos", "frame"):
+    np.testing.assert_array_equal(
+      np.asarray(getattr(lite._impl.contact, name)), np.asarray(getattr(full._impl.contact, name)), err_msg=name
+    )
+  assert (np.asarray(full._impl.contact.dist) < 0.05).any()  # a foot near the floor
+  step = jax.jit(base.mjx.step)
+  after_lite, after_full = step(m, lite), step(m, full)
+  for name in ("qpos", "qvel", "qacc", "actuator_force"):
+    np.testing.assert_array_equal(np.asarray(getattr(after_lite, name)), np.asarray(getattr(after_full, name)), name)

@@ -94,7 +94,7 @@ def test_leg_odometry_uses_the_contact_legs_own_rate():
 def test_runtime_observation_equals_env_observation(roll_env):
   """With the true state as the 'estimate', the runtime builds the env's observation.
 
-  Compared at reset, where the env has run mjx.forward: after a step, MuJoCo's kinematics
+  Compared at reset, where the env has just run the kinematics: after a step, MuJoCo's kinematics
   (xmat, site_xpos) describe the state before the last substep's integration, 2 ms stale."""
   from tars3d_mjx.runtime.estimator import Estimate, quat_to_mat
 
