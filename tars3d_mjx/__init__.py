@@ -29,6 +29,38 @@ def _import_mujoco_with_gl_backend():
 
 _import_mujoco_with_gl_backend()
 
+FAST_CPU_COMPILE_ENV = "TARS3D_FAST_CPU_COMPILE"  # "0": keep XLA's default CPU code generation
+_LEGACY_CPU_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
+_LEGACY_CPU_EMITTERS_JAXLIB = ((0, 10), (0, 10))  # jaxlib releases whose XLA is known to have the flag
+
+
+def _fast_cpu_compile():
+  """XLA's CPU backend with its older fusion code generation instead of the MLIR fusion emitters:
+  on MJX's programs these spend most of a compilation in LLVM. Measured on this project's CPU
+  configs (one core each): a physics step compiles in 11 s instead of 24 s, the small config's
+  start-up in 87 s instead of 143 s, and its training epochs and evaluations run 10-20 % faster.
+  Set in XLA_FLAGS before jax starts its backends (importing jax does not), only for the jaxlib
+  releases whose XLA has the flag (XLA aborts on a flag it does not know), never over an
+  XLA_FLAGS that already sets it; TARS3D_FAST_CPU_COMPILE=0 leaves XLA_FLAGS alone. GPU
+  programs are not affected."""
+  if _os.environ.get(FAST_CPU_COMPILE_ENV, "1").strip().lower() in ("0", "false", "off", "no"):
+    return
+  flags = _os.environ.get("XLA_FLAGS", "")
+  if "xla_cpu_use_fusion_emitters" in flags:
+    return
+  from importlib import metadata
+
+  try:
+    release = tuple(int(p) for p in metadata.version("jaxlib").split(".")[:2])
+  except (metadata.PackageNotFoundError, ValueError):
+    return  # no jaxlib (the robot side) or a version string this cannot read
+  low, high = _LEGACY_CPU_EMITTERS_JAXLIB
+  if low <= release <= high:
+    _os.environ["XLA_FLAGS"] = f"{flags} {_LEGACY_CPU_EMITTERS}".strip()
+
+
+_fast_cpu_compile()
+
 
 def __getattr__(name):
   if name in __all__:

@@ -11,6 +11,9 @@
   and once after each epoch. That function is private, so the hook checks the Brax version.
 - MuJoCo's `mujoco.mjx` prints "Failed to import warp" twice on import when the optional
   `warp-lang` is not installed; `import_mjx()` imports it with that message kept quiet.
+- XLA's CPU fusion emitters compile MJX's programs about twice as slowly as its older code
+  generation: `tars3d_mjx/__init__.py` (`_fast_cpu_compile`) selects the older one where the
+  installed jaxlib's XLA has the flag.
 """
 
 from __future__ import annotations

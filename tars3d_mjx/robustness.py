@@ -140,8 +140,8 @@ def case_mismatch(case: dict, seed: int):
 
 # ---------------------------------------------------------------------------------- MJX
 def robustness_env(run: dict):
-  """The run's env with the randomization machinery on and every range at 0 (the nominal env,
-  bit for bit), its action queue long enough for every case's latency."""
+  """The run's env with the randomization machinery on and every range at 0 (the nominal env's
+  physics and observations), its action queue long enough for every case's latency."""
   from tars3d_mjx import rundir
 
   longest = max(int(case.get("latency_steps", 0)) for case in CASES.values())

@@ -79,3 +79,28 @@ def test_live_training_metrics_compile_nothing_per_finished_episode_count():
       counts.append(compiles[0] - before)
   assert counts[1:] == [0, 0, 0], counts
   assert len(aggregator._ep_metrics_buffer["forward_speed"]) == 1 + 2 + 3 + 5
+
+
+def test_fast_cpu_compile_sets_its_flag_only_where_jaxlib_has_it(monkeypatch):
+  from importlib import metadata
+
+  import tars3d_mjx
+
+  def run(version, flags=None, opt_out=None):
+    monkeypatch.setattr(metadata, "version", lambda name: version)
+    for name, value in (("XLA_FLAGS", flags), (tars3d_mjx.FAST_CPU_COMPILE_ENV, opt_out)):
+      if value is None:
+        monkeypatch.delenv(name, raising=False)
+      else:
+        monkeypatch.setenv(name, value)
+    tars3d_mjx._fast_cpu_compile()
+    return os.environ.get("XLA_FLAGS")
+
+  assert run("0.10.2") == "--xla_cpu_use_fusion_emitters=false"
+  assert run("0.10.2", flags="--xla_force_host_platform_device_count=2") == (
+    "--xla_force_host_platform_device_count=2 --xla_cpu_use_fusion_emitters=false"
+  )
+  assert run("0.10.2", flags="--xla_cpu_use_fusion_emitters=true") == "--xla_cpu_use_fusion_emitters=true"
+  assert run("0.10.2", opt_out="0") is None
+  assert run("0.11.2") is None and run("0.9.0") is None  # XLA aborts on a flag it does not know
+  assert run("unknown") is None

@@ -111,20 +111,22 @@ def _nominal(compiled_env, actions):
 
 
 @pytest.mark.xdist_group("randomized_env")  # one worker compiles _randomized()'s program once
-def test_with_every_range_at_zero_the_env_is_the_nominal_env_bit_for_bit(compiled_env):
+def test_with_every_range_at_zero_the_env_is_the_nominal_env(compiled_env):
+  """The same states, observations and rewards to float32 rounding: the two envs are different
+  XLA programs, whose fused kernels may round an operation differently (a last bit of qpos, which
+  the contact solve carries into the velocities at 1e-7)."""
   env, run = _randomized()
   actions = _actions()
   obs0, (qpos, _, obs, reward, _) = run(_draws(latency_max=0), jax.random.PRNGKey(11), actions)
   assert set(obs) == {"state", "privileged_state"}
   nominal = _nominal(compiled_env, actions)
+  same = functools.partial(np.testing.assert_allclose, rtol=1e-5, atol=1e-5)
   for t, (q, o, r, _) in enumerate(nominal):
-    np.testing.assert_array_equal(np.asarray(qpos[t]), np.asarray(q))
-    np.testing.assert_array_equal(np.asarray(obs["state"][t]), np.asarray(o))
-    np.testing.assert_array_equal(np.asarray(reward[t]), np.asarray(r))
+    same(np.asarray(qpos[t]), np.asarray(q))
+    same(np.asarray(obs["state"][t]), np.asarray(o))
+    same(np.asarray(reward[t]), np.asarray(r))
   # The critic sees the clean observation, then the drawn physics: here the nominal one.
-  np.testing.assert_array_equal(
-    np.asarray(obs["privileged_state"][-1][:, : obs_lib.OBS_SIZE]), np.asarray(nominal[-1][1])
-  )
+  same(np.asarray(obs["privileged_state"][-1][:, : obs_lib.OBS_SIZE]), np.asarray(nominal[-1][1]))
   privileged = np.asarray(obs["privileged_state"][-1][:, obs_lib.OBS_SIZE :])
   assert privileged.shape == (NUM_ENVS, randomize.PRIVILEGED_SIZE)
   np.testing.assert_allclose(privileged[:, 0], env.mj_model.geom_friction[0, 0])

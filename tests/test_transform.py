@@ -327,7 +327,8 @@ def test_init_from_a_single_task_run_adds_the_command_inputs_with_zero_weights(t
   obs = np.asarray(jax.random.normal(jax.random.PRNGKey(1), (5, obs_lib.OBS_SIZE)))
   command = np.array([[1.0, 0.5], [-1.0, 0.25], [1.0, 3.0], [-1.0, 0.0], [1.0, -2.0]])
   widened = policy_fn(tree, env.policy_observation_size)(np.concatenate([obs, command], axis=-1))
-  np.testing.assert_allclose(widened, policy_fn(source, obs_lib.OBS_SIZE)(obs), atol=1e-6)
+  # To float32 rounding: the wider first layer sums its products in another order.
+  np.testing.assert_allclose(widened, policy_fn(source, obs_lib.OBS_SIZE)(obs), atol=2e-5)
   first = sorted(tree["params"]["value"]["params"])[0]
   assert tree["params"]["value"]["params"][first]["kernel"].shape[0] == env.policy_observation_size
 
