@@ -395,6 +395,32 @@ def physics_checks_section() -> str:
   )
 
 
+def cpu_compile_section() -> str:
+  path = RESULTS_DIR / "cpu_compile.json"
+  data = _load(path)
+  cols = [
+    ("reset_compile_s", "reset compile", "{:.1f} s"),
+    ("step_compile_s", "step compile", "{:.1f} s"),
+    ("step_ms", "step", "{:.2f} ms"),
+    ("train_startup_s", "small config: start-up", "{:.0f} s"),
+    ("train_epoch_s", "epoch", "{:.2f} s"),
+    ("train_eval_s", "evaluation", "{:.2f} s"),
+    ("train_compile_s", "compilation in all", "{:.0f} s"),
+  ]
+  rows = [[name] + [f.format(r[k]) for k, _, f in cols] for name, r in data["rows"].items()]
+  return (
+    "## CPU compilation (`benchmarks/cpu_compile.py`)\n\n"
+    f"XLA's CPU code generation with its MLIR fusion emitters (XLA's default) and with its older one, which "
+    f"`tars3d_mjx` selects where the installed jaxlib has the flag (jaxlib {data['jaxlib']} here; "
+    "`TARS3D_FAST_CPU_COMPILE=0` keeps XLA's default). Each setting in a fresh process with the compilation "
+    f"cache off: the default roll env's reset and step at {data['num_envs']} envs, then {data['epochs']} epochs "
+    "of the small config (the later epochs and evaluations timed).\n\n"
+    + _table(["setting"] + [c[1] for c in cols], rows)
+    + "\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
+  )
+
+
 def dynamixel_section() -> str:
   path = RESULTS_DIR / "dynamixel_loop.json"
   r = _load(path)["rows"]
@@ -588,7 +614,7 @@ def results_page() -> str:
   parts += [bench_section(), ""]
   for section in physics_profile_sections() + terrain_transfer_sections():
     parts += [section, ""]
-  parts += [ppo_section(), "", physics_checks_section(), "", dynamixel_section(), ""]
+  parts += [ppo_section(), "", physics_checks_section(), "", cpu_compile_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
   parts += [robustness_section(), "", transform_section(), "", notebook_section(), ""]

@@ -35,14 +35,13 @@ _LEGACY_CPU_EMITTERS_JAXLIB = ((0, 10), (0, 10))  # jaxlib releases whose XLA is
 
 
 def _fast_cpu_compile():
-  """XLA's CPU backend with its older fusion code generation instead of the MLIR fusion emitters:
-  on MJX's programs these spend most of a compilation in LLVM. Measured on this project's CPU
-  configs (one core each): a physics step compiles in 11 s instead of 24 s, the small config's
-  start-up in 87 s instead of 143 s, and its training epochs and evaluations run 10-20 % faster.
-  Set in XLA_FLAGS before jax starts its backends (importing jax does not), only for the jaxlib
-  releases whose XLA has the flag (XLA aborts on a flag it does not know), never over an
-  XLA_FLAGS that already sets it; TARS3D_FAST_CPU_COMPILE=0 leaves XLA_FLAGS alone. GPU
-  programs are not affected."""
+  """XLA's CPU backend with its older fusion code generation instead of the MLIR fusion emitters,
+  on which MJX's programs spend most of a compilation in LLVM: the small config starts in two
+  thirds of the time and trains faster, the bare physics step runs about 10 % slower
+  (benchmarks/RESULTS.md, "CPU compilation"). Set in XLA_FLAGS before jax starts its backends
+  (importing jax does not), only for the jaxlib releases whose XLA has the flag (XLA aborts on a
+  flag it does not know), never over an XLA_FLAGS that already sets it;
+  TARS3D_FAST_CPU_COMPILE=0 leaves XLA_FLAGS alone. GPU programs are not affected."""
   if _os.environ.get(FAST_CPU_COMPILE_ENV, "1").strip().lower() in ("0", "false", "off", "no"):
     return
   flags = _os.environ.get("XLA_FLAGS", "")
