@@ -55,7 +55,7 @@ ROWS = [
     3,
     "kill -9 inside a checkpoint write, then inside a metrics row, then resume: one row per evaluation, true steps",
     "survived",
-    ["test_training.py::test_kill_resume_and_eval", "test_rundir.py::test_metrics_rows_after"],
+    ["test_training.py::test_kill_resume", "test_rundir.py::test_metrics_rows_after"],
   ),
   (4, "a one-bit flip in the latest checkpoint", "survived", ["test_rundir.py::test_a_corrupt_latest_checkpoint"]),
   (5, "a second trainer on a run directory in use", "refused", ["test_rundir.py::test_one_trainer_at_a_time"]),

@@ -2,6 +2,7 @@
 
 import jax
 import numpy as np
+import pytest
 
 from tars3d_mjx import evaluate, rundir
 from tars3d_mjx.rollout import NetworkPolicy, jit_with_policy
@@ -43,3 +44,36 @@ def test_jit_with_policy_passes_network_params_and_traces_controllers():
   np.testing.assert_allclose(jit_with_policy(lambda pi, o: pi(o) + 1.0, lambda o: -o)(x), 0.0)
   traced = jax.make_jaxpr(lambda p, o: network.bind(p)(o))(network.params, x)
   assert len(traced.jaxpr.invars) == 2  # the gain is an input of the program
+
+
+def test_evaluate_names_the_complete_steps_and_runs_under_other_physics(tiny_roll_run, monkeypatch):
+  """A step without a complete checkpoint is refused with the steps there are; a physics
+  override evaluates the run's env with only the physics.* settings changed."""
+  import mujoco
+
+  with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*480\]"):
+    evaluate.evaluate(tiny_roll_run, episodes=2, seconds=0.3, step=170)
+  with pytest.raises(
+    ValueError,
+    match=r"physics.\* settings only, got reward.scales.alive; valid: physics.heightfield_collider, "
+    r"physics.integrator, physics.max_contact_points, physics.solver_iterations",
+  ):
+    evaluate.evaluate(tiny_roll_run, physics={"reward.scales.alive": 1.0})
+  metrics = evaluate.evaluate(tiny_roll_run, episodes=2, seconds=0.3, seed=1, step=480)
+  assert metrics["step"] == 480 and metrics["seed"] == 1
+  assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
+  # Under other physics: the run's env with the physics overrides on top (the rollouts themselves
+  # are the ones just run, so they are not compiled again here).
+  seen = []
+  monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or {"episodes": 2})
+  other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
+  metrics = evaluate.evaluate(tiny_roll_run, episodes=2, seconds=0.3, seed=1, step=480, physics=other)
+  assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (
+    mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    2,
+  )
+  assert (
+    seen[0].config.reward.scales.alive
+    == rundir.env_from_run(rundir.read_run_config(tiny_roll_run)).config.reward.scales.alive
+  )
+  assert metrics["physics"] == other

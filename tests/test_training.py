@@ -12,7 +12,7 @@ from conftest import TINY_RUN_PPO
 import mujoco
 import pytest
 
-from tars3d_mjx import evaluate, ppo_config, rundir, training
+from tars3d_mjx import ppo_config, rundir, training
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data"
@@ -114,7 +114,7 @@ def test_init_from_is_refused_where_it_cannot_apply(tmp_path, tiny_roll_run):
     training.train("terrain", tmp_path / "bad", size="tiny", progress=False, init_from=tmp_path / "nowhere")
 
 
-def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
+def test_kill_resume(tmp_path, tiny_roll_run):
   """A run started from another run's policy (--init-from the session's tiny roll run), killed
   with SIGKILL inside its second checkpoint's write (Orbax done, no COMPLETE marker yet), resumed
   and killed again half-way through a metrics row, then resumed to the end. The same task and
@@ -208,33 +208,6 @@ def test_kill_resume_and_eval(tmp_path, monkeypatch, tiny_roll_run):
   after = [r for r in records if r["step"] > steps[-1]]
   assert after and all(r["resumed_from_step"] == steps[-1] and r["num_devices"] == 1 for r in after)
   assert any("training/learning_rate" in r for r in after)
-
-  with pytest.raises(ValueError, match=r"no complete checkpoint at step 170; complete steps: \[160, .*480\]"):
-    evaluate.evaluate(run_dir, episodes=2, seconds=0.3, step=170)
-  with pytest.raises(
-    ValueError,
-    match=r"physics.\* settings only, got reward.scales.alive; valid: physics.heightfield_collider, "
-    r"physics.integrator, physics.max_contact_points, physics.solver_iterations",
-  ):
-    evaluate.evaluate(run_dir, physics={"reward.scales.alive": 1.0})
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.3, seed=1, step=480)
-  assert metrics["step"] == 480 and metrics["seed"] == 1
-  assert 0.0 <= metrics["fall_rate"] <= 1.0 and metrics["episode_length_s"] > 0 and metrics["axle_turns"] >= 0
-  # Under other physics: the run's env with the physics overrides on top (the rollouts themselves
-  # are the ones just run, so they are not compiled again here).
-  seen = []
-  monkeypatch.setattr(evaluate, "rollout_metrics", lambda env, *a: seen.append(env) or {"episodes": 2})
-  other = {"physics.integrator": "implicitfast", "physics.solver_iterations": 2}
-  metrics = evaluate.evaluate(run_dir, episodes=2, seconds=0.3, seed=1, step=480, physics=other)
-  assert (seen[0].mj_model.opt.integrator, seen[0].mj_model.opt.iterations) == (
-    mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-    2,
-  )
-  assert (
-    seen[0].config.reward.scales.alive
-    == rundir.env_from_run(rundir.read_run_config(run_dir)).config.reward.scales.alive
-  )
-  assert metrics["physics"] == other
 
 
 def test_resume_records_changed_settings(tmp_path, tiny_roll_run):
