@@ -112,13 +112,25 @@ def _nominal(compiled_env, actions):
 
 @pytest.mark.xdist_group("randomized_env")  # one worker compiles _randomized()'s program once
 def test_with_every_range_at_zero_the_env_is_the_nominal_env(compiled_env):
-  """The same states, observations and rewards to float32 rounding: the two envs are different
-  XLA programs, whose fused kernels may round an operation differently (a last bit of qpos, which
-  the contact solve carries into the velocities at 1e-7)."""
+  """Bit for bit what the randomization machinery makes of zero ranges: each env's drawn model is
+  the nominal model and what the policy sees is the clean observation. The rollouts agree to
+  float32 rounding: the two envs are different XLA programs, whose fused kernels may round an
+  operation differently (a last bit of qpos, which the contact solve carries into the
+  velocities at 1e-7)."""
   env, run = _randomized()
+  keys = jax.random.split(jax.random.PRNGKey(7), NUM_ENVS)
+  drawn, in_axes = env.randomization_fn()(env.sys, keys)
+  paths = jax.tree_util.tree_flatten_with_path(in_axes)[0]
+  fields = [path[-1].name for path, axis in paths if axis == 0]
+  assert len(fields) == 9
+  for name in fields:
+    nominal_field = np.broadcast_to(np.asarray(getattr(env.sys, name)), np.shape(getattr(drawn, name)))
+    np.testing.assert_array_equal(np.asarray(getattr(drawn, name)), nominal_field, err_msg=name)
   actions = _actions()
   obs0, (qpos, _, obs, reward, _) = run(_draws(latency_max=0), jax.random.PRNGKey(11), actions)
   assert set(obs) == {"state", "privileged_state"}
+  # No noise, no bias, no delay: the policy's observation is the critic's clean one, bit for bit.
+  np.testing.assert_array_equal(np.asarray(obs["state"]), np.asarray(obs["privileged_state"][..., : obs_lib.OBS_SIZE]))
   nominal = _nominal(compiled_env, actions)
   same = functools.partial(np.testing.assert_allclose, rtol=1e-5, atol=1e-5)
   for t, (q, o, r, _) in enumerate(nominal):
