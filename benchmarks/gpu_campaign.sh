@@ -36,17 +36,37 @@
 #      EVALS (evaluations of the full-size runs, default 11: one every 5M steps of roll),
 #      WARM (default 1: the roll stage ends with a run on the warm cache),
 #      PARALLEL (1: the stages run at once, sharing the card, each with MEM_FRACTION (default
-#      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels).
+#      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels),
+#      PACK (default 1: at the end, or when a time limit stops the campaign, the kept runs go into
+#      $OUT/runs.tgz and every other result into $OUT/results.tgz).
 set -u
 OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
 ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
 ROBUST_S=${ROBUST_S:-300}; NOMINAL_S=${NOMINAL_S:-240}; TRANSFORM_S=${TRANSFORM_S:-480}
 mkdir -p "$OUT" runs
 unset MUJOCO_GL
+pack() {  # $OUT/runs -> $OUT/runs.tgz, everything else of $OUT -> $OUT/results.tgz
+  trap - EXIT TERM
+  [ -d "$OUT/runs" ] && tar czf "$OUT/runs.tgz" -C "$OUT" runs && rm -rf "$OUT/runs"
+  local rest
+  rest=$(cd "$OUT" && find . -mindepth 1 -maxdepth 1 ! -name runs.tgz ! -name results.tgz)
+  [ -n "$rest" ] && (cd "$OUT" && tar czf results.tgz $rest && rm -rf $rest)
+  return 0
+}
+kill_tree() {  # PID: every process below PID, the deepest first
+  local child
+  for child in $(pgrep -P "$1"); do kill_tree "$child"; kill -TERM "$child" 2> /dev/null; done
+}
+if [ "${PACK:-1}" = 1 ]; then
+  trap pack EXIT
+  trap 'echo "stopped by a time limit: packing what is done" >&2; kill_tree $$; wait; sleep 2; exit 143' TERM
+fi
+# Every step's `timeout --foreground` keeps it in the campaign's process group: a time limit on the
+# whole campaign (`timeout S bash benchmarks/gpu_campaign.sh`) stops the step too.
 train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
   local name=$1 seconds=$2; shift 2
   rm -rf "runs/$name"
-  timeout "$seconds" python3 -m tars3d_mjx.cli train --out "runs/$name" "$@" > "runs/$name.log" 2>&1
+  timeout --foreground "$seconds" python3 -m tars3d_mjx.cli train --out "runs/$name" "$@" > "runs/$name.log" 2>&1
   echo "$name: train exit $?" >&2
 }
 keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exported policy -> $OUT/runs
@@ -116,7 +136,7 @@ stage() {  # NAME: one stage
       TARS3D_COMPILE_CACHE=/tmp/cache_walk train walk_s0 "$WALK_S" --task walk --seed 0 --ppo num_evals=15
       summarise walk runs/walk_s0 ;;
     ppo)
-      timeout 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
+      timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
     transform)
       TARS3D_COMPILE_CACHE=/tmp/cache_transform train transform_s0 "$TRANSFORM_S" --task transform --seed 0 ${EXTRA:-}
@@ -130,9 +150,9 @@ stage() {  # NAME: one stage
       echo "transform: runtime sim exit $?" >&2 ;;
     terrain_bench)
       local variants=${BENCH_VARIANTS:-"terrain terrain:physics.heightfield_collider=mjx"}
-      timeout "${BENCH_S:-420}" python3 -m tars3d_mjx.cli bench --envs $variants --num-envs ${BENCH_ENVS:-2048 8192} \
+      timeout --foreground "${BENCH_S:-420}" python3 -m tars3d_mjx.cli bench --envs $variants --num-envs ${BENCH_ENVS:-2048 8192} \
         --json "$OUT/bench_terrain.json" > "$OUT/bench_terrain.txt" 2>&1; echo "terrain_bench: bench exit $?" >&2
-      timeout "${PROFILE_S:-240}" python3 benchmarks/physics_profile.py --envs roll $variants --num-envs ${PROFILE_ENVS:-2048} \
+      timeout --foreground "${PROFILE_S:-240}" python3 benchmarks/physics_profile.py --envs roll $variants --num-envs ${PROFILE_ENVS:-2048} \
         --json "$OUT/physics_profile.json" > "$OUT/physics_profile.txt" 2>&1; echo "terrain_bench: profile exit $?" >&2 ;;
     terrain)
       TARS3D_COMPILE_CACHE=/tmp/cache_terrain train terrain_s0 "${TERRAIN_S:-480}" --task terrain --seed 0 ${EXTRA:-}
@@ -140,7 +160,7 @@ stage() {  # NAME: one stage
       summarise terrain --speed 0.3 runs/terrain_s0
       runs=()
       for run in runs/roll_s0 runs/roll_nominal_s0 runs/terrain_s0; do [ -f "$run/config.json" ] && runs+=("$run"); done
-      timeout "${TRANSFER_S:-300}" python3 -m tars3d_mjx.cli terrain-transfer "${runs[@]}" --episodes "${TRANSFER_EPISODES:-256}" \
+      timeout --foreground "${TRANSFER_S:-300}" python3 -m tars3d_mjx.cli terrain-transfer "${runs[@]}" --episodes "${TRANSFER_EPISODES:-256}" \
         --amplitudes ${TRANSFER_AMPLITUDES:-0 0.005 0.01 0.0125 0.015 0.02} --json "$OUT/terrain_transfer.json" --plot "$OUT/terrain_transfer.png" > "$OUT/terrain_transfer.txt" 2>&1
       echo "terrain: transfer exit $?" >&2 ;;
     catalogue)
@@ -152,7 +172,7 @@ import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAM
         local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-$walk_steps}
         [ "$task" = roll ] && n=$roll_n steps=${CATALOGUE_ROLL_STEPS:-$roll_steps}
         TARS3D_SWEEP_MEMORY=$(python3 -c "print(round(0.85 * $n / ($walk_n + $roll_n), 3))") \
-          timeout "${CATALOGUE_S:-540}" python3 benchmarks/catalogue.py run --task "$task" --out catalogue \
+          timeout --foreground "${CATALOGUE_S:-540}" python3 benchmarks/catalogue.py run --task "$task" --out catalogue \
           --parallel "$n" --timesteps "$steps" ${EXTRA:-} > "$OUT/catalogue_$task.log" 2>&1 &
       done
       wait
@@ -179,6 +199,6 @@ if [ "${PARALLEL:-0}" = 1 ]; then
   for name in $STAGES; do stage "$name" & done
   wait
 else
-  for name in $STAGES; do stage "$name"; done
+  for name in $STAGES; do stage "$name" & wait $!; done  # in the background: a TERM is handled at once
 fi
 tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null
