@@ -33,6 +33,7 @@ def _child(num_envs: int, epochs: int) -> dict:
 
   import tars3d_mjx
   from tars3d_mjx import training
+  from tars3d_mjx.ppo_config import ppo_config
 
   env = tars3d_mjx.make_env("roll")
   keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
@@ -51,7 +52,8 @@ def _child(num_envs: int, epochs: int) -> dict:
   jax.block_until_ready(state)
   step_ms = (time.perf_counter() - t0) * 10
   with tempfile.TemporaryDirectory() as tmp:
-    steps_per_epoch = 4 * 64 * 20 * 4  # 4 updates of the small config's 64 envs x 20 steps x 4 minibatches
+    small = ppo_config("roll", "small")
+    steps_per_epoch = 4 * small.batch_size * small.unroll_length * small.num_minibatches  # 4 updates
     training.train(
       "roll",
       pathlib.Path(tmp) / "run",
@@ -86,6 +88,7 @@ def main(argv=None) -> int:
   if args.child:
     print(json.dumps(_child(args.num_envs, args.epochs)))
     return 0
+  import jax
   import jaxlib.version
 
   rows = {}
@@ -118,7 +121,7 @@ def main(argv=None) -> int:
     print(f"| {name} | " + " | ".join(format(r[k], f) for k, _, f in cols) + " |")
   if args.json:
     record = {
-      "card": f"{os.cpu_count()}-core CPU ({platform.machine()}), jax {__import__('jax').__version__}",
+      "card": f"{os.cpu_count()}-core CPU ({platform.machine()}), jax {jax.__version__}",
       "jaxlib": jaxlib.version.__version__,
       "date": datetime.date.today().isoformat(),
       "command": "python3 benchmarks/cpu_compile.py " + " ".join(argv if argv is not None else sys.argv[1:]),

@@ -31,7 +31,7 @@ _import_mujoco_with_gl_backend()
 
 FAST_CPU_COMPILE_ENV = "TARS3D_FAST_CPU_COMPILE"  # "0": keep XLA's default CPU code generation
 _LEGACY_CPU_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
-_LEGACY_CPU_EMITTERS_JAXLIB = ((0, 10), (0, 10))  # jaxlib releases whose XLA is known to have the flag
+_LEGACY_CPU_EMITTERS_JAXLIB = {(0, 10)}  # jaxlib releases whose XLA is known to have the flag
 
 
 def _fast_cpu_compile():
@@ -53,8 +53,7 @@ def _fast_cpu_compile():
     release = tuple(int(p) for p in metadata.version("jaxlib").split(".")[:2])
   except (metadata.PackageNotFoundError, ValueError):
     return  # no jaxlib (the robot side) or a version string this cannot read
-  low, high = _LEGACY_CPU_EMITTERS_JAXLIB
-  if low <= release <= high:
+  if release in _LEGACY_CPU_EMITTERS_JAXLIB:
     _os.environ["XLA_FLAGS"] = f"{flags} {_LEGACY_CPU_EMITTERS}".strip()
 
 

@@ -229,7 +229,7 @@ class Tars3dEnv(Env):
     robot_model.check_choice("physics.heightfield_collider", cfg.physics.heightfield_collider, heightfield.COLLIDERS)
     self._collider = cfg.physics.heightfield_collider if cfg.scene == "terrain" else "mjx"
     self._mjx_step = jax.jit(_with_collider(mjx.step, self._collider))
-    self._mjx_forward = jax.jit(_with_collider(reset_forward, self._collider))
+    self._mjx_reset_forward = jax.jit(_with_collider(reset_forward, self._collider))
     self._randomized = bool(cfg.randomize.enabled)
     randomize.check_config(cfg.randomize)
     # The env's own draw ranges, also read when traced (a robustness case swaps them).
@@ -502,7 +502,7 @@ class Tars3dEnv(Env):
     with heightfield.sphere_collider(self._collider):  # the contact arrays it collides into
       data = mjx.make_data(self._mjx_model)
     data = data.replace(qpos=qpos, qvel=qvel, ctrl=joints)
-    data = self._mjx_forward(self.sys, data)
+    data = self._mjx_reset_forward(self.sys, data)
     target_xy = spawn + cfg.task.target_distance_m * self._target_dir
     kin = self._kinematics(data)
     info = {
