@@ -525,9 +525,11 @@ def build_parser() -> argparse.ArgumentParser:
   )
   p.add_argument(
     "--init-from",
-    metavar="RUN_DIR",
+    metavar="RUN_DIR|POLICY.npz",
     help="start a new run from this run's latest policy, value and "
-    "normaliser (its network; a fresh optimizer), e.g. the roll policy on --task terrain",
+    "normaliser (its network; a fresh optimizer), e.g. the roll policy on --task terrain; or from "
+    "an exported policy file (its policy and normaliser, a fresh value function), e.g. "
+    "policies/walk.npz on --task transform",
   )
   p.set_defaults(fn=_cmd_train)
 

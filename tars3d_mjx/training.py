@@ -61,13 +61,9 @@ class _StateTap:
       if self._resume_tree is not None:
         saved = self._resume_tree
       else:
-        # A new run started from another run's policy: its normaliser, policy and value replace
-        # the fresh ones; the optimizer state (fresh learning rate) and step count stay the new run's.
-        saved = dict(
-          flax.serialization.to_state_dict(template),
-          params=self._init_tree["params"],
-          normalizer_params=self._init_tree["normalizer_params"],
-        )
+        # A new run started from another run's policy (or a policy file's): its normaliser, policy
+        # and value replace the fresh ones; the optimizer (fresh learning rate) and step count stay.
+        saved = complete_init_tree(flax.serialization.to_state_dict(template), self._init_tree)
       restored = flax.serialization.from_state_dict(template, saved)
       restored = jax.tree_util.tree_map(lambda t, r: np.asarray(r, dtype=t.dtype), template, restored)
       if self._resume_tree is not None:
@@ -94,7 +90,10 @@ INIT_PPO_KEYS = ("policy_layers", "value_layers", "normalize_observations")  # s
 def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict, dict]:
   """Check that `source_dir`'s latest checkpoint can start a new run in `env` and return
   (its state dict, a record for config.json). The new run takes the source's network (its
-  layers are copied into `ppo_cfg`); the observation and action sizes must match."""
+  layers are copied into `ppo_cfg`); the observation and action sizes must match. A `.npz`
+  source is an exported policy file (`init_from_policy_file`)."""
+  if pathlib.Path(source_dir).suffix == ".npz":
+    return init_from_policy_file(source_dir, env, ppo_cfg, ppo_overrides)
   source = rundir.read_run_config(source_dir)
   src_ppo = source["ppo_config"]
   for key in INIT_PPO_KEYS:
@@ -131,6 +130,113 @@ def init_from_source(source_dir, env, ppo_cfg, ppo_overrides=None) -> tuple[dict
   return tree, record
 
 
+# The samples an exported policy's normaliser statistics count as when they start a new run (a
+# file keeps the statistics, not their count): the order of a trained run's, so that the new
+# task's first batches move them as they would move the source run's own.
+POLICY_FILE_SAMPLES = 10_000_000
+
+
+def init_from_policy_file(path, env, ppo_cfg, ppo_overrides=None) -> tuple[dict, dict]:
+  """(a partial state dict, a record for config.json) for a new run started from an exported
+  policy (`tars3d export`, e.g. `policies/walk.npz`): its policy network and its normaliser's
+  mean and std, counted as POLICY_FILE_SAMPLES samples. The file holds no value function: the
+  new run's fresh critic stays (`complete_init_tree`). The observation layout, action mapping
+  and control period must be the env's; a single-task policy starting a commanded env
+  (transform) takes the command inputs with zero weights."""
+  from tars3d_mjx.runtime.policy import Policy
+
+  policy = Policy.load(path)
+  where = f"--init-from {path}"
+  layout = tuple(zip(*policy_file_layout(path)))
+  obs_size = policy.obs_mean.shape[0]
+  widened = takes_command_after(env, obs_size) and layout == tuple(env.observation_layout)[: len(layout)]
+  if not widened and layout != tuple(env.observation_layout):
+    raise ValueError(
+      f"{where}: its policy observes {layout}, the {env.__class__.__name__.lower()} env {tuple(env.observation_layout)}"
+    )
+  mine, theirs = env.task_spec, policy.spec
+  if tuple(theirs.joint_names) != tuple(mine.joint_names):
+    raise ValueError(f"{where}: its policy drives {theirs.joint_names}, the env {mine.joint_names}")
+  for key in ("ctrl_low", "ctrl_high", "max_step"):
+    if not np.allclose(getattr(theirs, key), getattr(mine, key), atol=1e-6):
+      raise ValueError(
+        f"{where}: its action mapping's {key} {np.round(getattr(theirs, key), 4).tolist()} differs from "
+        f"the env's {np.round(getattr(mine, key), 4).tolist()}"
+      )
+  if abs(theirs.control_dt_s - mine.control_dt_s) > 1e-9:
+    raise ValueError(
+      f"{where}: its control period {theirs.control_dt_s} s differs from the env's {mine.control_dt_s} s"
+    )
+  hidden = tuple(int(k.shape[1]) for k in policy.kernels[:-1])
+  for key, value in (("policy_layers", hidden), ("normalize_observations", True)):
+    given = (ppo_overrides or {}).get(key)
+    if given is not None and rundir.tuples(given) != value:
+      raise ValueError(
+        f"{where}: {key}={given} differs from the policy file's {value}; the new run takes the "
+        f"file's network, so leave {key} unset"
+      )
+    ppo_cfg[key] = value
+  count = float(POLICY_FILE_SAMPLES)
+  std = policy.obs_std.astype(np.float32)
+  tree = {
+    "params": {
+      "policy": {
+        "params": {
+          f"hidden_{i}": {"kernel": k, "bias": b} for i, (k, b) in enumerate(zip(policy.kernels, policy.biases))
+        }
+      }
+    },
+    "normalizer_params": {
+      "mean": policy.obs_mean.astype(np.float32),
+      "std": std,
+      "summed_variance": (std.astype(np.float64) ** 2 * count).astype(np.float32),
+      "count": count,
+    },
+  }
+  if widened:
+    tree = widen_observation(tree, obs_size, env.policy_observation_size - obs_size)
+  record = {"policy": str(path), "source_checksum": policy.source_checksum}
+  if widened:
+    record["command_inputs_added"] = env.policy_observation_size - obs_size
+  return tree, record
+
+
+def policy_file_layout(path) -> tuple[list, list]:
+  """(names, sizes) of an exported policy's observation layout."""
+  with np.load(path, allow_pickle=False) as data:
+    return data["obs_layout_names"].tolist(), [int(s) for s in data["obs_layout_sizes"]]
+
+
+def complete_init_tree(template: dict, init: dict) -> dict:
+  """The state dict that starts a new run from `init` (`init_from_source`), on the new run's
+  fresh state dict `template`: the source's normaliser, policy and value replace the fresh ones
+  (the optimizer state and step count stay the template's). What a policy file lacks comes from
+  the template: the value function; where the critic sees {"state", "privileged_state"}, the
+  privileged statistics take the file's for the clean observation they begin with, and mean 0,
+  std 1 over the same count for the privileged values after it."""
+  params = dict(template["params"], **init["params"])
+  norm, fresh = init["normalizer_params"], template["normalizer_params"]
+  if isinstance(fresh["mean"], dict) and not isinstance(norm["mean"], dict):
+    n = norm["mean"].shape[-1]
+    extra = fresh["mean"]["privileged_state"].shape[-1] - n
+    count = float(norm["count"])
+    fill = {"mean": 0.0, "std": 1.0, "summed_variance": count}
+    norm = dict(
+      norm,
+      **{
+        key: {
+          "state": norm[key],
+          "privileged_state": np.concatenate([norm[key], np.full(extra, fill[key], np.float32)]),
+        }
+        for key in fill
+      },
+    )
+  if not isinstance(norm["count"], dict) and isinstance(fresh["count"], dict):  # Brax's two uint32 halves
+    count = int(norm["count"])
+    norm = dict(norm, count={"hi": np.uint32(count >> 32), "lo": np.uint32(count & 0xFFFFFFFF)})
+  return dict(template, params=params, normalizer_params=dict(fresh, **norm))
+
+
 def takes_command_after(env, obs_size: int) -> bool:
   """Whether `env`'s observation is one of `obs_size` values followed by the mode command."""
   from tars3d_mjx import modes
@@ -159,6 +265,8 @@ def widen_observation(tree: dict, at: int, extra: int) -> dict:
     value = norm[key]
     norm[key] = {k: grow(v, fill) for k, v in value.items()} if isinstance(value, dict) else grow(value, fill)
   for net in ("policy", "value"):
+    if net not in tree["params"]:  # a policy file holds no value function
+      continue
     layers = tree["params"][net]["params"]
     first = sorted(layers, key=lambda name: int(name.rsplit("_", 1)[-1]))[0]
     kernel = np.asarray(layers[first]["kernel"])
@@ -220,7 +328,8 @@ def train(
 
   `size`: one of `ppo_config.SIZES`, or None for the backend's default (full on a GPU, small on
   a CPU). `init_from`: a run directory whose latest checkpoint's normaliser, policy and value
-  start this new run (e.g. the `roll` policy on the `terrain` task); its optimizer and step
+  start this new run (e.g. the `roll` policy on the `terrain` task), or an exported policy
+  file (`.npz`: its policy and normaliser, a fresh value function); its optimizer and step
   count start fresh. `progress`: the progress bar and the status lines on stderr. `compile_cache`:
   True for JAX's persistent compilation cache in `compat.default_cache_dir()`, a folder, or
   False."""
@@ -307,7 +416,7 @@ def train(
         if is_main:
           rundir.truncate_metrics(run_dir, done_steps)
       elif resume and run.get("init_from"):  # killed before its first checkpoint: start from the source again
-        init_from = run["init_from"]["run"]
+        init_from = run["init_from"].get("run") or run["init_from"]["policy"]
         init_tree, _ = init_from_source(init_from, env, ppo_cfg)
       remaining_epochs = total_epochs - done_steps // per_epoch
       if remaining_epochs <= 0:

@@ -377,3 +377,84 @@ def test_a_transform_policy_exports_with_its_command_and_runs_in_numpy(tmp_path)
   obs = rng.normal(1.0, 2.0, (16, size)).astype(np.float32)
   theirs = ppo_networks.make_inference_fn(network)(params, deterministic=True)({"state": obs}, key)[0]
   np.testing.assert_allclose(policy.action(obs), np.asarray(theirs), atol=1e-5)
+
+
+def test_init_from_a_policy_file_starts_as_that_policy_beside_a_fresh_critic(tmp_path):
+  """--init-from policies/walk.npz into a randomized transform run (privileged critic): the new
+  run's state starts as the file's policy and normaliser (the command inputs with zero weights)
+  and keeps its fresh value function; the privileged statistics begin with the file's. A file
+  whose action mapping or network differs is refused, naming what differs."""
+  import flax.serialization
+
+  from tars3d_mjx import rundir, training
+  from tars3d_mjx.compat import import_mjx
+  from tars3d_mjx.ppo_config import make_network_factory, ppo_config
+  from tars3d_mjx.runtime.policy import Policy
+
+  import_mjx()
+  from brax.training.acme import running_statistics, specs
+  from brax.training.agents.ppo import networks as ppo_networks
+  import ml_collections
+
+  source = REPO / "policies" / "walk.npz"
+  env = tars3d_mjx.make_env("transform", overrides={"randomize.enabled": True})
+  assert env.privileged_critic
+  cfg = ppo_config("transform", "tiny")
+  tree, record = training.init_from_policy_file(source, env, cfg)
+  assert record["policy"] == str(source) and record["command_inputs_added"] == modes.COMMAND_SIZE
+  assert tuple(cfg.policy_layers) == (400, 200, 100) and tuple(cfg.value_layers) == (32, 32)
+
+  # The fresh state dict of the new run, as Brax builds it.
+  sizes = env.observation_size
+  network = make_network_factory(ml_collections.ConfigDict(cfg), privileged_critic=True)(
+    sizes, env.action_size, preprocess_observations_fn=running_statistics.normalize
+  )
+  k1, k2 = jax.random.split(jax.random.PRNGKey(0))
+  stats = running_statistics.init_state({k: specs.Array(s, jnp.float32) for k, s in sizes.items()})
+  template = {
+    "params": {"policy": network.policy_network.init(k1), "value": network.value_network.init(k2)},
+    "normalizer_params": flax.serialization.to_state_dict(stats),
+    "env_steps": np.zeros(()),
+  }
+  template = jax.tree_util.tree_map(np.asarray, template)
+  full = training.complete_init_tree(template, tree)
+  assert full["params"]["value"] is template["params"]["value"]
+  norm = full["normalizer_params"]
+  count = (int(norm["count"]["hi"]) << 32) + int(norm["count"]["lo"])
+  assert count == training.POLICY_FILE_SAMPLES
+  loaded = Policy.load(source)
+  n = obs_lib.OBS_SIZE
+  priv = norm["mean"]["privileged_state"]
+  assert priv.shape == (sizes["privileged_state"][0],)
+  np.testing.assert_array_equal(priv[:n], loaded.obs_mean)
+  np.testing.assert_array_equal(priv[n:], 0.0)
+  np.testing.assert_array_equal(norm["std"]["privileged_state"][n:], 1.0)
+  np.testing.assert_allclose(norm["summed_variance"]["privileged_state"][n:], count)
+
+  normalizer, policy, value = rundir.inference_params(full)
+  fn = ppo_networks.make_inference_fn(network)((normalizer, policy, value), True)
+  obs = np.asarray(jax.random.normal(jax.random.PRNGKey(1), (4, n))) * loaded.obs_std + loaded.obs_mean
+  command = np.array([[1.0, 0.5], [-1.0, 0.25], [1.0, 3.0], [-1.0, 0.0]])
+  actions = np.asarray(fn({"state": np.concatenate([obs, command], -1)}, jax.random.PRNGKey(0))[0])
+  np.testing.assert_allclose(actions, loaded.action(obs), atol=2e-5)
+
+  data = dict(np.load(source))
+  np.savez(tmp_path / "slow.npz", **dict(data, max_step=data["max_step"] * 0.5))
+  with pytest.raises(ValueError, match=r"slow.npz: its action mapping's max_step \[.*\] differs from the env's"):
+    training.init_from_policy_file(tmp_path / "slow.npz", env, ppo_config("transform", "tiny"))
+  with pytest.raises(ValueError, match=r"policy_layers=\(64, 64\) differs from the policy file's \(400, 200, 100\)"):
+    training.init_from_policy_file(source, env, ppo_config("transform", "tiny"), {"policy_layers": (64, 64)})
+  transform_file = tmp_path / "transform.npz"
+  commanded = dict(
+    data,
+    obs_layout_names=np.array(list(data["obs_layout_names"]) + [n for n, _ in modes.COMMAND_LAYOUT]),
+    obs_layout_sizes=np.array(list(data["obs_layout_sizes"]) + [s for _, s in modes.COMMAND_LAYOUT]),
+    obs_size=np.array(n + modes.COMMAND_SIZE),
+    obs_mean=np.concatenate([data["obs_mean"], np.zeros(2, np.float32)]),
+    obs_std=np.concatenate([data["obs_std"], np.ones(2, np.float32)]),
+    layer_0_kernel=np.concatenate([data["layer_0_kernel"], np.zeros((2, 400), np.float32)]),
+    command_speeds_m_s=np.array([0.25, 0.5]),
+  )
+  np.savez(transform_file, **commanded)
+  with pytest.raises(ValueError, match=r"transform.npz: its policy observes .*command_roll.*, the walk env"):
+    training.init_from_policy_file(transform_file, tars3d_mjx.make_env("walk"), ppo_config("walk", "tiny"))
