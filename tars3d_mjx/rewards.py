@@ -89,13 +89,14 @@ def _reward_transition(reached, reached_before):
   return jnp.where(reached & ~reached_before, 1.0, 0.0)
 
 
-def _reward_fold(min_fold, max_fold, commanded):
+def _reward_fold(min_fold, commanded):
   """The transform task's shaping toward the commanded pose, in [0, 1]: how far the fold has gone
-  to the commanded mode's threshold (modes.fold: each outer hip's |angle| / 90 deg). Roll: the
-  less folded hip's share of ROLL_FOLD; walk: how far the more folded hip has come down from 90
-  deg to WALK_FOLD. 1 once the pose performs the commanded mode, so it pays nothing beyond it."""
+  to the commanded mode's threshold, read from the less folded outer hip (`min_fold`: its
+  |angle| / 90 deg, the first of modes.fold). Roll: its share of ROLL_FOLD; walk: how far it has
+  come down from 90 deg to WALK_FOLD. 1 once the pose performs the commanded mode, so it pays
+  nothing beyond it."""
   to_roll = jnp.clip(min_fold / modes.ROLL_FOLD, 0.0, 1.0)
-  to_walk = jnp.clip((1.0 - max_fold) / (1.0 - modes.WALK_FOLD), 0.0, 1.0)
+  to_walk = jnp.clip((1.0 - min_fold) / (1.0 - modes.WALK_FOLD), 0.0, 1.0)
   return jnp.where(commanded == modes.ROLL, to_roll, to_walk)
 
 
@@ -106,7 +107,7 @@ def mode_terms(*, performed, commanded, reached_before, hips) -> dict:
   return {
     "mode": _reward_mode(performed, commanded),
     "transition": _reward_transition(reached, reached_before),
-    "fold": _reward_fold(*modes.fold(jnp, hips), commanded),
+    "fold": _reward_fold(modes.fold(jnp, hips)[0], commanded),
   }
 
 

@@ -29,11 +29,12 @@ def test_performed_mode_from_the_outer_hips():
       [deg(30), -0.5, deg(-35)],  # mid-stride of a walk
       [deg(90), 0.0, deg(90)],  # the roll pose
       [deg(-80), 0.2, deg(75)],  # folded the other way on one side: still a wheel each side
-      [deg(90), 0.0, deg(10)],  # one side folded: in between
-      [deg(55), 0.0, deg(55)],  # half-way
+      [deg(125), deg(-65), deg(-42)],  # the learned walk: one side folded past 90, the other walks
+      [deg(60), 0.0, deg(60)],  # half-way: neither side walks nor is a wheel
+      [deg(90), 0.0, deg(65)],  # one side a wheel, the other most of the way
     ]
   )
-  want = [modes.WALK, modes.WALK, modes.ROLL, modes.ROLL, modes.BETWEEN, modes.BETWEEN]
+  want = [modes.WALK, modes.WALK, modes.ROLL, modes.ROLL, modes.WALK, modes.BETWEEN, modes.BETWEEN]
   assert modes.performed(np, hips).tolist() == want
   assert np.asarray(modes.performed(jnp, jnp.asarray(hips))).tolist() == want
 
@@ -67,23 +68,24 @@ def test_transitions_are_timed_from_the_command_to_a_settled_mode():
 
 
 def test_mode_terms_by_hand():
-  performed = jnp.array([modes.WALK, modes.BETWEEN, modes.ROLL, modes.ROLL, modes.WALK])
-  commanded = jnp.array([modes.WALK, modes.ROLL, modes.ROLL, modes.ROLL, modes.ROLL])
-  reached_before = jnp.array([True, False, False, True, False])
-  # Outer hips (deg) that give those labels: walk, mid-fold, rolled, rolled, walk.
-  deg = jnp.array([[10, 0, -20], [60, 0, 30], [90, 0, 80], [-90, 0, 75], [0, 0, 0]], jnp.float32)
+  performed = jnp.array([modes.WALK, modes.BETWEEN, modes.ROLL, modes.ROLL, modes.WALK, modes.WALK])
+  commanded = jnp.array([modes.WALK, modes.ROLL, modes.ROLL, modes.ROLL, modes.ROLL, modes.WALK])
+  reached_before = jnp.array([True, False, False, True, False, True])
+  # Outer hips (deg) that give those labels: walk, mid-fold, rolled, rolled, standing, and the
+  # learned walk's pose (policies/walk.npz: the left side folded past 90 deg, L2 hovering).
+  deg = jnp.array([[10, 0, -20], [60, 0, 65], [90, 0, 80], [-90, 0, 75], [0, 0, 0], [125, -65, -42]], jnp.float32)
   hips = jnp.radians(deg)
   assert modes.performed(jnp, hips).tolist() == performed.tolist()
   out = rewards.mode_terms(performed=performed, commanded=commanded, reached_before=reached_before, hips=hips)
-  assert out["mode"].tolist() == [1, 0, 1, 1, 0]  # nothing mid-fold or in the other mode
-  assert out["transition"].tolist() == [0, 0, 1, 0, 0]  # once, on the step roll is first reached
-  # fold: walk from the more folded hip, (90 - 20) / 50 -> 1; roll from the less folded, 30 / 72,
-  # then 1 past 72 deg; the standing pose under a roll command: 0.
-  assert out["fold"].tolist() == pytest.approx([1.0, 30 / 72, 1.0, 1.0, 0.0], abs=1e-6)
+  assert out["mode"].tolist() == [1, 0, 1, 1, 0, 1]  # nothing mid-fold or in the other mode
+  assert out["transition"].tolist() == [0, 0, 1, 0, 0, 0]  # once, on the step roll is first reached
+  # fold, from the less folded hip: walk, (90 - 20) / 36 -> 1; roll, 60 / 72, then 1 past 72 deg;
+  # the standing pose under a roll command: 0.
+  assert out["fold"].tolist() == pytest.approx([1.0, 60 / 72, 1.0, 1.0, 0.0, 1.0], abs=1e-6)
   walk = rewards._reward_fold(
-    *modes.fold(jnp, jnp.radians(jnp.array([[90.0, 0, 90], [65, 0, 0], [40, 0, 40]]))), modes.WALK
+    modes.fold(jnp, jnp.radians(jnp.array([[90.0, 0, 90], [75, 0, 70], [54, 0, 120], [65, 0, 0]])))[0], modes.WALK
   )
-  assert walk.tolist() == pytest.approx([0.0, 0.5, 1.0], abs=1e-6)  # (90 - 65) / (90 - 40)
+  assert walk.tolist() == pytest.approx([0.0, 20 / 36, 1.0, 1.0], abs=1e-6)  # (90 - 70) / (90 - 54)
   # A per-env progress cap (the commanded mode's speed), in potential units.
   progress = rewards._reward_progress(jnp.array([3.0, 3.0, 3.0]), jnp.zeros(3), jnp.array([1.0, 5.0, 0.0]))
   assert progress.tolist() == [1.0, 3.0, 3.0]
@@ -118,6 +120,12 @@ def test_bad_command_config_is_refused():
   ):
     with pytest.raises(ValueError, match=message):
       tars3d_mjx.make_env("transform", overrides)
+
+
+def _fastest_fold_s(direction: str) -> float:
+  """The servo's no-load speed over a fold's travel: 0 to 72 deg to roll, 90 down to 54 deg to walk."""
+  share = {"walk->roll": modes.ROLL_FOLD, "roll->walk": 1 - modes.WALK_FOLD}[direction]
+  return share * (math.pi / 2) / c.SERVO_NO_LOAD_SPEED_RAD_S
 
 
 def _fold_policy(obs):
@@ -191,7 +199,7 @@ def test_the_scripted_fold_is_labelled_and_rewarded_as_it_goes(scripted_fold):
   rows = metrics["transitions"]
   assert rows["walk->roll"]["success_rate"] == 1.0 and rows["roll->walk"]["success_rate"] == 1.0
   for direction in ("walk->roll", "roll->walk"):
-    assert 0.15 < rows[direction]["median_time_s"] < 0.7, (direction, rows[direction])
+    assert _fastest_fold_s(direction) < rows[direction]["median_time_s"] < 0.7, (direction, rows[direction])
   # mode: paid in the commanded mode's pose, not mid-fold; transition: once per env per change.
   scale = env.config.reward.scales
   match = performed == out["mode"]
@@ -259,7 +267,7 @@ def test_a_commanded_policy_follows_a_mode_schedule_through_the_runtime(tmp_path
   summary = loop.run(policy.action, SimBackend(), policy.spec, 2.5, mode_schedule=schedule, log_path=log)
   transitions = summary["transitions"]
   assert [t["direction"] for t in transitions] == ["walk->roll", "roll->walk"]
-  assert all(0.15 < t["time_s"] < 0.7 for t in transitions), transitions
+  assert all(_fastest_fold_s(t["direction"]) < t["time_s"] < 0.7 for t in transitions), transitions
   assert set(summary["speed_by_mode_m_s"]) == {"walk", "roll"}
   rows = [r for r in map(__import__("json").loads, log.read_text().splitlines()) if "obs" in r]
   commands = np.array([r["obs"][COMMAND.start] for r in rows])
@@ -349,8 +357,9 @@ def test_the_gait_classifier_labels_each_moment_with_its_mode():
     fallen=np.zeros(300, bool),
   )
   labels = gaits.performed_modes(traj)
-  assert np.all(labels[:100] == modes.WALK) and np.all(labels[130:] == modes.ROLL)
-  assert set(labels[115:124].tolist()) == {modes.BETWEEN}
+  assert np.all(labels[130:] == modes.ROLL)
+  assert np.all(labels[:118] == modes.WALK)  # the less folded hip below 54 deg: fold < 0.6 of 90 deg
+  assert set(labels[119:124].tolist()) == {modes.BETWEEN}
   commanded = (t >= 0.9).astype(int)
   (switch,) = modes.transitions(commanded, labels, 0.01)
   assert switch["direction"] == "walk->roll" and switch["time_s"] == pytest.approx(0.1 + 0.3 * 0.8, abs=0.011)
