@@ -26,7 +26,8 @@
 #             front (docs/gaits.md), every point at once on the card; CATALOGUE_WALK_STEPS /
 #             CATALOGUE_ROLL_STEPS env steps per point (30M / 20M), CATALOGUE_S seconds (540);
 #             results (no checkpoints) in $OUT/catalogue/catalogue.tgz
-#   transform the default `tars3d train --task transform`, seed 0 ($TRANSFORM_S seconds); then
+#   transform the default `tars3d train --task transform --init-from policies/walk.npz` (the shipped
+#             walk; TRANSFORM_INIT= starts from scratch), seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
 #             runtime `sim` backend on the same schedule
@@ -139,10 +140,14 @@ stage() {  # NAME: one stage
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
     transform)
-      TARS3D_COMPILE_CACHE=/tmp/cache_transform train transform_s0 "$TRANSFORM_S" --task transform --seed 0 ${EXTRA:-}
+      local init=${TRANSFORM_INIT-policies/walk.npz}
+      TARS3D_COMPILE_CACHE=/tmp/cache_transform train transform_s0 "$TRANSFORM_S" --task transform --seed 0 \
+        ${init:+--init-from "$init"} ${EXTRA:-}
       keep runs/transform_s0
       summarise transform --speed 0.2 runs/transform_s0
-      python3 -m tars3d_mjx.cli eval runs/transform_s0 --episodes "${TRANSFORM_EPISODES:-256}" --seed 1 \
+      # The GIF needs an OpenGL context: EGL through the NVIDIA driver where MuJoCo can load it.
+      local gl=; MUJOCO_GL=egl python3 -c "import mujoco" > /dev/null 2>&1 && gl=egl
+      MUJOCO_GL=$gl python3 -m tars3d_mjx.cli eval runs/transform_s0 --episodes "${TRANSFORM_EPISODES:-256}" --seed 1 \
         --json "$OUT/transform_eval.json" --video "$OUT/transform.gif" > "$OUT/transform_eval.txt" 2>&1
       echo "transform: eval exit $?" >&2
       python3 -m tars3d_mjx.cli run --policy "$OUT/runs/transform_s0/policy.npz" --backend sim \
