@@ -83,6 +83,14 @@ def _reward_mode(performed, commanded):
   return jnp.where(performed == commanded, 1.0, 0.0)
 
 
+def _cost_wrong_mode(performed, commanded):
+  """The transform task's cost of staying in the other mode: 1 while the pose performs the mode
+  that is not commanded (a wheel under a walk command, a walker under a roll command), 0 in the
+  commanded mode or mid-fold. Without it, staying a wheel under a walk command is a safe way to
+  collect the alive reward."""
+  return jnp.where((performed != commanded) & (performed != modes.BETWEEN), 1.0, 0.0)
+
+
 def _reward_transition(reached, reached_before):
   """The transform task's one-off bonus: 1 on the step a commanded mode is first reached after
   the command changed (`reached_before`: it had been reached since the change), else 0."""
@@ -101,17 +109,18 @@ def _reward_fold(min_fold, commanded):
 
 
 def mode_terms(*, performed, commanded, reached_before, hips) -> dict:
-  """The transform task's terms beside `terms`, each [...]: `mode`, `transition` and `fold`
+  """The transform task's terms beside `terms`, each [...]: `mode`, `wrong_mode`, `transition` and `fold`
   (`hips`: [..., 3] hip angles, rad)."""
   reached = performed == commanded
   return {
     "mode": _reward_mode(performed, commanded),
+    "wrong_mode": _cost_wrong_mode(performed, commanded),
     "transition": _reward_transition(reached, reached_before),
     "fold": _reward_fold(modes.fold(jnp, hips)[0], commanded),
   }
 
 
-MODE_TERM_NAMES = ("mode", "transition", "fold")
+MODE_TERM_NAMES = ("mode", "wrong_mode", "transition", "fold")
 
 
 def terms(
@@ -144,13 +153,14 @@ def terms(
 
 
 TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit", "joint_limit", "spin")
-COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit")  # scales <= 0: a positive one would pay for the cost
+# Scales <= 0: a positive one would pay for the cost (wrong_mode: the transform task's own).
+COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit", "wrong_mode")
 
 
 def check_scales(scales: Mapping) -> None:
   """A cost term's scale must be <= 0 (ValueError naming it otherwise)."""
   for name in COST_TERMS:
-    if scales[name] > 0:
+    if name in scales and scales[name] > 0:
       raise ValueError(
         f"reward.scales.{name} = {scales[name]} would pay for the {name} cost: cost scales are <= 0 "
         f"(the default is negative; e.g. reward.scales.{name}=-{scales[name]}). Cost terms: {', '.join(COST_TERMS)}"

@@ -78,6 +78,7 @@ def test_mode_terms_by_hand():
   assert modes.performed(jnp, hips).tolist() == performed.tolist()
   out = rewards.mode_terms(performed=performed, commanded=commanded, reached_before=reached_before, hips=hips)
   assert out["mode"].tolist() == [1, 0, 1, 1, 0, 1]  # nothing mid-fold or in the other mode
+  assert out["wrong_mode"].tolist() == [0, 0, 0, 0, 1, 0]  # standing under a roll command
   assert out["transition"].tolist() == [0, 0, 1, 0, 0, 0]  # once, on the step roll is first reached
   # fold, from the less folded hip: walk, (90 - 20) / 36 -> 1; roll, 60 / 72, then 1 past 72 deg;
   # the standing pose under a roll command: 0.
@@ -151,6 +152,7 @@ def scripted_fold():
       "hips": s.pipeline_state.qpos[:, hips],
       "done": s.done,
       "mode_reward": s.metrics["reward/mode"],
+      "wrong_mode_cost": s.metrics["reward/wrong_mode"],
       "transition_reward": s.metrics["reward/transition"],
       "spin_reward": s.metrics["reward/spin"],
       "fold_reward": s.metrics["reward/fold"],
@@ -204,6 +206,9 @@ def test_the_scripted_fold_is_labelled_and_rewarded_as_it_goes(scripted_fold):
   scale = env.config.reward.scales
   match = performed == out["mode"]
   assert np.allclose(out["mode_reward"], np.where(match, scale.mode, 0.0))
+  # wrong_mode: a cost from the change until the pose leaves the old mode (standing at step 50).
+  other = (performed != out["mode"]) & (performed != modes.BETWEEN)
+  assert other[50].all() and np.allclose(out["wrong_mode_cost"], np.where(other, scale.wrong_mode, 0.0))
   assert np.allclose(out["transition_reward"][50:150].sum(0), scale.transition)
   assert np.allclose(out["transition_reward"][150:].sum(0), scale.transition)
   assert np.all(out["transition_reward"][:50] == 0)  # the first mode counts as reached

@@ -14,6 +14,8 @@ Reward: the base terms, with the mode deciding three of them.
   up          walk: the mean leg axis upright (the walk env's); roll: the axle horizontal (roll's)
   spin        the turn about the axle, paid in roll mode only
   mode        1 while the pose performs the commanded mode (`modes.performed`), 0 mid-fold
+  wrong_mode  1 while it performs the other mode (a cost, scale < 0): staying a wheel under a
+              walk command is no longer a safe way to collect the alive reward
   transition  a one-off bonus when the commanded mode is first reached after a change
   fold        shaping toward the commanded pose (the `fold` of rewards.mode_terms): how far the outer hips
               have come to the commanded mode's threshold, 1 from there on
@@ -52,6 +54,7 @@ def transform_config():
   }
   cfg.reward.scales.spin = 0.1
   cfg.reward.scales.mode = 0.5
+  cfg.reward.scales.wrong_mode = -0.5
   cfg.reward.scales.transition = 20.0
   cfg.reward.scales.fold = 0.5
   return cfg
