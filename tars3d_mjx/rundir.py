@@ -308,6 +308,8 @@ ADDED_ENV_KEYS = {
   "physics.heightfield_collider": lambda cfg: "mjx" if cfg.scene == "terrain" else "closed_form",
   # Runs before domain randomization trained the nominal robot.
   "randomize": lambda cfg: _randomize_off(),
+  # Transform runs before the cost of staying in the other mode had none (None: not a transform run).
+  "reward.scales.wrong_mode": lambda cfg: 0.0 if "command" in cfg else None,
 }
 
 
@@ -328,7 +330,9 @@ def env_from_run(run: dict, overrides: dict | None = None):
     for key in parents:
       node = node[key]
     if leaf not in node:
-      # (dict-valued defaults add a whole group, e.g. `randomize`)
-      node[leaf] = value(env_cfg) if callable(value) else value
+      # (dict-valued defaults add a whole group, e.g. `randomize`; None: the key is not the task's)
+      value = value(env_cfg) if callable(value) else value
+      if value is not None:
+        node[leaf] = value
   env_cfg = apply_overrides(env_cfg, overrides, what=f"{run['task']} env config")
   return tars3d_mjx.make_env(run["task"], config=env_cfg)

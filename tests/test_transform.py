@@ -472,3 +472,14 @@ def test_init_from_a_policy_file_starts_as_that_policy_beside_a_fresh_critic(tmp
   np.savez(transform_file, **commanded)
   with pytest.raises(ValueError, match=r"transform.npz: its policy observes .*command_roll.*, the walk env"):
     training.init_from_policy_file(transform_file, tars3d_mjx.make_env("walk"), ppo_config("walk", "tiny"))
+
+
+def test_transform_runs_saved_before_the_wrong_mode_cost_keep_their_reward():
+  from tars3d_mjx import rundir
+
+  cfg = tars3d_mjx.default_config("transform").to_dict()
+  assert cfg["reward"]["scales"].pop("wrong_mode") < 0  # a run saved before the term existed
+  env = rundir.env_from_run({"task": "transform", "env_config": cfg})
+  assert env.config.reward.scales.wrong_mode == 0.0
+  roll = rundir.env_from_run({"task": "roll", "env_config": tars3d_mjx.default_config("roll").to_dict()})
+  assert "wrong_mode" not in roll.config.reward.scales
