@@ -549,17 +549,13 @@ def transform_section() -> str:
       _source(r["card"], r["date"], r["command"], path),
       "",
     ]
-    if "CPU" in r["card"]:
-      parts += [
-        "The small CPU config does not learn the switch: a walk->roll time of 0 s means the pose was already "
-        "folded when roll was commanded, and the policy rarely unfolds to walk, and falls in most episodes. It "
-        "shows the task, the evaluation and the runtime working end to end, not a transform policy.",
-        "",
-      ]
+    if r.get("note"):  # what the figures say of the run, written beside them
+      parts += [r["note"], ""]
   if not gpu_measured:
     parts.append(
       "Not measured yet: no transform policy has been trained on a GPU. The command: "
-      "`STAGES=transform bash benchmarks/gpu_campaign.sh` (trains `tars3d train --task transform`, evaluates 256 "
+      "`STAGES=transform bash benchmarks/gpu_campaign.sh` (trains `tars3d train --task transform --init-from "
+      "policies/walk.npz`, evaluates 256 "
       "episodes with a GIF, runs the exported policy through the runtime `sim` backend on the same schedule); "
       "save its `transform_eval.json` as `benchmarks/results/transform_eval_<card>.json` with `card`, `date` and "
       "`command` added."
