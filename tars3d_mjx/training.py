@@ -143,11 +143,13 @@ def init_from_policy_file(path, env, ppo_cfg, ppo_overrides=None) -> tuple[dict,
   new run's fresh critic stays (`complete_init_tree`). The observation layout, action mapping
   and control period must be the env's; a single-task policy starting a commanded env
   (transform) takes the command inputs with zero weights."""
+  from tars3d_mjx import modes
+  from tars3d_mjx.observation import OBS_LAYOUT
   from tars3d_mjx.runtime.policy import Policy
 
-  policy = Policy.load(path)
+  policy = Policy.load(path)  # checks that its layout is the observation's, with the command if it takes one
   where = f"--init-from {path}"
-  layout = tuple(zip(*policy_file_layout(path)))
+  layout = OBS_LAYOUT + modes.COMMAND_LAYOUT if policy.spec.takes_command else OBS_LAYOUT
   obs_size = policy.obs_mean.shape[0]
   widened = takes_command_after(env, obs_size) and layout == tuple(env.observation_layout)[: len(layout)]
   if not widened and layout != tuple(env.observation_layout):
@@ -199,12 +201,6 @@ def init_from_policy_file(path, env, ppo_cfg, ppo_overrides=None) -> tuple[dict,
   if widened:
     record["command_inputs_added"] = env.policy_observation_size - obs_size
   return tree, record
-
-
-def policy_file_layout(path) -> tuple[list, list]:
-  """(names, sizes) of an exported policy's observation layout."""
-  with np.load(path, allow_pickle=False) as data:
-    return data["obs_layout_names"].tolist(), [int(s) for s in data["obs_layout_sizes"]]
 
 
 def complete_init_tree(template: dict, init: dict) -> dict:
