@@ -208,6 +208,29 @@ def test_the_watchdog_stops_the_servos_when_the_host_goes_silent(own_bus):
   assert emulator.table(1)[dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4] != table[132:136]
 
 
+def test_a_host_stall_that_fires_the_watchdog_is_a_fault_and_the_loop_goes_on(own_bus):
+  env, emulator, backend = own_bus
+  calls, written = [], []
+
+  def stalls_once(obs):
+    calls.append(1)
+    if len(calls) == 30:
+      time.sleep(2.5 * backend.config.watchdog_ms / 1e3)  # a stalled host: the servos stop
+    return controllers.wheel_roll_action(np, obs)
+
+  write = backend.write
+  backend.write = lambda targets: (written.append(np.array(targets)), write(targets))
+  summary = loop.run(stalls_once, backend, env.task_spec, 1.0, realtime=True)
+  fired = [f for f in summary["faults"] if "bus watchdog fired" in f["fault"]]
+  assert len(fired) == 1 and "re-armed" in fired[0]["fault"] and fired[0]["action"] == "hold", summary["faults"]
+  assert summary["ended"]["reason"] == "duration"  # one period held, then the policy again
+  table = emulator.table(1)
+  assert table[98] == backend.config.watchdog_ms // 20  # armed again, not fired
+  # The servos obey again: servo 1's goal is the loop's last command, not where it stopped.
+  goal = int.from_bytes(table[dxl.ADDR_GOAL_POSITION : dxl.ADDR_GOAL_POSITION + 4], "little", signed=True)
+  assert goal == int(backend.config.to_ticks(written[-1])[0])
+
+
 def test_a_disconnect_ends_in_the_safe_state_and_the_watchdog(own_bus):
   env, emulator, backend = own_bus
   disconnect = _inject_at(emulator, "disconnect", 150)  # 1.5 s without a packet in or out

@@ -198,6 +198,9 @@ class BusImu:
 
 
 PING_TRIES = 3
+# A silence of this fraction of the watchdog period is checked against the servos' watchdog
+# register before the next read: the servos' clocks and ours are not the same clock.
+WATCHDOG_CHECK_FRACTION = 0.8
 
 
 def make_imu(config: RobotConfig):
@@ -242,6 +245,8 @@ class DynamixelBackend:
     self._health_every = max(1, round(self.config.health_period_s / c.CONTROL_DT_S))
     self._reads = 0
     self._watchdog_armed = False
+    self._last_instruction_s = time.perf_counter()
+    self._longest_silence_s = 0.0  # between two instructions, since the last watchdog check
     self._writer = sdk.GroupSyncWrite(self.port, self.packet, dxl.ADDR_GOAL_POSITION, 4)
     self._mount = self.config.imu_rotation()
     self._mount_quat = np.zeros(4)
@@ -373,9 +378,49 @@ class DynamixelBackend:
       text += " (CRC or framing error)"
     return text
 
+  def _watchdog_check(self) -> str:
+    """'' unless the host was silent long enough for the Bus Watchdog to fire (a stalled
+    process, a slow disk write) since the last check: then the servos that stopped are named and the watchdog is
+    re-armed, since a fired servo ignores every goal until it is. The check reads the servos'
+    watchdog register, so a silence just short of the period costs one sync read, not a fault."""
+    self._instruction_sent()
+    silent_s, self._longest_silence_s = self._longest_silence_s, 0.0
+    period_s = self.config.watchdog_ms / 1e3
+    if not (self._watchdog_armed and period_s) or silent_s < WATCHDOG_CHECK_FRACTION * period_s:
+      return ""
+    values, fault = self._sync_read(dxl.ADDR_BUS_WATCHDOG, 1)
+    if fault:
+      return f"bus watchdog unread after {1e3 * silent_s:.0f} ms of silence: {fault}"
+    fired = [i for i, v in zip(self.config.ids, values) if v[0] == dxl.WATCHDOG_FIRED]
+    if not fired:
+      return ""
+    self.arm_watchdog()
+    return (
+      f"bus watchdog fired on servos {fired}: the host was silent {1e3 * silent_s:.0f} ms "
+      f"(watchdog {self.config.watchdog_ms} ms); re-armed"
+    )
+
+  def _instruction_sent(self) -> None:
+    now = time.perf_counter()
+    self._longest_silence_s = max(self._longest_silence_s, now - self._last_instruction_s)
+    self._last_instruction_s = now
+
   def read(self) -> Measurement:
+    try:
+      return self._read()
+    finally:
+      self._instruction_sent()
+
+  def _read(self) -> Measurement:
     sdk = self.sdk
     self._reads += 1
+    stopped = self._watchdog_check()
+    if stopped:
+      n = len(self.config.ids)
+      t = time.perf_counter() - self._t0
+      return Measurement(
+        t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=stopped
+      )
     if self._reads % self._health_every == 0:
       problem = self.health()
       if problem:
@@ -447,6 +492,7 @@ class DynamixelBackend:
     self._writer.clearParam()
     for dxl_id, tick in zip(self.config.ids, self.config.to_ticks(targets)):
       self._writer.addParam(dxl_id, list(int(tick).to_bytes(4, "little", signed=True)))
+    self._instruction_sent()  # the silence ends as this packet goes out
     self._writer.txPacket()
 
   def torque_off(self) -> None:
