@@ -411,32 +411,29 @@ class DynamixelBackend:
     finally:
       self._instruction_sent()
 
+  def _unread(self, fault: str) -> Measurement:
+    """A failed reading (ok=False) stamped now, naming its fault."""
+    n = len(self.config.ids)
+    t = time.perf_counter() - self._t0
+    return Measurement(
+      t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=fault
+    )
+
   def _read(self) -> Measurement:
     sdk = self.sdk
     self._reads += 1
     stopped = self._watchdog_check()
     if stopped:
-      n = len(self.config.ids)
-      t = time.perf_counter() - self._t0
-      return Measurement(
-        t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=stopped
-      )
+      return self._unread(stopped)
     if self._reads % self._health_every == 0:
       problem = self.health()
       if problem:
-        n = len(self.config.ids)
-        t = time.perf_counter() - self._t0
-        return Measurement(
-          t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=problem
-        )
+        return self._unread(problem)
     t = time.perf_counter() - self._t0
     try:
       quat, gyro, acc, stamp = self.imu.read()
     except ConnectionError as e:
-      n = len(self.config.ids)
-      return Measurement(
-        t, np.zeros(n), np.zeros(n), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), ok=False, fault=str(e)
-      )
+      return self._unread(str(e))
     stamp = stamp - self._imu_t0  # seconds since start, on the IMU's clock
     quat, gyro, acc = self._imu_to_body(quat, gyro, acc)
     ids = self.config.ids
