@@ -470,6 +470,13 @@ def robustness_section() -> str:
   ]
   for path in sorted(RESULTS_DIR.glob("robustness_*.json")):
     r = _load(path)
+    if "reports" in r:  # runs side by side (`tars3d robustness RUN RUN ...`)
+      parts += [f"### {r['title']}", "", r["note"], "", robustness.side_by_side(r["reports"])]
+      figure = path.with_suffix(".png")
+      if figure.exists():
+        parts += [f"![speed relative to nominal per case]({_rel(figure).removeprefix('benchmarks/')})", ""]
+      parts += [_source(r["card"], r["date"], r["command"], path), ""]
+      continue
     table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")
     parts += [table, _source(r["card"], r["date"], r["command"], path), ""]
   parts += [

@@ -354,6 +354,31 @@ def markdown(report_: dict) -> str:
   return "\n".join(lines) + "\n"
 
 
+def side_by_side(reports: dict) -> str:
+  """Several reports of the same cases ({label: report}, as `tars3d robustness --json` writes
+  them) as one markdown table: per case, each run's speed relative to its own nominal and its
+  falls, in MJX and through the runtime."""
+  names = list(reports)
+  reports = list(reports.values())
+  header = ["case"] + [f"{where} {name}" for where in ("MJX", "runtime") for name in names]
+  lines = [
+    "Speed relative to the run's own nominal case, and the share of episodes that fell.",
+    "",
+    "| " + " | ".join(header) + " |",
+    "| --- |" + " ---: |" * (len(header) - 1),
+  ]
+
+  def cell(m):
+    return (
+      f"{m['speed_vs_nominal']:.2f} ({m['forward_speed_m_s']:.3f} m/s), falls {m['fall_rate']:.2f}" if m else "not run"
+    )
+
+  for case in reports[0]["mjx"]:
+    cells = [cell(r["mjx"].get(case)) for r in reports] + [cell(r.get("runtime", {}).get(case)) for r in reports]
+    lines.append(f"| {case} | " + " | ".join(cells) + " |")
+  return "\n".join(lines) + "\n"
+
+
 def plot(reports: dict, path) -> None:
   """Bars of speed relative to nominal per case, one bar per report ({label: report}), MJX and
   runtime panels."""

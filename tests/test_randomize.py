@@ -308,3 +308,11 @@ def test_the_robustness_report_of_a_tiny_policy(tiny_roll_run, tmp_path):
   assert "| latency |" in (tmp_path / "r.md").read_text()
   robustness.plot({"tiny": rep}, tmp_path / "r.png")
   assert (tmp_path / "r.png").read_bytes()[:4] == b"\x89PNG"
+  # Two runs side by side: one row per case, each run's MJX then runtime cells.
+  other = {**rep, "runtime": {k: v for k, v in rep["runtime"].items() if k != "combined"}}
+  table = robustness.side_by_side({"a (nominal)": rep, "b (nominal)": other}).splitlines()
+  assert table[2] == "| case | MJX a (nominal) | MJX b (nominal) | runtime a (nominal) | runtime b (nominal) |"
+  latency = rep["mjx"]["latency"]
+  row = next(line for line in table if line.startswith("| latency |"))
+  assert row.count(f"{latency['speed_vs_nominal']:.2f} ({latency['forward_speed_m_s']:.3f} m/s)") == 2
+  assert next(line for line in table if line.startswith("| combined |")).endswith("| not run |")
