@@ -474,7 +474,7 @@ def robustness_section() -> str:
       parts += [f"### {r['title']}", "", r["note"], "", robustness.side_by_side(r["reports"])]
       figure = path.with_suffix(".png")
       if figure.exists():
-        parts += [f"![speed relative to nominal per case]({_rel(figure).removeprefix('benchmarks/')})", ""]
+        parts += [f"![speed relative to nominal and falls per case]({_rel(figure).removeprefix('benchmarks/')})", ""]
       parts += [_source(r["card"], r["date"], r["command"], path), ""]
       continue
     table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")

@@ -566,7 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--no-runtime", action="store_true", help="MJX only")
   p.add_argument("--json", help="write the report(s) here")
   p.add_argument("--markdown", help="write the tables here")
-  p.add_argument("--plot", metavar="OUT.png", help="bars of speed relative to nominal per case")
+  p.add_argument("--plot", metavar="OUT.png", help="bars per case: speed relative to nominal, and falls")
   p.set_defaults(fn=_cmd_robustness)
 
   p = sub.add_parser(

@@ -380,8 +380,8 @@ def side_by_side(reports: dict) -> str:
 
 
 def plot(reports: dict, path) -> None:
-  """Bars of speed relative to nominal per case, one bar per report ({label: report}), MJX and
-  runtime panels."""
+  """Per case, one bar per report ({label: report}): speed relative to nominal (left) and the
+  share of episodes that fell (right, the nominal case included), MJX and runtime rows."""
   import matplotlib
 
   matplotlib.use("Agg")
@@ -390,19 +390,27 @@ def plot(reports: dict, path) -> None:
   from tars3d_mjx.io import atomic_save_figure
 
   first = next(iter(reports.values()))
-  names = [n for n in first["mjx"] if n != "nominal"]
+  cases = list(first["mjx"])
   panels = [k for k in ("mjx", "runtime") if all(k in r for r in reports.values())]
-  fig, axes = plt.subplots(len(panels), 1, figsize=(10, 3.2 * len(panels)), squeeze=False)
+  fig, axes = plt.subplots(len(panels), 2, figsize=(16, 3.4 * len(panels)), squeeze=False)
   width = 0.8 / len(reports)
-  for ax, panel in zip(axes[:, 0], panels):
-    for i, (label, rep) in enumerate(reports.items()):
-      values = [rep[panel][n]["speed_vs_nominal"] for n in names]
-      ax.bar(np.arange(len(names)) + i * width, values, width, label=label)
-    ax.axhline(0.8, color="k", lw=0.8, ls="--")
-    ax.set_xticks(np.arange(len(names)) + width * (len(reports) - 1) / 2, names, rotation=30, ha="right")
-    ax.set_ylabel("speed / nominal")
-    ax.set_title("MJX" if panel == "mjx" else "runtime sim backend")
-    ax.legend(fontsize=8)
+  for row, panel in zip(axes, panels):
+    where = "MJX" if panel == "mjx" else "runtime sim backend"
+    for ax, key, names in (
+      (row[0], "speed_vs_nominal", [n for n in cases if n != "nominal"]),
+      (row[1], "fall_rate", cases),
+    ):
+      for i, (label, rep) in enumerate(reports.items()):
+        values = [rep[panel][n][key] if n in rep[panel] else np.nan for n in names]
+        ax.bar(np.arange(len(names)) + i * width, values, width, label=label)
+      ax.set_xticks(np.arange(len(names)) + width * (len(reports) - 1) / 2, names, rotation=30, ha="right")
+      ax.legend(fontsize=8)
+    row[0].axhline(0.8, color="k", lw=0.8, ls="--")
+    row[0].set_ylabel("speed / nominal")
+    row[0].set_title(f"{where}: speed relative to nominal")
+    row[1].set_ylim(bottom=0)
+    row[1].set_ylabel("share of episodes fallen")
+    row[1].set_title(f"{where}: falls")
   fig.tight_layout()
   atomic_save_figure(fig, path)
 
