@@ -251,6 +251,35 @@ def test_low_voltage_and_heat_are_faults(own_bus):
   assert any(backend.health() == "" for _ in range(3))
 
 
+def test_the_imu_is_read_before_torque_on_and_a_missed_reply_gets_another_try():
+  from tars3d_mjx.runtime.dynamixel import BusImu
+
+  emulator = ServoBusEmulator()
+  try:
+    # No IMU at ID 201: the set-up fails with the servos never torqued, and says why.
+    with pytest.raises(ConnectionError, match=r"set-up: no reading from the IMU in 3 tries: IMU 201"):
+      DynamixelBackend(emulator.port_name, RobotConfig(imu_id=201))
+    assert all(emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] == 0 for i in RobotConfig().ids)
+
+    class MissesOnce(BusImu):
+      calls = 0
+
+      def read(self):
+        MissesOnce.calls += 1
+        if MissesOnce.calls == 1:
+          raise ConnectionError("IMU 200: [TxRxResult] There is no status packet!")
+        return super().read()
+
+    backend = DynamixelBackend(emulator.port_name, imu=MissesOnce())
+    try:
+      assert MissesOnce.calls == 2 and backend.read().ok
+      assert all(emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] == 1 for i in backend.config.ids)
+    finally:
+      backend.close()
+  finally:
+    emulator.close()
+
+
 def test_preflight_refuses_a_pose_outside_the_ranges():
   emulator = ServoBusEmulator()
   try:

@@ -232,10 +232,14 @@ class DynamixelBackend:
       raise ConnectionError(f"cannot open {self.port_name} at {self.config.baudrate} baud: {e}") from e
     if not opened:
       raise ConnectionError(f"cannot open {self.port_name} at {self.config.baudrate} baud")
+    self._mount = self.config.imu_rotation()
+    self._mount_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(self._mount_quat, self._mount.T.reshape(-1))  # imu_R_body
     try:
       for dxl_id in self.config.ids:
         self._set_up(dxl_id)
       self._preflight()
+      self._start_imu()  # before torque-on: a missing IMU leaves the servos limp
       for dxl_id in self.config.ids:
         self._write(dxl_id, dxl.ADDR_TORQUE_ENABLE, 1, 1)
     except BaseException:
@@ -248,14 +252,21 @@ class DynamixelBackend:
     self._last_instruction_s = time.perf_counter()
     self._longest_silence_s = 0.0  # between two instructions, since the last watchdog check
     self._writer = sdk.GroupSyncWrite(self.port, self.packet, dxl.ADDR_GOAL_POSITION, 4)
-    self._mount = self.config.imu_rotation()
-    self._mount_quat = np.zeros(4)
-    mujoco.mju_mat2Quat(self._mount_quat, self._mount.T.reshape(-1))  # imu_R_body
+
+  def _start_imu(self) -> None:
+    """Connect the IMU and take its first reading (PING_TRIES tries, as a servo's set-up
+    gets), which aligns its clock with ours."""
     if self.imu is None:
       self.imu = make_imu(self.config)
     if hasattr(self.imu, "backend"):
       self.imu.backend = self
-    _, _, _, stamp = self.imu.read()
+    for attempt in range(PING_TRIES):
+      try:
+        _, _, _, stamp = self.imu.read()
+        break
+      except ConnectionError as e:
+        if attempt == PING_TRIES - 1:
+          raise ConnectionError(f"set-up: no reading from the IMU in {PING_TRIES} tries: {e}") from e
     self._t0 = time.perf_counter()
     self._imu_t0 = stamp  # the IMU's clock, aligned to ours at start
 
