@@ -36,6 +36,11 @@ def _rel(path: pathlib.Path) -> str:
   return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
 
 
+def _figure(alt: str, path: pathlib.Path) -> str:
+  """A markdown image of `path` as RESULTS.md (in benchmarks/) links it; '' if there is none."""
+  return f"![{alt}]({path.relative_to(RESULTS_DIR.parent)})" if path.is_file() else ""
+
+
 def _table(header: list[str], rows: list[list[str]], align: str | None = None) -> str:
   align = align or "l" + "r" * (len(header) - 1)
   rule = ["---" if a == "l" else "---:" for a in align]
@@ -250,9 +255,7 @@ def terrain_transfer_sections() -> list[str]:
       + data.get("about", "")
       + "\n\n"
       + terrain_transfer.markdown(data).rstrip("\n")
-      + (
-        f"\n\n![success and speed against amplitude]({_rel(plot).replace('benchmarks/', '')})" if plot.is_file() else ""
-      )
+      + ("\n\n" + figure if (figure := _figure("success and speed against amplitude", plot)) else "")
       + "\n\n"
       + _source(data["card"], data["date"], data["command"], path)
     )
@@ -472,9 +475,8 @@ def robustness_section() -> str:
     r = _load(path)
     if "reports" in r:  # runs side by side (`tars3d robustness RUN RUN ...`)
       parts += [f"### {r['title']}", "", r["note"], "", robustness.side_by_side(r["reports"])]
-      figure = path.with_suffix(".png")
-      if figure.exists():
-        parts += [f"![speed relative to nominal and falls per case]({_rel(figure).removeprefix('benchmarks/')})", ""]
+      figure = _figure("speed relative to nominal and falls per case", path.with_suffix(".png"))
+      parts += [figure, ""] if figure else []
       parts += [_source(r["card"], r["date"], r["command"], path), ""]
       continue
     table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")

@@ -390,11 +390,12 @@ class DynamixelBackend:
     return text
 
   def _watchdog_check(self) -> str:
-    """'' unless the host was silent long enough for the Bus Watchdog to fire (a stalled
-    process, a slow disk write) since the last check: then the servos that stopped are named and the watchdog is
-    re-armed, since a fired servo ignores every goal until it is. The check reads the servos'
-    watchdog register, so a silence just short of the period costs one sync read, not a fault."""
-    self._instruction_sent()
+    """'' unless the host was silent, since the last check, long enough for the Bus Watchdog
+    to fire (a stalled process, a slow disk write): then the servos that stopped are named and
+    the watchdog is re-armed, since a fired servo ignores every goal until it is. The check
+    reads the servos' watchdog register, so a silence just short of the period costs one sync
+    read, not a fault."""
+    self._instruction_sent()  # the silence up to this read counts too
     silent_s, self._longest_silence_s = self._longest_silence_s, 0.0
     period_s = self.config.watchdog_ms / 1e3
     if not (self._watchdog_armed and period_s) or silent_s < WATCHDOG_CHECK_FRACTION * period_s:
