@@ -51,6 +51,11 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
       "value_layers": NETWORK_LAYERS,
       "max_devices_per_host": 0,  # 0: every local device
       "seed": 0,
+      # A run started from an exported policy (`--init-from POLICY.npz`) has a trained policy and
+      # a fresh value function: PPO's first updates, on advantages from a critic that knows
+      # nothing, move the policy away from what it could do. These env steps train the critic
+      # alone first, the policy held (`critic_warmup`). Not a Brax setting.
+      "critic_warmup_steps": 2_000_000,
     }
   )
   if task == "walk":
@@ -77,6 +82,7 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
         "num_eval_envs": 16,
         "policy_layers": SMALL_NETWORK_LAYERS,
         "value_layers": SMALL_NETWORK_LAYERS,
+        "critic_warmup_steps": 300_000,
       }
     )
   if size == "tiny":
@@ -93,6 +99,7 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
         "num_updates_per_batch": 1,
         "policy_layers": (32, 32),
         "value_layers": (32, 32),
+        "critic_warmup_steps": 160,
       }
     )
   return cfg
@@ -172,14 +179,18 @@ def total_steps(cfg) -> int:
   return steps_per_epoch(cfg) * max(cfg.num_evals - 1, 1)
 
 
-def make_network_factory(cfg, privileged_critic: bool = False):
+def make_network_factory(cfg, privileged_critic: bool = False, hold_policy: bool = False):
   """Brax's PPO networks of a PPO config. `privileged_critic`: the env's observations are
   {"state", "privileged_state"} (an asymmetric actor-critic: the policy reads "state", the
-  value function "privileged_state")."""
+  value function "privileged_state"). `hold_policy`: the policy's parameters get no gradient
+  (PPO's updates train the value function alone; Adam moves a parameter of zero gradient by
+  nothing)."""
+  from brax.training import networks as brax_networks
   from brax.training.agents.ppo import networks as ppo_networks
   import flax.linen as nn
+  import jax
 
-  return functools.partial(
+  make = functools.partial(
     ppo_networks.make_ppo_networks,
     policy_hidden_layer_sizes=tuple(cfg.policy_layers),
     value_hidden_layer_sizes=tuple(cfg.value_layers),
@@ -187,6 +198,19 @@ def make_network_factory(cfg, privileged_critic: bool = False):
     policy_obs_key="state",
     value_obs_key="privileged_state" if privileged_critic else "state",
   )
+  if not hold_policy:
+    return make
+
+  def make_held(*args, **kwargs):
+    networks = make(*args, **kwargs)
+    policy = networks.policy_network
+    held = brax_networks.FeedForwardNetwork(
+      init=policy.init,
+      apply=lambda normalizer, params, obs: policy.apply(normalizer, jax.lax.stop_gradient(params), obs),
+    )
+    return networks.replace(policy_network=held)
+
+  return make_held
 
 
 # Config sizes whose runs train with domain randomization (the env's `randomize` robust profile)
@@ -195,10 +219,11 @@ def make_network_factory(cfg, privileged_critic: bool = False):
 ROBUST_SIZES = ("full",)
 
 
-def ppo_train_kwargs(cfg, env=None) -> dict:
+def ppo_train_kwargs(cfg, env=None, hold_policy: bool = False) -> dict:
   """Brax `ppo.train` keyword arguments from a PPO config: everything but the env, the step
   budget, the callbacks and the seed, which the caller sets. With `env`, also its domain
-  randomization and the critic's observation key."""
+  randomization and the critic's observation key. `hold_policy`: the critic warm-up's networks
+  (`make_network_factory`)."""
   privileged = bool(env is not None and getattr(env, "privileged_critic", False))
   extra = {}
   randomization_fn = env.randomization_fn() if env is not None else None
@@ -224,5 +249,5 @@ def ppo_train_kwargs(cfg, env=None) -> dict:
     learning_rate_schedule=cfg.learning_rate_schedule,
     desired_kl=cfg.desired_kl,
     max_devices_per_host=cfg.max_devices_per_host or None,
-    network_factory=make_network_factory(cfg, privileged),
+    network_factory=make_network_factory(cfg, privileged, hold_policy),
   )

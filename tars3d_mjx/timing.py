@@ -1,6 +1,7 @@
-"""Where a training run's wall time goes: start-up (imports done to the first evaluation's end:
-building the env, compiling, evaluating the starting policy), then each epoch, checkpoint write
-and evaluation, each with the XLA compilations it asked for.
+"""Where a training run's wall time goes: the critic warm-up of a run started from a policy file
+(`training.critic_warmup`, where there is one), start-up (to the first evaluation's end: building
+the env, compiling, evaluating the starting policy), then each epoch, checkpoint write and
+evaluation, each with the XLA compilations it asked for.
 
 Compilations are counted from JAX's monitoring event for a backend compile, which fires for every
 program JAX hands to XLA, loaded from the persistent cache or not: a phase with none ran only
@@ -14,7 +15,7 @@ import time
 import jax
 
 COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
-PHASES = ("startup", "epoch", "checkpoint", "eval")
+PHASES = ("critic_warmup", "startup", "epoch", "checkpoint", "eval")
 
 
 class PhaseTimer:
@@ -64,6 +65,7 @@ class PhaseTimer:
     of = lambda phase, key="s": [round(p[key], 3) for p in self.phases if p["phase"] == phase]
     return {
       "total_s": round(time.time() - self._t_launch, 3),
+      "critic_warmup_s": (of("critic_warmup") or [None])[0],
       "startup_s": (of("startup") or [None])[0],
       "epoch_s": of("epoch"),
       "checkpoint_s": of("checkpoint"),
@@ -85,8 +87,10 @@ def describe(summary: dict) -> str:
       return f"{values[0]:.1f} s"
     return f"{len(values)}, first {values[0]:.1f} s, later {min(values[1:]):.1f}-{max(values[1:]):.1f} s"
 
+  warmup = summary.get("critic_warmup_s")
   return (
-    f"start-up {summary['startup_s'] or 0:.1f} s; epochs {spread(summary['epoch_s'])}; "
+    (f"critic warm-up {warmup:.1f} s; " if warmup is not None else "")
+    + f"start-up {summary['startup_s'] or 0:.1f} s; epochs {spread(summary['epoch_s'])}; "
     f"evaluations {spread(summary['eval_s'])}; checkpoint writes {spread(summary['checkpoint_s'])}; "
     f"XLA compilation {summary['compile_s']:.1f} s in {summary['compiles']} programs"
   )

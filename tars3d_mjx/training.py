@@ -203,6 +203,44 @@ def init_from_policy_file(path, env, ppo_cfg, ppo_overrides=None) -> tuple[dict,
   return tree, record
 
 
+def needs_critic_warmup(init_tree: dict | None, ppo_cfg) -> bool:
+  """Whether a new run's start `init_tree` lacks a value function (a policy file's) and the
+  config asks for a critic warm-up (`critic_warmup_steps`; runs saved without the key: none)."""
+  return init_tree is not None and "value" not in init_tree["params"] and ppo_cfg.get("critic_warmup_steps", 0) > 0
+
+
+def critic_warmup(env, ppo_cfg, init_tree: dict, num_devices: int, seed: int) -> tuple[dict, float | None]:
+  """Train a fresh value function on a held policy: `critic_warmup_steps` env steps of Brax's
+  PPO from `init_tree` with the policy's gradients stopped (`ppo_config.make_network_factory`)
+  and a fixed learning rate (the KL-adaptive one would climb on a policy that does not move).
+  Returns (the start for the run: the policy as given, the trained value function and the
+  normaliser updated by the warm-up's samples; the held policy's evaluation speed in m/s)."""
+  from brax.training.agents.ppo import train as ppo_train
+  import flax.serialization
+
+  tap = _StateTap(None, num_devices, init_tree)
+  evals = []
+
+  def progress_fn(step, metrics):
+    if "eval/episode_reward" in metrics and tap.latest is not None:
+      evals.append(mean_eval_speed(metrics))
+
+  kwargs = ppo_lib.ppo_train_kwargs(ppo_cfg, env, hold_policy=True)
+  kwargs["learning_rate_schedule"] = "NONE"
+  with compat.training_state_hook(tap):
+    ppo_train.train(
+      environment=env,
+      num_timesteps=int(ppo_cfg.critic_warmup_steps),
+      num_evals=2,
+      **kwargs,
+      seed=seed,
+      progress_fn=progress_fn,
+    )
+  state = flax.serialization.to_state_dict(tap.unreplicated())
+  warmed = {"params": state["params"], "normalizer_params": state["normalizer_params"]}
+  return warmed, (evals[-1] if evals else None)
+
+
 def complete_init_tree(template: dict, init: dict) -> dict:
   """The state dict that starts a new run from `init` (`init_from_source`), on the new run's
   fresh state dict `template`: the source's normaliser, policy and value replace the fresh ones
@@ -415,7 +453,19 @@ def train(
         init_from = run["init_from"].get("run") or run["init_from"]["policy"]
         init_tree, _ = init_from_source(init_from, env, ppo_cfg)
       remaining_epochs = total_epochs - done_steps // per_epoch
+      timer = timing.PhaseTimer(t_launch)
+      if needs_critic_warmup(init_tree, ppo_cfg) and remaining_epochs > 0:
+        say(
+          f"training the fresh value function for {int(ppo_cfg.critic_warmup_steps):,} env steps on the "
+          f"policy from {init_from}, the policy held (critic_warmup_steps) ..."
+        )
+        num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
+        init_tree, held_speed = critic_warmup(env, ppo_cfg, init_tree, num_devices, ppo_cfg.seed)
+        row = timer.end("critic_warmup")
+        speed = f"; the held policy evaluates at {held_speed:.3f} m/s" if held_speed is not None else ""
+        say(f"critic warm-up done in {row['s']:.0f} s{speed}")
       if remaining_epochs <= 0:
+        timer.close()
         return {
           "step": done_steps,
           "total_steps": total_steps,
@@ -443,7 +493,6 @@ def train(
         resume_tree, num_devices, init_tree, on_epoch_end=logger.evaluating
       )  # init_tree only where there is no checkpoint
       resumed_step = done_steps
-      timer = timing.PhaseTimer(t_launch)
       # Brax's training metrics between evaluations (the bar moving within an epoch) come from a host
       # callback inside the compiled epoch: its pointer is part of the program, so the persistent
       # cache cannot give that program to another process, and every update waits on the host.
@@ -457,7 +506,7 @@ def train(
       def progress_fn(step, metrics):
         evaluation = "eval/episode_reward" in metrics
         if evaluation:
-          timer.end("startup" if not timer.phases else "eval")
+          timer.end("eval" if any(p["phase"] == "startup" for p in timer.phases) else "startup")
         if step <= resumed_step and (resume_tree is not None or init_tree is not None):
           logger.started()
           return  # the pre-training evaluation of a resumed (or --init-from) run sees the fresh initial policy

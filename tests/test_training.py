@@ -268,3 +268,76 @@ def test_resume_refuses_settings_that_change_the_state(tmp_path, capsys):
     cli.main(["train", "--resume", str(tmp_path), "--timesteps", "1000"])
   with pytest.raises(SystemExit, match=r"termination.min_up_proj cannot change on resume.*only the reward's can"):
     cli.main(["train", "--resume", str(tmp_path), "--set", "termination.min_up_proj=0.1"])
+
+
+def test_a_held_policy_gets_no_gradient_and_its_critic_does():
+  """The critic warm-up's networks (`hold_policy`): a loss through both networks has zero
+  gradient in every policy parameter and a non-zero one in the value function's; without
+  `hold_policy` the policy's gradient is non-zero."""
+  import jax
+  import jax.numpy as jnp
+
+  cfg = ppo_config.ppo_config("walk", "tiny")
+
+  def grads(hold):
+    nets = ppo_config.make_network_factory(cfg, hold_policy=hold)(8, 3)
+    params = {
+      "policy": nets.policy_network.init(jax.random.PRNGKey(0)),
+      "value": nets.value_network.init(jax.random.PRNGKey(1)),
+    }
+    obs = jax.random.normal(jax.random.PRNGKey(2), (5, 8))
+
+    def loss(p):
+      return jnp.sum(nets.policy_network.apply(None, p["policy"], obs) ** 2) + jnp.sum(
+        nets.value_network.apply(None, p["value"], obs) ** 2
+      )
+
+    return jax.grad(loss)(params)
+
+  held, free = grads(True), grads(False)
+  policy_norm = lambda g: sum(float(jnp.abs(x).sum()) for x in jax.tree_util.tree_leaves(g["policy"]))
+  value_norm = lambda g: sum(float(jnp.abs(x).sum()) for x in jax.tree_util.tree_leaves(g["value"]))
+  assert policy_norm(held) == 0.0 and value_norm(held) > 0.0
+  assert policy_norm(free) > 0.0
+  assert value_norm(free) == pytest.approx(value_norm(held))
+
+
+def test_a_run_from_a_policy_file_first_trains_its_critic_on_the_held_policy(tmp_path, monkeypatch):
+  """--init-from a policy file (no value function): before PPO's first update the run trains a
+  critic on the file's policy; the policy comes out of the warm-up unchanged beside a value
+  function, the normaliser has seen the warm-up's samples, and timing.json records the warm-up. A run started from a run directory (its critic trained) has none."""
+  import numpy as np
+
+  source = REPO / "policies" / "walk.npz"
+  seen = {}
+  warm_up = training.critic_warmup
+
+  def recording(env, cfg, init_tree, num_devices, seed):
+    warmed, speed = warm_up(env, cfg, init_tree, num_devices, seed)
+    seen.update(init=init_tree, warmed=warmed, speed=speed)
+    return warmed, speed
+
+  monkeypatch.setattr(training, "critic_warmup", recording)
+  run_dir = tmp_path / "walk"
+  training.train("walk", run_dir, size="tiny", progress=False, init_from=source)
+
+  init, warmed = seen["init"], seen["warmed"]
+  assert "value" not in init["params"] and "value" in warmed["params"]
+  for a, b in zip(jax_leaves(init["params"]["policy"]), jax_leaves(warmed["params"]["policy"]), strict=True):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  value = [np.asarray(x) for x in jax_leaves(warmed["params"]["value"])]
+  assert all(np.isfinite(v).all() for v in value)
+  count = warmed["normalizer_params"]["count"]
+  count = (int(count["hi"]) << 32) + int(count["lo"]) if isinstance(count, dict) else int(count)
+  assert count > training.POLICY_FILE_SAMPLES
+  assert seen["speed"] is not None
+  timing = json.loads((run_dir / "timing.json").read_text())
+  times = timing[-1] if isinstance(timing, list) else timing
+  assert times["critic_warmup_s"] > 0
+  assert not training.needs_critic_warmup({"params": {"policy": {}, "value": {}}}, ppo_config.ppo_config("walk"))
+
+
+def jax_leaves(tree):
+  import jax
+
+  return jax.tree_util.tree_leaves(tree)
