@@ -572,6 +572,32 @@ def transform_section() -> str:
   return "\n".join(parts)
 
 
+def critic_warmup_section() -> str:
+  """`critic_warmup_*.json` (benchmarks/critic_warmup.py): a policy fine-tuned from its file with
+  and without the critic warm-up, per evaluation."""
+  parts = ["## Fine-tuning from a policy file: the critic warm-up (`benchmarks/critic_warmup.py`)", ""]
+  for path in sorted(RESULTS_DIR.glob("critic_warmup_*.json")):
+    r = _load(path)
+    steps = sorted({e["step"] for x in r["results"] for e in x["evals"]})
+    rows = []
+    for x in r["results"]:
+      cells = {e["step"]: f"{e['speed_m_s']:.3f} m/s, {e['episode_length']:.0f} steps" for e in x["evals"]}
+      rows.append([x["variant"], str(x["seed"])] + [cells.get(step, "-") for step in steps])
+    parts += [
+      f"`tars3d train --task {r['task']} --size {r['size']} --init-from {r['policy']}`, {r['timesteps']:,} env "
+      "steps, with the critic warm-up (`critic_warmup_steps` of the config) and without it "
+      "(`--ppo critic_warmup_steps=0`). Each cell: Brax's deterministic evaluation at that step, the mean "
+      "forward speed and the mean episode length (the limit is 1000 steps; a shorter one fell).",
+      "",
+      _table(["variant", "seed"] + [f"{step:,} steps" for step in steps], rows),
+      "",
+      _source(r["card"], r["date"], r["command"], path),
+    ]
+    if r.get("note"):
+      parts += ["", r["note"]]
+  return "\n".join(parts)
+
+
 # ---------------------------------------------------------------------------- pages
 def results_page() -> str:
   cards = policies()
@@ -622,6 +648,8 @@ def results_page() -> str:
   parts += [ppo_section(), "", physics_checks_section(), "", cpu_compile_section(), "", dynamixel_section(), ""]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
+  if any(RESULTS_DIR.glob("critic_warmup_*.json")):
+    parts += [critic_warmup_section(), ""]
   parts += [robustness_section(), "", transform_section(), "", notebook_section(), ""]
   return "\n".join(parts)
 

@@ -30,7 +30,9 @@ def test_phase_timer_counts_the_compilations_of_each_phase():
     "timing/eval_s": third["s"],
     "timing/eval_compiles": 1,
   }
-  with pytest.raises(ValueError, match=r"unknown phase 'compile'; phases: startup, epoch, checkpoint, eval"):
+  with pytest.raises(
+    ValueError, match=r"unknown phase 'compile'; phases: critic_warmup, startup, epoch, checkpoint, eval"
+  ):
     timer.end("compile")
   assert "XLA compilation" in timing.describe(timer.summary())
 
