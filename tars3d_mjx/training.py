@@ -453,19 +453,7 @@ def train(
         init_from = run["init_from"].get("run") or run["init_from"]["policy"]
         init_tree, _ = init_from_source(init_from, env, ppo_cfg)
       remaining_epochs = total_epochs - done_steps // per_epoch
-      timer = timing.PhaseTimer(t_launch)
-      if needs_critic_warmup(init_tree, ppo_cfg) and remaining_epochs > 0:
-        say(
-          f"training the fresh value function for {int(ppo_cfg.critic_warmup_steps):,} env steps on the "
-          f"policy from {init_from}, the policy held (critic_warmup_steps) ..."
-        )
-        num_devices = ppo_cfg.max_devices_per_host or jax.local_device_count()
-        init_tree, held_speed = critic_warmup(env, ppo_cfg, init_tree, num_devices, ppo_cfg.seed)
-        row = timer.end("critic_warmup")
-        speed = f"; the held policy evaluates at {held_speed:.3f} m/s" if held_speed is not None else ""
-        say(f"critic warm-up done in {row['s']:.0f} s{speed}")
       if remaining_epochs <= 0:
-        timer.close()
         return {
           "step": done_steps,
           "total_steps": total_steps,
@@ -487,6 +475,16 @@ def train(
         say(f"resuming from the checkpoint at step {done_steps:,}")
       if size == "tiny":
         say("the tiny config is a smoke test: it compiles and runs, it does not learn to move")
+      timer = timing.PhaseTimer(t_launch)
+      if needs_critic_warmup(init_tree, ppo_cfg):
+        say(
+          f"training the fresh value function for {int(ppo_cfg.critic_warmup_steps):,} env steps on the "
+          f"policy from {init_from}, the policy held (critic_warmup_steps) ..."
+        )
+        init_tree, held_speed = critic_warmup(env, ppo_cfg, init_tree, num_devices, ppo_cfg.seed)
+        row = timer.end("critic_warmup")
+        speed = f"; the held policy evaluates at {held_speed:.3f} m/s" if held_speed is not None else ""
+        say(f"critic warm-up done in {row['s']:.0f} s{speed}")
       say("compiling the training and evaluation steps (a minute or two on a CPU) ...")
       logger = _RunLogger(run_dir, total_steps, done_steps, progress, t_launch) if is_main else _NullLogger()
       tap = _StateTap(
