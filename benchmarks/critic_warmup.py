@@ -65,7 +65,7 @@ def main(argv=None) -> None:
     for name, ppo in VARIANTS.items():
       run_dir = pathlib.Path(args.out) / f"{args.task}_{name}_s{seed}"
       ppo = dict(ppo, num_evals=args.evals)
-      done = rundir.checkpoint_steps(run_dir) if run_dir.exists() else []
+      done = rundir.checkpoint_steps(run_dir)
       if not done or done[-1] < args.timesteps * 0.99:
         print(f"[critic_warmup] training {run_dir} ({name}, seed {seed}) ...", file=sys.stderr, flush=True)
         training.train(

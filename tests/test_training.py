@@ -305,7 +305,8 @@ def test_a_held_policy_gets_no_gradient_and_its_critic_does():
 def test_a_run_from_a_policy_file_first_trains_its_critic_on_the_held_policy(tmp_path, monkeypatch):
   """--init-from a policy file (no value function): before PPO's first update the run trains a
   critic on the file's policy; the policy comes out of the warm-up unchanged beside a value
-  function, the normaliser has seen the warm-up's samples, and timing.json records the warm-up. A run started from a run directory (its critic trained) has none."""
+  function, the normaliser has seen the warm-up's samples, and timing.json records the warm-up.
+  A run started from a run directory (its critic trained) has none."""
   import numpy as np
 
   source = REPO / "policies" / "walk.npz"
