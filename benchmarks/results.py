@@ -530,6 +530,57 @@ def _mode_speed(t: dict, mode: str) -> str:
   return "-" if speed is None else f"{speed:.3f} m/s"
 
 
+def distill_section() -> str:
+  """`distill_*.json` (`tars3d distill --json`, with card, date and note added): the mode expert
+  and the student after each DAgger round on the transform schedule."""
+  parts = []
+  for path in sorted(RESULTS_DIR.glob("distill_*.json")):
+    r = _load(path)
+    cfg = r["config"]
+    parts += [
+      "### One policy from the walk and the roll (`tars3d distill`)",
+      "",
+      f"DAgger from the mode expert (`{r['walk_policy']}` under a walk command, `{r['roll_policy']}` under a "
+      "roll command once the outer hips are folded, the fold pose until then) into one network of the "
+      f"walk's shape: {cfg['rounds']} rounds of {cfg['envs']} episodes of {cfg['seconds']:g} s with commands "
+      f"switching at random, the expert acting with probability 0.5^round, {cfg['updates']:,} Adam steps "
+      f"after each round on every sample so far. Each row: {cfg['eval_episodes']} episodes of the "
+      f"{cfg['eval_seconds']:g} s walk -> roll -> walk -> roll schedule.",
+      "",
+    ]
+    rows = []
+    if "expert" in r:
+      rows.append(["the mode expert", "-", "-"] + _schedule_cells(r["expert"]))
+    for row in r["rounds"]:
+      if "student" in row:
+        rows.append(
+          [f"student, round {row['round']}", f"{row['samples_total']:,}", f"{row['loss_last']:.4f}"]
+          + _schedule_cells(row["student"])
+        )
+    parts += [
+      _table(
+        ["policy", "samples", "loss", "falls", "mode performed", "walk->roll", "roll->walk", "walk", "roll"], rows
+      ),
+      "",
+      _source(r["card"], r["date"], r["command"], path),
+    ]
+    if r.get("note"):
+      parts += ["", r["note"]]
+    parts.append("")
+  return "\n".join(parts)
+
+
+def _schedule_cells(t: dict) -> list[str]:
+  return [
+    f"{t['fall_rate']:.0%}",
+    f"{t['performed_commanded_share']:.0%}",
+    _transition_cell(t, "walk->roll"),
+    _transition_cell(t, "roll->walk"),
+    _mode_speed(t, "walk"),
+    _mode_speed(t, "roll"),
+  ]
+
+
 def transform_section() -> str:
   """Each `transform_eval_*.json` (`tars3d eval` of a transform run, with card, date and command
   added), or the command that measures it."""
@@ -560,6 +611,7 @@ def transform_section() -> str:
     ]
     if r.get("note"):  # what the figures say of the run, written beside them
       parts += [r["note"], ""]
+  parts.append(distill_section())
   if not gpu_measured:
     parts.append(
       "Not measured yet: no transform policy has been trained on a GPU. The command: "

@@ -350,6 +350,21 @@ def _cmd_plot(args) -> int:
   return 0
 
 
+def _cmd_distill(args) -> int:
+  import dataclasses
+
+  from tars3d_mjx import distill
+  from tars3d_mjx.config import parse_assignments
+
+  given = {f.name: getattr(args, f.name) for f in dataclasses.fields(distill.DistillConfig)}
+  cfg = distill.DistillConfig(**{k: v for k, v in given.items() if v is not None})
+  record = distill.distill(args.walk, args.roll, args.output, cfg, parse_assignments(args.set) or None)
+  if args.json:
+    distill.write_record(dict(record, command=" ".join(["tars3d", *sys.argv[1:]])), args.json)
+  print(f"wrote {args.output}" + (f" and {args.json}" if args.json else ""))
+  return 0
+
+
 def _cmd_export(args) -> int:
   from tars3d_mjx import export
 
@@ -628,6 +643,31 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("run_dir")
   p.add_argument("-o", "--output", help="PNG path (default RUN/curves.png)")
   p.set_defaults(fn=_cmd_plot)
+
+  p = sub.add_parser(
+    "distill",
+    help="one transform policy from the walk and roll policies (DAgger), for `tars3d run` or --init-from",
+  )
+  p.add_argument("--walk", default="policies/walk.npz", help="the walk expert (default: policies/walk.npz)")
+  p.add_argument("--roll", default="policies/roll.npz", help="the roll expert (default: policies/roll.npz)")
+  p.add_argument("-o", "--output", default="policies/transform_distilled.npz", help="the student's policy file")
+  p.add_argument("--json", help="write the record (per round: samples, loss, the student's schedule metrics) here")
+  p.add_argument("--set", nargs="*", metavar="KEY=VALUE", help="transform env overrides, e.g. command.hold_s=2,4")
+  p.add_argument("--envs", type=int, help="parallel episodes per round (default 256)")
+  p.add_argument("--seconds", type=float, help="episode length of a round (default 10)")
+  p.add_argument("--rounds", type=int, help="DAgger rounds; the expert acts with probability 0.5 ** round (default 4)")
+  p.add_argument("--updates", type=int, help="gradient steps after each round (default 8000)")
+  p.add_argument("--batch", type=int, help="minibatch size (default 1024)")
+  p.add_argument("--learning-rate", dest="learning_rate", type=float, help="Adam's (default 1e-3)")
+  p.add_argument(
+    "--scale-weight", dest="scale_weight", type=float, help="weight of the std outputs' error (default 0.1)"
+  )
+  p.add_argument(
+    "--eval-episodes", dest="eval_episodes", type=int, help="per round on the eval schedule; 0: none (default 64)"
+  )
+  p.add_argument("--eval-seconds", dest="eval_seconds", type=float, help="(default 20)")
+  p.add_argument("--seed", type=int, help="(default 0)")
+  p.set_defaults(fn=_cmd_distill)
 
   p = sub.add_parser("export", help="a run's checkpoint as a numpy .npz policy for the robot")
   p.add_argument("run_dir")

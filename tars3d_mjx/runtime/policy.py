@@ -40,16 +40,22 @@ class PolicyFileError(ValueError):
   """A policy file that is not a valid TARS3D export of this schema."""
 
 
-def forward(xp, obs, obs_mean, obs_std, layers, action_size: int):
-  """The exported network's deterministic action in [-1, 1] from observations [..., obs], in
-  numpy (`xp=np`, the robot) or jax.numpy (`xp=jnp`, MJX rollouts of an exported policy):
-  normalise, the ELU MLP `layers` [(kernel, bias), ...], tanh of the loc half of its output."""
+def network_output(xp, obs, obs_mean, obs_std, layers):
+  """The exported network's raw output [..., 2 x actions] (loc, then Brax's pre-softplus scale)
+  from observations [..., obs]: normalise, then the ELU MLP `layers` [(kernel, bias), ...]."""
   x = (obs - obs_mean) / obs_std
   for i, (k, b) in enumerate(layers):
     x = x @ k + b
     if i < len(layers) - 1:
       x = xp.where(x > 0, x, xp.expm1(xp.minimum(x, 0)))  # ELU
-  return xp.tanh(x[..., :action_size])  # Brax's tanh-normal mode: tanh(loc)
+  return x
+
+
+def forward(xp, obs, obs_mean, obs_std, layers, action_size: int):
+  """The exported network's deterministic action in [-1, 1] from observations [..., obs], in
+  numpy (`xp=np`, the robot) or jax.numpy (`xp=jnp`, MJX rollouts of an exported policy): tanh
+  of the loc half of `network_output`, Brax's tanh-normal mode."""
+  return xp.tanh(network_output(xp, obs, obs_mean, obs_std, layers)[..., :action_size])
 
 
 @dataclass
