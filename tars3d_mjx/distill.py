@@ -50,6 +50,10 @@ class DistillConfig:
   batch: int = 1024
   learning_rate: float = 1e-3  # Adam's, cosine-decayed to a tenth over each round's updates
   scale_weight: float = 0.1  # weight of the standard-deviation outputs' error in the loss
+  # The standard deviations the student learns are the expert's, but at least this: where an
+  # expert's std collapsed to Brax's floor (1e-3), the first PPO update of the student measures
+  # a KL of thousands, and the KL-adaptive learning rate drops to zero.
+  min_std: float = 0.05
   eval_episodes: int = 64  # per round, on the walk -> roll -> walk -> roll schedule (0: none)
   eval_seconds: float = 20.0
   seed: int = 0
@@ -61,8 +65,9 @@ class DistillConfig:
     for key in ("seconds", "learning_rate", "eval_seconds"):
       if not getattr(self, key) > 0:
         raise ValueError(f"{key} = {getattr(self, key)} must be > 0")
-    if self.eval_episodes < 0 or self.scale_weight < 0:
-      raise ValueError(f"eval_episodes = {self.eval_episodes} and scale_weight = {self.scale_weight} must be >= 0")
+    for key in ("eval_episodes", "scale_weight", "min_std"):
+      if getattr(self, key) < 0:
+        raise ValueError(f"{key} = {getattr(self, key)} must be >= 0")
 
 
 def _layers(policy: Policy) -> tuple:
@@ -138,14 +143,15 @@ def init_student(key, sizes: tuple) -> tuple:
   return tuple(layers)
 
 
-def student_loss(layers, norm, obs, action, scale, weight, scale_weight: float):
+def student_loss(layers, norm, obs, action, scale, weight, scale_weight: float, min_std: float):
   """Weighted mean squared error of the student's action (tanh of its loc outputs) against the
   expert's, plus `scale_weight` x that of its standard deviations (softplus of the scale
-  outputs, as Brax's tanh-normal takes them): the raw scale outputs of joints a policy never
-  needed to explore reach -90, where every value below -5 means the same std of ~0."""
+  outputs, as Brax's tanh-normal takes them) against the expert's floored at `min_std`: the raw
+  scale outputs of a joint a policy never needed to explore reach -90, where every value below
+  -5 means the same std of ~0."""
   out = network_output(jnp, obs, *norm, layers)
   n = action.shape[-1]
-  std_err = (jax.nn.softplus(out[..., n:]) - jax.nn.softplus(scale)) ** 2
+  std_err = (jax.nn.softplus(out[..., n:]) - jnp.maximum(jax.nn.softplus(scale), min_std)) ** 2
   err = jnp.sum((jnp.tanh(out[..., :n]) - action) ** 2, -1) + scale_weight * jnp.sum(std_err, -1)
   return jnp.sum(err * weight) / jnp.maximum(jnp.sum(weight), 1.0)
 
@@ -186,7 +192,7 @@ def _round_schedule(learning_rate: float, updates: int):
   return rate
 
 
-def _fit_fn(optimizer, updates: int, batch: int, scale_weight: float):
+def _fit_fn(optimizer, updates: int, batch: int, scale_weight: float, min_std: float):
   """jit(layers, opt_state, norm, buffer, count, rng) -> (layers, opt_state, first and last
   minibatch loss): `updates` Adam steps on minibatches drawn from the first `count` samples of a
   fixed-size buffer (one program for every round)."""
@@ -198,7 +204,7 @@ def _fit_fn(optimizer, updates: int, batch: int, scale_weight: float):
       layers, opt_state = carry
       idx = jax.random.randint(key, (batch,), 0, count)
       loss, grads = jax.value_and_grad(student_loss)(
-        layers, norm, obs[idx], action[idx], scale[idx], jnp.ones(batch), scale_weight
+        layers, norm, obs[idx], action[idx], scale[idx], jnp.ones(batch), scale_weight, min_std
       )
       step, opt_state = optimizer.update(grads, opt_state, layers)
       return (jax.tree_util.tree_map(lambda p, u: p + u, layers, step), opt_state), loss
@@ -258,7 +264,7 @@ def distill(
   optimizer = optax.adam(_round_schedule(cfg.learning_rate, cfg.updates))
   opt_state = optimizer.init(layers)
   collect = _collect_fn(env, expert, cfg.envs, steps)
-  fit = _fit_fn(optimizer, cfg.updates, cfg.batch, cfg.scale_weight)
+  fit = _fit_fn(optimizer, cfg.updates, cfg.batch, cfg.scale_weight, cfg.min_std)
   capacity = cfg.rounds * cfg.envs * steps
   buffer = [
     np.zeros((capacity, obs_size), np.float32),

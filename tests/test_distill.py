@@ -1,5 +1,6 @@
 """`tars3d distill`: the mode expert per command and pose, and DAgger into one transform policy."""
 
+import dataclasses
 import pathlib
 
 import jax
@@ -80,3 +81,32 @@ def test_dagger_regresses_a_commanded_student_on_the_expert_and_writes_a_policy_
   tree, record = training.init_from_policy_file(out, env, {})
   assert tree["normalizer_params"]["mean"].shape == (env.policy_observation_size,)
   assert np.all(student.obs_std > 0)
+
+
+def test_the_student_loss_floors_the_experts_std_and_counts_the_action_error():
+  import jax.numpy as jnp
+
+  std = 0.2
+  raw = float(np.log(np.expm1(std)))  # the scale output whose softplus is `std`
+  layers = ((jnp.zeros((3, 14)), jnp.concatenate([jnp.zeros(7), jnp.full(7, raw)])),)
+  norm, obs, weight = (jnp.zeros(3), jnp.ones(3)), jnp.zeros((2, 3)), jnp.ones(2)
+
+  def loss(action, scale, min_std):
+    return float(distill.student_loss(layers, norm, obs, action, scale, weight, 0.1, min_std))
+
+  zeros = jnp.zeros((2, 7))
+  assert loss(zeros, jnp.full((2, 7), raw), 0.05) == pytest.approx(0.0, abs=1e-9)
+  # An expert std collapsed to ~0 is taught as min_std: 7 joints x 0.1 x (0.2 - 0.05)^2.
+  assert loss(zeros, jnp.full((2, 7), -80.0), 0.05) == pytest.approx(7 * 0.1 * 0.15**2, rel=1e-4)
+  assert loss(zeros, jnp.full((2, 7), -80.0), 0.0) == pytest.approx(7 * 0.1 * 0.2**2, rel=1e-4)
+  # The action error: tanh(0) = 0 against 0.5 on every joint.
+  assert loss(jnp.full((2, 7), 0.5), jnp.full((2, 7), raw), 0.05) == pytest.approx(7 * 0.25, rel=1e-5)
+
+
+def test_the_distill_command_takes_every_setting():
+  from tars3d_mjx.cli import build_parser
+
+  args = build_parser().parse_args(["distill", "--rounds", "3", "--min-std", "0.1"])
+  fields = [f.name for f in dataclasses.fields(distill.DistillConfig)]
+  assert all(hasattr(args, name) for name in fields)
+  assert (args.rounds, args.min_std, args.envs) == (3, 0.1, None)
