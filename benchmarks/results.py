@@ -62,6 +62,15 @@ def policies() -> list[dict]:
 
 def _eval_cells(ev: dict) -> list[str]:
   falls = round(ev["fall_rate"] * ev["episodes"])
+  if "transitions" in ev:  # a commanded policy, scored on the walk -> roll -> walk -> roll schedule
+    speeds = ev["speed_by_mode_m_s"]
+    return [
+      f"walk {speeds['walk']:.3f}, roll {speeds['roll']:.3f} m/s",
+      f"{falls} / {ev['episodes']} in {ev['seconds']:g} s",
+      "-",
+      "-",
+      "-",
+    ]
   return [
     f"{ev['forward_speed_m_s']:.3f} m/s",
     f"{falls} / {ev['episodes']}",
@@ -127,7 +136,12 @@ def model_card(p: dict) -> str:
     f"Evaluation ({ev['episodes']} episodes of {ev['seconds']:g} s, seed {ev.get('seed', 0)}; "
     f"JSON `policies/{p['name']}.json`):",
     "",
-    _table(["forward speed", "falls", "CoT (mech.)", "heading drift", "turns about the axle"], [_eval_cells(ev)]),
+    _table(
+      ["falls", "mode performed", "walk->roll", "roll->walk", "speed in walk", "speed in roll"],
+      [_schedule_cells(ev)],
+    )
+    if "transitions" in ev
+    else _table(["forward speed", "falls", "CoT (mech.)", "heading drift", "turns about the axle"], [_eval_cells(ev)]),
     "",
     "```bash",
     p["eval_command"],
@@ -567,7 +581,31 @@ def distill_section() -> str:
     if r.get("note"):
       parts += ["", r["note"]]
     parts.append("")
+  for path in sorted(RESULTS_DIR.glob("mode_expert_*.json")):
+    r = _load(path)
+    rows = []
+    for fold, m in r["results"].items():
+      phases = ", ".join(f"{share:.0%}" for share in m["falls_by_phase"].values())
+      times = " / ".join(f"{v:.1f} s" for v in m["fall_times_s"].values()) or "-"
+      rows.append([FOLD_NAMES.get(fold, fold)] + _schedule_cells(m)[:4] + [phases, times])
+    parts += [
+      "The mode expert folding two ways (`benchmarks/mode_expert.py`): with the fold pose, as `tars3d distill` does, and "
+      "with the roll policy driving the inner hip and slides while the outer hips fold. "
+      f"{r['episodes']} episodes of the schedule each; the falls by phase are the shares of the falls in walk 0-5 s, "
+      "roll 5-10 s, walk 10-15 s and roll 15-20 s.",
+      "",
+      _table(
+        ["fold", "falls", "mode performed", "walk->roll", "roll->walk", "falls by phase", "fall times p10 / p50 / p90"],
+        rows,
+      ),
+      "",
+      _source(r["card"], r["date"], r["command"], path),
+      "",
+    ]
   return "\n".join(parts)
+
+
+FOLD_NAMES = {"pose": "the fold pose", "roll_policy": "the roll policy"}
 
 
 def _schedule_cells(t: dict) -> list[str]:
@@ -611,7 +649,9 @@ def transform_section() -> str:
     ]
     if r.get("note"):  # what the figures say of the run, written beside them
       parts += [r["note"], ""]
-  parts.append(distill_section())
+  distilled = distill_section()
+  if distilled:
+    parts.append(distilled)
   if not gpu_measured:
     parts.append(
       "Not measured yet: no transform policy has been trained on a GPU. The command: "

@@ -9,7 +9,7 @@ policy made for its command:
                                  outer hips held at the fold, as the roll env locks them
   roll command, not yet folded   the fold pose: `constants.ROLL_HIPS_RAD`, slides centred. Folding
                                  with the roll policy's inner hip and slides running tips the
-                                 block over sideways (`benchmarks/distill.py` measures both)
+                                 block over sideways (`benchmarks/mode_expert.py` measures both)
 Every branch reads only the observation, so one network can learn the whole expert.
 
 The student, an MLP of the walk policy's shape on the transform observation, is regressed on the
@@ -29,6 +29,7 @@ import io
 import json
 import math
 import pathlib
+import time
 from types import SimpleNamespace
 
 import jax
@@ -93,11 +94,17 @@ def _check_expert(policy: Policy, task: str, where) -> None:
     )
 
 
-def mode_expert(walk: Policy, roll: Policy, env):
+FOLDS = ("pose", "roll_policy")
+
+
+def mode_expert(walk: Policy, roll: Policy, env, fold: str = "pose"):
   """`expert(obs) -> (action [..., 7], scale output [..., 7])` for transform observations: the
   branch of the module docstring per command and pose. The scale outputs (Brax's pre-softplus
   standard deviations) are the acting policy's; the outer hips' under roll are the walk
-  policy's, since the roll policy never drove them."""
+  policy's, since the roll policy never drove them. `fold="roll_policy"` folds with the roll
+  policy driving the inner hip and slides (the outer hips sent to the fold), for comparison."""
+  if fold not in FOLDS:
+    raise ValueError(f"fold {fold!r}; valid: {', '.join(FOLDS)}")
   spec = env.task_spec
   for policy, task in ((walk, "walk"), (roll, "roll")):
     for key in ("ctrl_low", "ctrl_high", "max_step"):
@@ -124,7 +131,8 @@ def mode_expert(walk: Policy, roll: Policy, env):
     a_roll = jnp.where(outer, fold_pose, a_roll)
     hips = (base[..., pos] * half_range + centre)[..., : len(c.HIP_JOINTS)]
     folded = modes.performed(jnp, hips) == modes.ROLL
-    a_roll = jnp.where(folded[..., None], a_roll, fold_pose)
+    if fold == "pose":
+      a_roll = jnp.where(folded[..., None], a_roll, fold_pose)
     s_roll = jnp.where(outer, w[..., n:], r[..., n:])
     action = jnp.where(roll_cmd[..., None], a_roll, a_walk)
     scale = jnp.where(roll_cmd[..., None], s_roll, w[..., n:])
@@ -244,6 +252,7 @@ def distill(
   from tars3d_mjx.envs import make_env
   from tars3d_mjx.io import atomic_write_bytes
 
+  t_start = time.perf_counter()
   walk, roll = Policy.load(walk_path), Policy.load(roll_path)
   _check_expert(walk, "walk", walk_path)
   _check_expert(roll, "roll", roll_path)
@@ -327,6 +336,8 @@ def distill(
     record["rounds"].append(row)
     bar.update(1)
   bar.close()
+  record["env_steps"] = cfg.rounds * cfg.envs * steps  # simulated in the rounds (evaluations aside)
+  record["wall_s"] = time.perf_counter() - t_start
   return record
 
 

@@ -74,6 +74,7 @@ def test_dagger_regresses_a_commanded_student_on_the_expert_and_writes_a_policy_
   assert [r["beta"] for r in rounds] == [1.0, 0.5]
   assert rounds[1]["samples_total"] == rounds[0]["samples"] + rounds[1]["samples"] > 0
   assert rounds[0]["loss_last"] < 0.7 * rounds[0]["loss_first"]  # a fresh network, then fitted
+  assert record["env_steps"] == 2 * 4 * 30 and record["wall_s"] > 0
   student = Policy.load(out)
   assert student.spec.takes_command
   assert [k.shape for k in student.kernels] == [(37, 400), (400, 200), (200, 100), (100, 14)]
