@@ -761,11 +761,10 @@ def readme_block() -> str:
     "| --- | --- | --- | ---: | ---: | ---: |",
   ]
   for name, p in cards.items():
-    ev = p["eval"]
+    speed, falls = _eval_cells(p["eval"])[:2]
     lines.append(
       f"| [`policies/{name}.npz`](policies/{name}.md) | {p['task']} | {p['card']} | "
-      f"{p['train']['wall_s'] / 60:.1f} min | {ev['forward_speed_m_s']:.2f} m/s | "
-      f"{round(ev['fall_rate'] * ev['episodes'])} / {ev['episodes']} |"
+      f"{p['train']['wall_s'] / 60:.1f} min | {speed} | {falls} |"
     )
   lines += [
     "",
