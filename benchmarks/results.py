@@ -558,7 +558,9 @@ def distill_section() -> str:
       "roll command once the outer hips are folded, the fold pose until then) into one network of the "
       f"walk's shape: {cfg['rounds']} rounds of {cfg['envs']} episodes of {cfg['seconds']:g} s with commands "
       f"switching at random, the expert acting with probability 0.5^round, {cfg['updates']:,} Adam steps "
-      f"after each round on every sample so far. Each row: {cfg['eval_episodes']} episodes of the "
+      "after each round on every sample so far; the exported student's standard deviations are one per joint, the "
+      "same in every state (the median of the expert's, at least "
+      f"{cfg['min_std']:g}). Each row: {cfg['eval_episodes']} episodes of the "
       f"{cfg['eval_seconds']:g} s walk -> roll -> walk -> roll schedule.",
       "",
     ]

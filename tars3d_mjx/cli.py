@@ -660,9 +660,8 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--batch", type=int, help="minibatch size (default 1024)")
   p.add_argument("--learning-rate", dest="learning_rate", type=float, help="Adam's (default 1e-3)")
   p.add_argument(
-    "--scale-weight", dest="scale_weight", type=float, help="weight of the std outputs' error (default 0.1)"
+    "--min-std", dest="min_std", type=float, help="floor of the per-joint std PPO starts from (default 0.05)"
   )
-  p.add_argument("--min-std", dest="min_std", type=float, help="floor of the std targets (default 0.05)")
   p.add_argument(
     "--eval-episodes", dest="eval_episodes", type=int, help="per round on the eval schedule; 0: none (default 64)"
   )

@@ -13,12 +13,12 @@ policy made for its command:
 Every branch reads only the observation, so one network can learn the whole expert.
 
 The student, an MLP of the walk policy's shape on the transform observation, is regressed on the
-expert's actions (and on its standard-deviation outputs, which PPO starts from) over the states
-that a mixture of expert and student visits: DAgger (Ross et al. 2011), the expert acting with
-probability beta = 0.5 ** round, every round's samples kept. Commands switch at random times
-(the transform env's `command.hold_s`). The result is an exported policy file: run it with
-`tars3d run --policy ... --mode-schedule`, or fine-tune it with `tars3d train --task transform
---init-from` it (the critic warm-up first).
+expert's actions over the states that a mixture of expert and student visits: DAgger (Ross et
+al. 2011), the expert acting with probability beta = 0.5 ** round, every round's samples kept.
+Commands switch at random times (the transform env's `command.hold_s`). Its standard deviations,
+which PPO starts exploring with, are one per joint for every state (`with_constant_std`). The
+result is an exported policy file: run it with `tars3d run --policy ... --mode-schedule`, or
+fine-tune it with `tars3d train --task transform --init-from` it (the critic warm-up first).
 """
 
 from __future__ import annotations
@@ -50,10 +50,11 @@ class DistillConfig:
   updates: int = 8000  # gradient steps after each round, on all samples so far
   batch: int = 1024
   learning_rate: float = 1e-3  # Adam's, cosine-decayed to a tenth over each round's updates
-  scale_weight: float = 0.1  # weight of the standard-deviation outputs' error in the loss
-  # The standard deviations the student learns are the expert's, but at least this: where an
-  # expert's std collapsed to Brax's floor (1e-3), the first PPO update of the student measures
-  # a KL of thousands, and the KL-adaptive learning rate drops to zero.
+  # The student's standard deviations are one per joint, the same in every state: the median of
+  # the expert's over the samples, at least `min_std`. A student that learned the expert's
+  # state-dependent std (and stds collapsed to Brax's floor of 1e-3 where an expert never needed
+  # to explore) measured a KL of over 10,000 at its first PPO update, in states off the expert's
+  # path, and the KL-adaptive learning rate fell to zero.
   min_std: float = 0.05
   eval_episodes: int = 64  # per round, on the walk -> roll -> walk -> roll schedule (0: none)
   eval_seconds: float = 20.0
@@ -66,7 +67,7 @@ class DistillConfig:
     for key in ("seconds", "learning_rate", "eval_seconds"):
       if not getattr(self, key) > 0:
         raise ValueError(f"{key} = {getattr(self, key)} must be > 0")
-    for key in ("eval_episodes", "scale_weight", "min_std"):
+    for key in ("eval_episodes", "min_std"):
       if getattr(self, key) < 0:
         raise ValueError(f"{key} = {getattr(self, key)} must be >= 0")
 
@@ -151,17 +152,31 @@ def init_student(key, sizes: tuple) -> tuple:
   return tuple(layers)
 
 
-def student_loss(layers, norm, obs, action, scale, weight, scale_weight: float, min_std: float):
+def student_loss(layers, norm, obs, action, weight):
   """Weighted mean squared error of the student's action (tanh of its loc outputs) against the
-  expert's, plus `scale_weight` x that of its standard deviations (softplus of the scale
-  outputs, as Brax's tanh-normal takes them) against the expert's floored at `min_std`: the raw
-  scale outputs of a joint a policy never needed to explore reach -90, where every value below
-  -5 means the same std of ~0."""
+  expert's, summed over the joints."""
   out = network_output(jnp, obs, *norm, layers)
-  n = action.shape[-1]
-  std_err = (jax.nn.softplus(out[..., n:]) - jnp.maximum(jax.nn.softplus(scale), min_std)) ** 2
-  err = jnp.sum((jnp.tanh(out[..., :n]) - action) ** 2, -1) + scale_weight * jnp.sum(std_err, -1)
+  err = jnp.sum((jnp.tanh(out[..., : action.shape[-1]]) - action) ** 2, -1)
   return jnp.sum(err * weight) / jnp.maximum(jnp.sum(weight), 1.0)
+
+
+def student_std(scale_outputs, min_std: float) -> np.ndarray:
+  """[actions] the student's standard deviation per joint from the expert's scale outputs
+  [samples, actions] (Brax's pre-softplus values): their median std, at least `min_std`."""
+  std = np.log1p(np.exp(-np.abs(scale_outputs))) + np.maximum(scale_outputs, 0.0)  # a stable softplus
+  return np.maximum(np.median(std, axis=0), min_std).astype(np.float32)
+
+
+def with_constant_std(layers, std) -> tuple:
+  """`layers` whose scale outputs are `std` (through Brax's softplus) in every state: the last
+  layer's scale columns get zero weights and the inverse softplus of `std` as biases."""
+  *hidden, (kernel, bias) = layers
+  kernel, bias = np.array(kernel), np.array(bias)
+  n = kernel.shape[1] // 2
+  std = np.asarray(std, np.float64)
+  kernel[:, n:] = 0.0
+  bias[n:] = std + np.log(-np.expm1(-std))  # log(expm1(std)), stable for small and large std
+  return tuple(hidden) + ((kernel, bias),)
 
 
 def _collect_fn(env, expert, envs: int, steps: int):
@@ -200,20 +215,18 @@ def _round_schedule(learning_rate: float, updates: int):
   return rate
 
 
-def _fit_fn(optimizer, updates: int, batch: int, scale_weight: float, min_std: float):
+def _fit_fn(optimizer, updates: int, batch: int):
   """jit(layers, opt_state, norm, buffer, count, rng) -> (layers, opt_state, first and last
   minibatch loss): `updates` Adam steps on minibatches drawn from the first `count` samples of a
   fixed-size buffer (one program for every round)."""
 
   def fit(layers, opt_state, norm, buffer, count, rng):
-    obs, action, scale = buffer
+    obs, action = buffer
 
     def body(carry, key):
       layers, opt_state = carry
       idx = jax.random.randint(key, (batch,), 0, count)
-      loss, grads = jax.value_and_grad(student_loss)(
-        layers, norm, obs[idx], action[idx], scale[idx], jnp.ones(batch), scale_weight, min_std
-      )
+      loss, grads = jax.value_and_grad(student_loss)(layers, norm, obs[idx], action[idx], jnp.ones(batch))
       step, opt_state = optimizer.update(grads, opt_state, layers)
       return (jax.tree_util.tree_map(lambda p, u: p + u, layers, step), opt_state), loss
 
@@ -273,7 +286,7 @@ def distill(
   optimizer = optax.adam(_round_schedule(cfg.learning_rate, cfg.updates))
   opt_state = optimizer.init(layers)
   collect = _collect_fn(env, expert, cfg.envs, steps)
-  fit = _fit_fn(optimizer, cfg.updates, cfg.batch, cfg.scale_weight, cfg.min_std)
+  fit = _fit_fn(optimizer, cfg.updates, cfg.batch)
   capacity = cfg.rounds * cfg.envs * steps
   buffer = [
     np.zeros((capacity, obs_size), np.float32),
@@ -316,7 +329,10 @@ def distill(
     if norm is None:
       seen = buffer[0][:count]
       norm = (jnp.asarray(seen.mean(0)), jnp.asarray(np.maximum(seen.std(0), 1e-2)))
-    layers, opt_state, first, last = fit(layers, opt_state, norm, tuple(jnp.asarray(b) for b in buffer), count, k_fit)
+    layers, opt_state, first, last = fit(
+      layers, opt_state, norm, tuple(jnp.asarray(b) for b in buffer[:2]), count, k_fit
+    )
+    std = student_std(buffer[2][:count], cfg.min_std)
     row = {
       "round": r,
       "beta": beta,
@@ -324,8 +340,10 @@ def distill(
       "samples_total": count,
       "loss_first": float(first),
       "loss_last": float(last),
+      "std": std.tolist(),
     }
-    arrays = policy_arrays(env, layers, np.asarray(norm[0]), np.asarray(norm[1]), checksum)
+    exported = with_constant_std(layers, std)
+    arrays = policy_arrays(env, exported, np.asarray(norm[0]), np.asarray(norm[1]), checksum)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(out_path, buf.getvalue())

@@ -77,6 +77,9 @@ def test_dagger_regresses_a_commanded_student_on_the_expert_and_writes_a_policy_
   assert record["env_steps"] == 2 * 4 * 30 and record["wall_s"] > 0
   student = Policy.load(out)
   assert student.spec.takes_command
+  assert np.all(student.kernels[-1][:, 7:] == 0)  # one std per joint, the same in every state
+  assert np.all(np.log1p(np.exp(student.biases[-1][7:])) >= cfg.min_std - 1e-6)
+  assert len(rounds[-1]["std"]) == 7
   assert [k.shape for k in student.kernels] == [(37, 400), (400, 200), (200, 100), (100, 14)]
   env = make_env("transform")
   tree, record = training.init_from_policy_file(out, env, {})
@@ -84,24 +87,32 @@ def test_dagger_regresses_a_commanded_student_on_the_expert_and_writes_a_policy_
   assert np.all(student.obs_std > 0)
 
 
-def test_the_student_loss_floors_the_experts_std_and_counts_the_action_error():
+def test_the_student_loss_is_the_action_error_and_its_std_is_one_per_joint():
   import jax.numpy as jnp
 
-  std = 0.2
-  raw = float(np.log(np.expm1(std)))  # the scale output whose softplus is `std`
-  layers = ((jnp.zeros((3, 14)), jnp.concatenate([jnp.zeros(7), jnp.full(7, raw)])),)
+  from tars3d_mjx.runtime.policy import network_output
+
+  layers = ((jnp.zeros((3, 14)), jnp.zeros(14)),)
   norm, obs, weight = (jnp.zeros(3), jnp.ones(3)), jnp.zeros((2, 3)), jnp.ones(2)
+  loss = float(distill.student_loss(layers, norm, obs, jnp.full((2, 7), 0.5), weight))
+  assert loss == pytest.approx(7 * 0.25, rel=1e-5)  # tanh(0) = 0 against 0.5 on every joint
+  assert float(distill.student_loss(layers, norm, obs, jnp.zeros((2, 7)), weight)) == 0.0
 
-  def loss(action, scale, min_std):
-    return float(distill.student_loss(layers, norm, obs, action, scale, weight, 0.1, min_std))
-
-  zeros = jnp.zeros((2, 7))
-  assert loss(zeros, jnp.full((2, 7), raw), 0.05) == pytest.approx(0.0, abs=1e-9)
-  # An expert std collapsed to ~0 is taught as min_std: 7 joints x 0.1 x (0.2 - 0.05)^2.
-  assert loss(zeros, jnp.full((2, 7), -80.0), 0.05) == pytest.approx(7 * 0.1 * 0.15**2, rel=1e-4)
-  assert loss(zeros, jnp.full((2, 7), -80.0), 0.0) == pytest.approx(7 * 0.1 * 0.2**2, rel=1e-4)
-  # The action error: tanh(0) = 0 against 0.5 on every joint.
-  assert loss(jnp.full((2, 7), 0.5), jnp.full((2, 7), raw), 0.05) == pytest.approx(7 * 0.25, rel=1e-5)
+  # The expert's scale outputs: one joint's std collapsed (-80: ~0), the others softplus^-1(0.3).
+  raw = float(np.log(np.expm1(0.3)))
+  scales = np.full((5, 7), raw, np.float32)
+  scales[:, 2] = -80.0
+  std = distill.student_std(scales, min_std=0.05)
+  np.testing.assert_allclose(std, [0.3, 0.3, 0.05, 0.3, 0.3, 0.3, 0.3], rtol=1e-5)
+  rng = np.random.default_rng(0)
+  fitted = ((rng.normal(size=(3, 8)), rng.normal(size=8)), (rng.normal(size=(8, 14)), rng.normal(size=14)))
+  constant = distill.with_constant_std(fitted, std)
+  obs = rng.normal(size=(4, 3))
+  out = network_output(np, obs, np.zeros(3), np.ones(3), constant)
+  np.testing.assert_allclose(np.log1p(np.exp(out[:, 7:])), np.broadcast_to(std, (4, 7)), rtol=1e-5)
+  np.testing.assert_allclose(
+    out[:, :7], network_output(np, obs, np.zeros(3), np.ones(3), fitted)[:, :7]
+  )  # the locs kept
 
 
 def test_the_distill_command_takes_every_setting():
