@@ -27,7 +27,8 @@
 #             CATALOGUE_ROLL_STEPS env steps per point (30M / 20M), CATALOGUE_S seconds (540);
 #             results (no checkpoints) in $OUT/catalogue/catalogue.tgz
 #   transform the default `tars3d train --task transform --init-from policies/walk.npz` (the shipped
-#             walk; TRANSFORM_INIT= starts from scratch), seed 0 ($TRANSFORM_S seconds); then
+#             walk; TRANSFORM_INIT=policies/transform_distilled.npz starts from the DAgger student of
+#             `tars3d distill`, TRANSFORM_INIT= from scratch), seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
 #             runtime `sim` backend on the same schedule

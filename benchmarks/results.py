@@ -658,7 +658,7 @@ def transform_section() -> str:
     parts.append(
       "Not measured yet: no transform policy has been trained on a GPU. The command: "
       "`STAGES=transform bash benchmarks/gpu_campaign.sh` (trains `tars3d train --task transform --init-from "
-      "policies/walk.npz`, evaluates 256 "
+      "policies/walk.npz`, or from the DAgger student with `TRANSFORM_INIT=policies/transform_distilled.npz`, evaluates 256 "
       "episodes with a GIF, runs the exported policy through the runtime `sim` backend on the same schedule); "
       "save its `transform_eval.json` as `benchmarks/results/transform_eval_<card>.json` with `card`, `date` and "
       "`command` added."
