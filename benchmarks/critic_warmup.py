@@ -85,7 +85,7 @@ def main(argv=None) -> None:
     cells = {e["step"]: f"{e['speed_m_s']:.3f} m/s, {e['episode_length']:.0f} long" for e in r["evals"]}
     print(f"| {r['variant']} | {r['seed']} | " + " | ".join(cells.get(s, "-") for s in steps) + " |")
   if args.json:
-    from tars3d_mjx.io import atomic_write_text
+    from tars3d_mjx.io import write_report
 
     payload = {
       "task": args.task,
@@ -96,7 +96,7 @@ def main(argv=None) -> None:
       "command": "python benchmarks/critic_warmup.py " + shlex.join(argv if argv is not None else sys.argv[1:]),
       "results": results,
     }
-    atomic_write_text(args.json, json.dumps(payload, indent=2))
+    write_report(payload, args.json)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import pathlib
 import shlex
 import sys
@@ -77,7 +76,7 @@ def main(argv=None) -> None:
     times = " / ".join(f"{v:.1f}" for v in m["fall_times_s"].values()) or "-"
     print(f"| {fold} | {m['fall_rate']:.0%} | {cells[0]} | {cells[1]} | {phases} | {times} |")
   if args.json:
-    from tars3d_mjx.io import atomic_write_text
+    from tars3d_mjx.io import write_report
 
     payload = {
       "walk_policy": args.walk,
@@ -88,7 +87,7 @@ def main(argv=None) -> None:
       "command": "python benchmarks/mode_expert.py " + shlex.join(argv if argv is not None else sys.argv[1:]),
       "results": results,
     }
-    atomic_write_text(args.json, json.dumps(payload, indent=2))
+    write_report(payload, args.json)
 
 
 if __name__ == "__main__":

@@ -355,12 +355,13 @@ def _cmd_distill(args) -> int:
 
   from tars3d_mjx import distill
   from tars3d_mjx.config import parse_assignments
+  from tars3d_mjx.io import write_report
 
   given = {f.name: getattr(args, f.name) for f in dataclasses.fields(distill.DistillConfig)}
   cfg = distill.DistillConfig(**{k: v for k, v in given.items() if v is not None})
   record = distill.distill(args.walk, args.roll, args.output, cfg, parse_assignments(args.set) or None)
   if args.json:
-    distill.write_record(dict(record, command=" ".join(["tars3d", *sys.argv[1:]])), args.json)
+    write_report(dict(record, command=" ".join(["tars3d", *sys.argv[1:]])), args.json)
   print(f"wrote {args.output}" + (f" and {args.json}" if args.json else ""))
   return 0
 

@@ -28,7 +28,6 @@ import hashlib
 import io
 import json
 import math
-import pathlib
 import time
 from types import SimpleNamespace
 
@@ -40,6 +39,7 @@ from tars3d_mjx import constants as c
 from tars3d_mjx import modes
 from tars3d_mjx.observation import OBS_SIZE, OBS_SLICES
 from tars3d_mjx.runtime.policy import Policy, network_output
+from tars3d_mjx.spec import check_same_action_mapping
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,10 +51,10 @@ class DistillConfig:
   batch: int = 1024
   learning_rate: float = 1e-3  # Adam's, cosine-decayed to a tenth over each round's updates
   # The student's standard deviations are one per joint, the same in every state: the median of
-  # the expert's over the samples, at least `min_std`. A student that learned the expert's
-  # state-dependent std (and stds collapsed to Brax's floor of 1e-3 where an expert never needed
-  # to explore) measured a KL of over 10,000 at its first PPO update, in states off the expert's
-  # path, and the KL-adaptive learning rate fell to zero.
+  # the expert's over the samples, at least `min_std`. Learned state by state from the expert,
+  # they collapse toward Brax's floor (1e-3) off its path and where an expert never needed to
+  # explore; PPO's first update from such a student moves it so far by its KL that the
+  # KL-adaptive learning rate falls to zero.
   min_std: float = 0.05
   eval_episodes: int = 64  # per round, on the walk -> roll -> walk -> roll schedule (0: none)
   eval_seconds: float = 20.0
@@ -108,9 +108,7 @@ def mode_expert(walk: Policy, roll: Policy, env, fold: str = "pose"):
     raise ValueError(f"fold {fold!r}; valid: {', '.join(FOLDS)}")
   spec = env.task_spec
   for policy, task in ((walk, "walk"), (roll, "roll")):
-    for key in ("ctrl_low", "ctrl_high", "max_step"):
-      if not np.allclose(getattr(policy.spec, key), getattr(spec, key), atol=1e-6):
-        raise ValueError(f"the {task} policy's {key} differs from the transform env's")
+    check_same_action_mapping(policy.spec, spec, f"the {task} expert", "the transform env's")
   low, high = np.asarray(spec.ctrl_low), np.asarray(spec.ctrl_high)
   fold_pose = jnp.asarray(_action_of(np.array(list(c.ROLL_HIPS_RAD) + [0.0] * len(c.SLIDE_JOINTS)), low, high))
   outer = np.zeros(len(low), bool)
@@ -272,7 +270,6 @@ def distill(
   env = make_env("transform", env_overrides)
   expert = mode_expert(walk, roll, env)
   eval_env = make_env("transform", dict(env_overrides or {}, **{"command.schedule": ev.TRANSFORM_SCHEDULE}))
-  eval_expert = mode_expert(walk, roll, eval_env)
   steps = int(round(cfg.seconds / env.dt))
   obs_size, n = env.policy_observation_size, env.action_size
   sizes = (obs_size,) + tuple(int(k.shape[1]) for k in walk.kernels[:-1]) + (2 * n,)
@@ -310,17 +307,15 @@ def distill(
 
   if cfg.eval_episodes:
     log("evaluating the mode expert on the walk -> roll -> walk -> roll schedule ...")
-    record["expert"] = schedule_metrics(lambda obs: eval_expert(eval_env.policy_obs(obs))[0])
+    record["expert"] = schedule_metrics(lambda obs: expert(eval_env.policy_obs(obs))[0])
     log(f"  expert: {_describe(record['expert'])}")
   bar = tqdm(total=cfg.rounds, desc="DAgger rounds", disable=not progress)
   for r in range(cfg.rounds):
     beta = 0.5**r
     key, k_run, k_fit = jax.random.split(key, 3)
-    if norm is None:  # the student's normaliser: the statistics of round 0 (the expert acting)
-      norm_for_collect = (jnp.zeros(obs_size), jnp.ones(obs_size))
-    else:
-      norm_for_collect = norm
-    obs, a_exp, s_exp, alive = (np.asarray(x) for x in collect(layers, norm_for_collect, beta, k_run))
+    # Round 0's expert acts alone (beta 1): the student's normaliser comes from its samples.
+    identity = (jnp.zeros(obs_size), jnp.ones(obs_size))
+    obs, a_exp, s_exp, alive = (np.asarray(x) for x in collect(layers, norm or identity, beta, k_run))
     keep = alive.reshape(-1)
     new = int(keep.sum())
     for dst, src in zip(buffer, (obs, a_exp, s_exp)):
@@ -370,10 +365,3 @@ def _describe(m: dict) -> str:
       )
   speeds = ", ".join(f"{k} {v:.2f} m/s" for k, v in m["speed_by_mode_m_s"].items())
   return "; ".join(parts) + (f"; {speeds}" if speeds else "")
-
-
-def write_record(record: dict, path) -> pathlib.Path:
-  from tars3d_mjx.io import atomic_write_text
-
-  atomic_write_text(path, json.dumps(record, indent=2) + "\n")
-  return pathlib.Path(path)

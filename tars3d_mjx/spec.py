@@ -82,6 +82,21 @@ class RobotLimits:
   control_dt_s: float
 
 
+def check_same_action_mapping(theirs: TaskSpec, mine: TaskSpec, where: str, whose: str = "the env's") -> None:
+  """Raise ValueError unless `theirs` (a policy's) maps actions onto joint targets as `mine`
+  does: the same joint names, target ranges, rate limits and control period."""
+  if tuple(theirs.joint_names) != tuple(mine.joint_names):
+    raise ValueError(f"{where}: its policy drives {theirs.joint_names}, {whose} {mine.joint_names}")
+  for key in ("ctrl_low", "ctrl_high", "max_step"):
+    if not np.allclose(getattr(theirs, key), getattr(mine, key), atol=1e-6):
+      raise ValueError(
+        f"{where}: its action mapping's {key} {np.round(getattr(theirs, key), 4).tolist()} differs from "
+        f"{whose} {np.round(getattr(mine, key), 4).tolist()}"
+      )
+  if abs(theirs.control_dt_s - mine.control_dt_s) > 1e-9:
+    raise ValueError(f"{where}: its control period {theirs.control_dt_s} s differs from {whose} {mine.control_dt_s} s")
+
+
 def robot_limits() -> RobotLimits:
   """The limits from the robot's numbers (constants.py), the same the MJCF model is built from."""
   from tars3d_mjx import constants as c

@@ -21,6 +21,7 @@ import numpy as np
 
 from tars3d_mjx import compat, rundir, timing
 from tars3d_mjx import ppo_config as ppo_lib
+from tars3d_mjx import spec as spec_lib
 from tars3d_mjx.config import apply_overrides
 
 # Env settings a resumed run may change: the reward's (weights, target speed). The observation, the
@@ -156,19 +157,7 @@ def init_from_policy_file(path, env, ppo_cfg, ppo_overrides=None) -> tuple[dict,
     raise ValueError(
       f"{where}: its policy observes {layout}, the {env.__class__.__name__.lower()} env {tuple(env.observation_layout)}"
     )
-  mine, theirs = env.task_spec, policy.spec
-  if tuple(theirs.joint_names) != tuple(mine.joint_names):
-    raise ValueError(f"{where}: its policy drives {theirs.joint_names}, the env {mine.joint_names}")
-  for key in ("ctrl_low", "ctrl_high", "max_step"):
-    if not np.allclose(getattr(theirs, key), getattr(mine, key), atol=1e-6):
-      raise ValueError(
-        f"{where}: its action mapping's {key} {np.round(getattr(theirs, key), 4).tolist()} differs from "
-        f"the env's {np.round(getattr(mine, key), 4).tolist()}"
-      )
-  if abs(theirs.control_dt_s - mine.control_dt_s) > 1e-9:
-    raise ValueError(
-      f"{where}: its control period {theirs.control_dt_s} s differs from the env's {mine.control_dt_s} s"
-    )
+  spec_lib.check_same_action_mapping(policy.spec, env.task_spec, where)
   hidden = tuple(int(k.shape[1]) for k in policy.kernels[:-1])
   for key, value in (("policy_layers", hidden), ("normalize_observations", True)):
     given = (ppo_overrides or {}).get(key)
