@@ -1,13 +1,15 @@
 """The mode expert of `tars3d distill` on the walk -> roll -> walk -> roll schedule, folding two
 ways: with the fold pose (the expert `tars3d distill` uses) and with the roll policy driving the
-inner hip and slides while the outer hips fold (`distill.mode_expert(fold=...)`).
+inner hip and slides while the outer hips fold (`distill.mode_expert(fold=...)`); with
+`--student`, also a commanded policy file (e.g. the student `tars3d distill` wrote) on the same
+episodes.
 
 Per variant: the schedule metrics of `evaluate.transform_metrics` (falls, transitions, speed per
 mode) and when the falls come (10th, 50th and 90th percentile of the fall times, and the share of
 falls in each commanded phase of the schedule).
 
 Usage: python benchmarks/mode_expert.py [--walk policies/walk.npz] [--roll policies/roll.npz]
-       [--episodes 64] [--seed 1] [--json out.json]
+       [--student policies/transform_distilled.npz] [--episodes 64] [--seed 1] [--json out.json]
 """
 
 from __future__ import annotations
@@ -22,22 +24,31 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def measure(walk_path, roll_path, fold: str, episodes: int, seed: int) -> dict:
+def measure(walk_path, roll_path, fold: str, episodes: int, seed: int, student_path=None) -> dict:
+  """Schedule metrics of the mode expert folding by `fold`, or (`student_path`) of that
+  commanded policy file acting deterministically."""
   import jax
+  import jax.numpy as jnp
   import numpy as np
 
   from tars3d_mjx import distill, modes
   from tars3d_mjx import evaluate as ev
   from tars3d_mjx.envs import make_env
-  from tars3d_mjx.runtime.policy import Policy
+  from tars3d_mjx.runtime.policy import Policy, network_output
 
   env = make_env("transform", {"command.schedule": ev.TRANSFORM_SCHEDULE})
-  expert = distill.mode_expert(Policy.load(walk_path), Policy.load(roll_path), env, fold=fold)
+  if student_path is None:
+    expert = distill.mode_expert(Policy.load(walk_path), Policy.load(roll_path), env, fold=fold)
+    act = lambda obs: expert(obs)[0]
+  else:
+    student = Policy.load(student_path)
+    net = (jnp.asarray(student.obs_mean), jnp.asarray(student.obs_std), distill._layers(student))
+    act = lambda obs: jnp.tanh(network_output(jnp, obs, *net)[..., : student.action_size])
   seconds = 20.0
   steps = int(round(seconds / env.dt))
-  arrays = jax.jit(
-    lambda rng: ev.transform_arrays(env, lambda obs: expert(env.policy_obs(obs))[0], episodes, steps, rng)
-  )(jax.random.PRNGKey(seed))
+  arrays = jax.jit(lambda rng: ev.transform_arrays(env, lambda obs: act(env.policy_obs(obs)), episodes, steps, rng))(
+    jax.random.PRNGKey(seed)
+  )
   out = ev.transform_metrics_from_arrays(arrays, env.dt)
   done = np.asarray(arrays[2])
   fell = done.any(0)
@@ -57,6 +68,7 @@ def main(argv=None) -> None:
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   parser.add_argument("--walk", default="policies/walk.npz")
   parser.add_argument("--roll", default="policies/roll.npz")
+  parser.add_argument("--student", help="also this commanded policy file (e.g. policies/transform_distilled.npz)")
   parser.add_argument("--episodes", type=int, default=64)
   parser.add_argument("--seed", type=int, default=1)
   parser.add_argument("--json")
@@ -64,12 +76,16 @@ def main(argv=None) -> None:
   from tars3d_mjx import distill
 
   results = {fold: measure(args.walk, args.roll, fold, args.episodes, args.seed) for fold in distill.FOLDS}
+  if args.student:
+    results["student"] = measure(args.walk, args.roll, "pose", args.episodes, args.seed, args.student)
   print("| fold | falls | walk->roll | roll->walk | falls by phase | fall times p10 / p50 / p90 |")
   print("| --- | ---: | ---: | ---: | --- | --- |")
   for fold, m in results.items():
     t = m["transitions"]
     cells = [
-      f"{t[d]['success_rate']:.0%} in {t[d]['median_time_s']:.2f} s" if d in t and t[d]["median_time_s"] else "-"
+      f"{t[d]['success_rate']:.0%} in {t[d]['median_time_s']:.2f} s, held {t[d]['held_rate']:.0%}"
+      if d in t and t[d]["median_time_s"]
+      else "-"
       for d in ("walk->roll", "roll->walk")
     ]
     phases = ", ".join(f"{k} {v:.0%}" for k, v in m["falls_by_phase"].items())
@@ -81,6 +97,7 @@ def main(argv=None) -> None:
     payload = {
       "walk_policy": args.walk,
       "roll_policy": args.roll,
+      "student_policy": args.student,
       "episodes": args.episodes,
       "seed": args.seed,
       "date": datetime.date.today().isoformat(),

@@ -536,7 +536,8 @@ def _transition_cell(t: dict, direction: str) -> str:
   if row is None:
     return "-"
   median = "-" if row["median_time_s"] is None else f"{row['median_time_s']:.2f} s"
-  return f"{row['success_rate']:.0%}, median {median}"
+  held = f", held {row['held_rate']:.0%}" if "held_rate" in row else ""  # measured since the held metric
+  return f"{row['success_rate']:.0%}, median {median}{held}"
 
 
 def _mode_speed(t: dict, mode: str) -> str:
@@ -592,22 +593,38 @@ def distill_section() -> str:
       rows.append([FOLD_NAMES.get(fold, fold)] + _schedule_cells(m)[:4] + [phases, times])
     parts += [
       "The mode expert folding two ways (`benchmarks/mode_expert.py`): with the fold pose, as `tars3d distill` does, and "
-      "with the roll policy driving the inner hip and slides while the outer hips fold. "
+      "with the roll policy driving the inner hip and slides while the outer hips fold"
+      + (f"; and the student `{r['student_policy']}` on the same episodes. " if r.get("student_policy") else ". ")
+      + "A transition is held when its mode is still performed through the last second of its phase. "
       f"{r['episodes']} episodes of the schedule each; the falls by phase are the shares of the falls in walk 0-5 s, "
       "roll 5-10 s, walk 10-15 s and roll 15-20 s.",
       "",
       _table(
-        ["fold", "falls", "mode performed", "walk->roll", "roll->walk", "falls by phase", "fall times p10 / p50 / p90"],
+        [
+          "policy",
+          "falls",
+          "mode performed",
+          "walk->roll",
+          "roll->walk",
+          "falls by phase",
+          "fall times p10 / p50 / p90",
+        ],
         rows,
       ),
       "",
       _source(r["card"], r["date"], r["command"], path),
       "",
     ]
+    if r.get("note"):
+      parts += [r["note"], ""]
   return "\n".join(parts)
 
 
-FOLD_NAMES = {"pose": "the fold pose", "roll_policy": "the roll policy"}
+FOLD_NAMES = {
+  "pose": "expert, folding by the fold pose",
+  "roll_policy": "expert, folding by the roll policy",
+  "student": "the student (no expert)",
+}
 
 
 def _schedule_cells(t: dict) -> list[str]:

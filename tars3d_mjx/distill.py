@@ -361,7 +361,9 @@ def _describe(m: dict) -> str:
     if direction in t:
       median = t[direction]["median_time_s"]
       parts.append(
-        f"{direction} {t[direction]['success_rate']:.0%}" + (f" in {median:.2f} s" if median is not None else "")
+        f"{direction} {t[direction]['success_rate']:.0%}"
+        + (f" in {median:.2f} s" if median is not None else "")
+        + f", held {t[direction]['held_rate']:.0%}"
       )
   speeds = ", ".join(f"{k} {v:.2f} m/s" for k, v in m["speed_by_mode_m_s"].items())
   return "; ".join(parts) + (f"; {speeds}" if speeds else "")

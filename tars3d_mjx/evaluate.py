@@ -158,19 +158,34 @@ def transform_arrays(env, policy, episodes: int, steps: int, rng):
   return rollout(env, policy, state, steps, record)[1]
 
 
-def transform_metrics_from_arrays(arrays, dt: float, settle_steps: int = 10) -> dict:
-  """Falls, transitions (success and median time per direction) and the speed in each commanded
-  mode, from `transform_arrays` (numpy); an episode ends at its first fall, and a transition
-  counts as done once the performed mode equals the command for `settle_steps` steps."""
+HELD_S = 1.0  # a transition holds when its mode is performed through this last second of its phase
+
+
+def transform_metrics_from_arrays(arrays, dt: float, settle_steps: int = 10, held_s: float = HELD_S) -> dict:
+  """Falls, transitions and the speed in each commanded mode, from `transform_arrays` (numpy).
+
+  An episode ends at its first fall. Per direction: `success_rate`, the share of transitions done
+  (the performed mode equal to the command for `settle_steps` steps in a row) and their
+  `median_time_s`; `held_rate`, the share after which the commanded mode is still performed in
+  every step of the last `held_s` of its phase, the episode alive to the phase's end. A
+  transition can succeed and not hold: reached for a moment, then lost again or a fall."""
   commanded, performed, done, speed = map(np.asarray, arrays)
   steps, episodes = done.shape
   alive = np.cumprod(1.0 - done, axis=0) > 0  # alive after each step
   alive_before = np.concatenate([np.ones((1, episodes), bool), alive[:-1]])
+  held_steps = max(1, int(round(held_s / dt)))
   by_direction: dict[str, list] = {}
+  held: dict[str, list] = {}
   for e in range(episodes):
     length = int(alive[:, e].sum())
     for t in modes.transitions(commanded[:length, e], performed[:length, e], dt, settle_steps):
       by_direction.setdefault(t["direction"], []).append(t["time_s"])
+    changes = np.flatnonzero(commanded[1:, e] != commanded[:-1, e]) + 1
+    for n, start in enumerate(changes[changes < length]):
+      end = changes[n + 1] if n + 1 < len(changes) else steps
+      window = performed[max(start, end - held_steps) : end, e]
+      direction = f"{modes.MODES[commanded[start - 1, e]]}->{modes.MODES[commanded[start, e]]}"
+      held.setdefault(direction, []).append(bool(alive[end - 1, e] and (window == commanded[start, e]).all()))
   out = {
     "episodes": episodes,
     "seconds": steps * dt,
@@ -185,6 +200,7 @@ def transform_metrics_from_arrays(arrays, dt: float, settle_steps: int = 10) -> 
       "count": len(times),
       "success_rate": len(done_times) / len(times),
       "median_time_s": float(np.median(done_times)) if done_times else None,
+      "held_rate": float(np.mean(held[direction])),
     }
   for i, name in enumerate(modes.MODES):
     mask = alive_before & (commanded == i)
@@ -285,7 +301,10 @@ def format_metrics(m: dict) -> str:
     )
     for direction, row in t["transitions"].items():
       median = "-" if row["median_time_s"] is None else f"{row['median_time_s']:.2f} s"
-      lines.append(f"  {direction:<11} {row['success_rate']:.0%} of {row['count']}, median {median}")
+      lines.append(
+        f"  {direction:<11} {row['success_rate']:.0%} of {row['count']}, median {median}, "
+        f"held to the phase's end {row['held_rate']:.0%}"
+      )
     for mode, speed in t["speed_by_mode_m_s"].items():
       lines.append(f"  speed commanded {mode:<5} {speed:+.3f} m/s")
   return "\n".join(lines)

@@ -77,3 +77,26 @@ def test_evaluate_names_the_complete_steps_and_runs_under_other_physics(tiny_rol
     == rundir.env_from_run(rundir.read_run_config(tiny_roll_run)).config.reward.scales.alive
   )
   assert metrics["physics"] == other
+
+
+def test_transform_metrics_held_rate_counts_only_transitions_kept_to_the_phase_end():
+  from tars3d_mjx import modes
+
+  dt, n = 0.1, 40  # four phases of 1 s: walk, roll, walk, roll
+  commanded = np.repeat([0, 1, 0, 1], 10)[:, None].repeat(3, 1)
+  performed = commanded.copy()
+  done = np.zeros((n, 3))
+  # episode 1 reaches roll in the second phase for 3 steps, then falls back to between.
+  performed[10:20, 1] = [modes.BETWEEN, 1, 1, 1, modes.BETWEEN] + [modes.BETWEEN] * 5
+  # episode 2 falls in the third phase, after walking for a while.
+  done[27, 2] = 1.0
+  m = evaluate.transform_metrics_from_arrays(
+    (commanded, performed, done, np.zeros((n, 3))), dt, settle_steps=3, held_s=0.5
+  )
+  rows = m["transitions"]
+  # walk->roll: three at step 10 (episode 1 reached, not held) and two at step 30 (episode 2 fell before).
+  assert rows["walk->roll"]["count"] == 5 and rows["walk->roll"]["success_rate"] == 1.0
+  assert rows["walk->roll"]["held_rate"] == pytest.approx(4 / 5)
+  # roll->walk at step 20 in all three; episode 2 does not live to that phase's end.
+  assert rows["roll->walk"]["count"] == 3 and rows["roll->walk"]["held_rate"] == pytest.approx(2 / 3)
+  assert m["fall_rate"] == pytest.approx(1 / 3)
