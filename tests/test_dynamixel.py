@@ -1,5 +1,6 @@
 """The `dynamixel` backend end to end through the real dynamixel-sdk against the bus emulator."""
 
+import dataclasses
 import pathlib
 import time
 
@@ -16,6 +17,11 @@ from tars3d_mjx.runtime.emulator import ServoBusEmulator
 
 # The servo bus in real time against its emulator process: no other test runs beside these.
 pytestmark = pytest.mark.realtime
+
+# The emulator answers from a process of its own, which a loaded machine (CI's 2 cores, shared)
+# can leave waiting longer than the SDK's timeout at the robot's 2 ms latency timer (2 x 2 + 2 ms
+# plus the bytes). Its backends use the USB adapter's default timer, 16 ms: 34 ms to answer.
+EMULATOR = RobotConfig(latency_timer_ms=16.0)
 
 
 def test_protocol_framing():
@@ -45,7 +51,7 @@ def _emulated_bus():
   """(env, emulator, backend): the roll env's start pose on an emulated bus, closed after use."""
   env = compiled("roll")[0]
   emulator = ServoBusEmulator(initial_joints=np.asarray(env.init_joints))
-  backend = DynamixelBackend(emulator.port_name)
+  backend = DynamixelBackend(emulator.port_name, EMULATOR)
   yield env, emulator, backend
   backend.close()
   emulator.close()
@@ -161,7 +167,7 @@ def test_a_set_up_that_fails_midway_leaves_no_servo_torqued():
         assert emulator.table(dxl_id)[dxl.ADDR_TORQUE_ENABLE] == 1
     finally:
       port.closePort()
-    config = RobotConfig(ids=(1, 2, 3, 4, 5, 6, 99))
+    config = dataclasses.replace(EMULATOR, ids=(1, 2, 3, 4, 5, 6, 99))
     with pytest.raises(ConnectionError, match="servo 99 does not answer"):
       DynamixelBackend(emulator.port_name, config)
     # The servos' own control tables, read from the emulator rather than over the bus, where a
@@ -258,7 +264,7 @@ def test_the_imu_is_read_before_torque_on_and_a_missed_reply_gets_another_try():
   try:
     # No IMU at ID 201: the set-up fails with the servos never torqued, and says why.
     with pytest.raises(ConnectionError, match=r"set-up: no reading from the IMU in 3 tries: IMU 201"):
-      DynamixelBackend(emulator.port_name, RobotConfig(imu_id=201))
+      DynamixelBackend(emulator.port_name, dataclasses.replace(EMULATOR, imu_id=201))
     assert all(emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] == 0 for i in RobotConfig().ids)
 
     class MissesOnce(BusImu):
@@ -270,7 +276,7 @@ def test_the_imu_is_read_before_torque_on_and_a_missed_reply_gets_another_try():
           raise ConnectionError("IMU 200: [TxRxResult] There is no status packet!")
         return super().read()
 
-    backend = DynamixelBackend(emulator.port_name, imu=MissesOnce())
+    backend = DynamixelBackend(emulator.port_name, EMULATOR, imu=MissesOnce())
     try:
       assert MissesOnce.calls == 2 and backend.read().ok
       assert all(emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] == 1 for i in backend.config.ids)
@@ -283,7 +289,9 @@ def test_the_imu_is_read_before_torque_on_and_a_missed_reply_gets_another_try():
 def test_preflight_refuses_a_pose_outside_the_ranges():
   emulator = ServoBusEmulator()
   try:
-    wrong = RobotConfig(offsets=(0, 0, 0, 1500, 0, 0, 0))  # a slide read 1500 ticks off: far outside its travel
+    wrong = dataclasses.replace(
+      EMULATOR, offsets=(0, 0, 0, 1500, 0, 0, 0)
+    )  # a slide read 1500 ticks off: far outside its travel
     with pytest.raises(ConnectionError, match=r"pre-flight: slide_1 \(servo 4\) reads .* outside its range"):
       DynamixelBackend(emulator.port_name, wrong)
     assert all(emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] == 0 for i in wrong.ids)  # never torqued
