@@ -24,26 +24,17 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def measure(walk_path, roll_path, fold: str, episodes: int, seed: int, student_path=None) -> dict:
-  """Schedule metrics of the mode expert folding by `fold`, or (`student_path`) of that
-  commanded policy file acting deterministically."""
+def measure(make_act, episodes: int, seed: int) -> dict:
+  """Schedule metrics of the policy `make_act(env)` returns (policy observations -> actions)."""
   import jax
-  import jax.numpy as jnp
   import numpy as np
 
-  from tars3d_mjx import distill, modes
   from tars3d_mjx import evaluate as ev
+  from tars3d_mjx import modes
   from tars3d_mjx.envs import make_env
-  from tars3d_mjx.runtime.policy import Policy, network_output
 
   env = make_env("transform", {"command.schedule": ev.TRANSFORM_SCHEDULE})
-  if student_path is None:
-    expert = distill.mode_expert(Policy.load(walk_path), Policy.load(roll_path), env, fold=fold)
-    act = lambda obs: expert(obs)[0]
-  else:
-    student = Policy.load(student_path)
-    net = (jnp.asarray(student.obs_mean), jnp.asarray(student.obs_std), distill._layers(student))
-    act = lambda obs: jnp.tanh(network_output(jnp, obs, *net)[..., : student.action_size])
+  act = make_act(env)
   seconds = 20.0
   steps = int(round(seconds / env.dt))
   arrays = jax.jit(lambda rng: ev.transform_arrays(env, lambda obs: act(env.policy_obs(obs)), episodes, steps, rng))(
@@ -73,12 +64,27 @@ def main(argv=None) -> None:
   parser.add_argument("--seed", type=int, default=1)
   parser.add_argument("--json")
   args = parser.parse_args(argv)
-  from tars3d_mjx import distill
+  import jax.numpy as jnp
 
-  results = {fold: measure(args.walk, args.roll, fold, args.episodes, args.seed) for fold in distill.FOLDS}
-  if args.student:
-    results["student"] = measure(args.walk, args.roll, "pose", args.episodes, args.seed, args.student)
-  print("| fold | falls | walk->roll | roll->walk | falls by phase | fall times p10 / p50 / p90 |")
+  from tars3d_mjx import distill
+  from tars3d_mjx.runtime.policy import Policy, forward
+
+  walk, roll = Policy.load(args.walk), Policy.load(args.roll)
+
+  def expert(fold):
+    def make_act(env):
+      act = distill.mode_expert(walk, roll, env, fold=fold)
+      return lambda obs: act(obs)[0]
+
+    return make_act
+
+  results = {fold: measure(expert(fold), args.episodes, args.seed) for fold in distill.FOLDS}
+  if args.student:  # acting deterministically, as exported
+    student = Policy.load(args.student)
+    net = (jnp.asarray(student.obs_mean), jnp.asarray(student.obs_std), distill._layers(student))
+    act = lambda obs: forward(jnp, obs, *net, student.action_size)
+    results["student"] = measure(lambda env: act, args.episodes, args.seed)
+  print("| policy | falls | walk->roll | roll->walk | falls by phase | fall times p10 / p50 / p90 |")
   print("| --- | ---: | ---: | ---: | --- | --- |")
   for fold, m in results.items():
     t = m["transitions"]

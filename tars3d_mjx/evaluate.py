@@ -174,18 +174,16 @@ def transform_metrics_from_arrays(arrays, dt: float, settle_steps: int = 10, hel
   alive = np.cumprod(1.0 - done, axis=0) > 0  # alive after each step
   alive_before = np.concatenate([np.ones((1, episodes), bool), alive[:-1]])
   held_steps = max(1, int(round(held_s / dt)))
-  by_direction: dict[str, list] = {}
-  held: dict[str, list] = {}
+  by_direction: dict[str, list] = {}  # direction -> [(time_s or None, held)]
   for e in range(episodes):
     length = int(alive[:, e].sum())
-    for t in modes.transitions(commanded[:length, e], performed[:length, e], dt, settle_steps):
-      by_direction.setdefault(t["direction"], []).append(t["time_s"])
-    changes = np.flatnonzero(commanded[1:, e] != commanded[:-1, e]) + 1
-    for n, start in enumerate(changes[changes < length]):
-      end = changes[n + 1] if n + 1 < len(changes) else steps
-      window = performed[max(start, end - held_steps) : end, e]
-      direction = f"{modes.MODES[commanded[start - 1, e]]}->{modes.MODES[commanded[start, e]]}"
-      held.setdefault(direction, []).append(bool(alive[end - 1, e] and (window == commanded[start, e]).all()))
+    records = modes.transitions(commanded[:length, e], performed[:length, e], dt, settle_steps)
+    for k, t in enumerate(records):
+      # A phase runs to the next change; the last to the rollout's end, unless the episode fell in it.
+      end = records[k + 1]["step"] if k + 1 < len(records) else steps
+      window = performed[max(t["step"], end - held_steps) : end, e]
+      held = end <= length and bool((window == commanded[t["step"], e]).all())
+      by_direction.setdefault(t["direction"], []).append((t["time_s"], held))
   out = {
     "episodes": episodes,
     "seconds": steps * dt,
@@ -194,13 +192,13 @@ def transform_metrics_from_arrays(arrays, dt: float, settle_steps: int = 10, hel
     "speed_by_mode_m_s": {},
     "performed_commanded_share": float((performed == commanded)[alive_before].mean()),
   }
-  for direction, times in sorted(by_direction.items()):
-    done_times = [t for t in times if t is not None]
+  for direction, rows in sorted(by_direction.items()):
+    done_times = [t for t, _ in rows if t is not None]
     out["transitions"][direction] = {
-      "count": len(times),
-      "success_rate": len(done_times) / len(times),
+      "count": len(rows),
+      "success_rate": len(done_times) / len(rows),
       "median_time_s": float(np.median(done_times)) if done_times else None,
-      "held_rate": float(np.mean(held[direction])),
+      "held_rate": float(np.mean([held for _, held in rows])),
     }
   for i, name in enumerate(modes.MODES):
     mask = alive_before & (commanded == i)

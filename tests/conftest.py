@@ -14,6 +14,11 @@ from tars3d_mjx import compat
 
 _SESSION_CACHE = "TARS3D_TEST_SESSION_CACHE"
 
+# The servo-bus emulator answers from a process of its own, which a loaded machine (CI's 2 shared
+# cores) can keep waiting past the SDK's timeout at the robot's 2 ms latency timer (2 x 2 + 2 ms
+# plus the bytes). Backends on the emulator use the USB adapter's default timer: 34 ms to answer.
+EMULATOR_LATENCY_TIMER_MS = 16.0
+
 # One persistent compilation cache for the session, this process and the processes it starts
 # (pytest-xdist's workers, the killed training run, the CLI, the notebook's kernel): a program
 # compiled once loads in the others. A fresh folder each session, so a test never passes on a

@@ -4,6 +4,7 @@ driver against its emulated device, and the IMU's mounting."""
 import dataclasses
 import json
 
+from conftest import EMULATOR_LATENCY_TIMER_MS
 import mujoco
 import numpy as np
 import pytest
@@ -17,11 +18,11 @@ from tars3d_mjx.runtime.emulator import ServoBusEmulator
 pytestmark = pytest.mark.realtime
 
 ZERO = np.zeros(len(c.ACTUATED_JOINTS))
-# The robot as built: each horn a few ticks off, two servos mounted the other way round. The
-# emulator answers from a process of its own, which a loaded machine can keep waiting past the
-# SDK's timeout at the robot's 2 ms latency timer: the adapter's default 16 ms gives it 34 ms.
+# The robot as built: each horn a few ticks off, two servos mounted the other way round.
 BUILT = RobotConfig(
-  offsets=(120, -75, 40, 0, 300, -220, 15), directions=(1, -1, 1, 1, -1, 1, -1), latency_timer_ms=16.0
+  offsets=(120, -75, 40, 0, 300, -220, 15),
+  directions=(1, -1, 1, 1, -1, 1, -1),
+  latency_timer_ms=EMULATOR_LATENCY_TIMER_MS,
 )
 
 

@@ -4,7 +4,7 @@ import dataclasses
 import pathlib
 import time
 
-from conftest import compiled
+from conftest import EMULATOR_LATENCY_TIMER_MS, compiled
 import numpy as np
 import pytest
 
@@ -18,10 +18,7 @@ from tars3d_mjx.runtime.emulator import ServoBusEmulator
 # The servo bus in real time against its emulator process: no other test runs beside these.
 pytestmark = pytest.mark.realtime
 
-# The emulator answers from a process of its own, which a loaded machine (CI's 2 cores, shared)
-# can leave waiting longer than the SDK's timeout at the robot's 2 ms latency timer (2 x 2 + 2 ms
-# plus the bytes). Its backends use the USB adapter's default timer, 16 ms: 34 ms to answer.
-EMULATOR = RobotConfig(latency_timer_ms=16.0)
+EMULATOR = RobotConfig(latency_timer_ms=EMULATOR_LATENCY_TIMER_MS)
 
 
 def test_protocol_framing():
@@ -289,9 +286,8 @@ def test_the_imu_is_read_before_torque_on_and_a_missed_reply_gets_another_try():
 def test_preflight_refuses_a_pose_outside_the_ranges():
   emulator = ServoBusEmulator()
   try:
-    wrong = dataclasses.replace(
-      EMULATOR, offsets=(0, 0, 0, 1500, 0, 0, 0)
-    )  # a slide read 1500 ticks off: far outside its travel
+    # A slide read 1500 ticks off: far outside its travel.
+    wrong = dataclasses.replace(EMULATOR, offsets=(0, 0, 0, 1500, 0, 0, 0))
     with pytest.raises(ConnectionError, match=r"pre-flight: slide_1 \(servo 4\) reads .* outside its range"):
       DynamixelBackend(emulator.port_name, wrong)
     assert all(emulator.table(i)[dxl.ADDR_TORQUE_ENABLE] == 0 for i in wrong.ids)  # never torqued
