@@ -12,6 +12,8 @@ page, stating for each behaviour whether the gait the paper reports is the one t
       --terrain benchmarks/results/terrain_transfer_h100.json -o docs/gaits.md
 
 `run` resumes: run the same command again after an interruption (`tars3d sweep` semantics).
+Points that a time limit stopped can be labelled from their last checkpoints first, on any
+machine (`python3 benchmarks/catalogue.py label catalogue`); `run` still trains them to the end.
 """
 
 from __future__ import annotations
@@ -81,6 +83,8 @@ BEHAVIOURS = (
 ENERGY_WEIGHTS = (-0.05, -0.2, -0.5, -1.0, -2.0)
 PAPER_ROLL = {"forward_speed_m_s": 0.51, "cost_of_transport": 0.18}
 TASKS = ("walk", "roll")
+# A point's label from the checkpoint a time limit left (`label`), beside sweep.RESULT_FILE.
+PARTIAL_FILE = "result_partial.json"
 
 
 def points(task: str) -> list[dict]:
@@ -113,10 +117,74 @@ def load_sweep(folder: pathlib.Path) -> tuple[dict | None, dict]:
   plan = json.loads(plan_path.read_text())
   results = {}
   for p in plan["points"]:
-    path = folder / "points" / p["name"] / sweep.RESULT_FILE
-    if path.is_file():
-      results[p["name"]] = json.loads(path.read_text())
+    point = folder / "points" / p["name"]
+    if (point / sweep.RESULT_FILE).is_file():
+      results[p["name"]] = json.loads((point / sweep.RESULT_FILE).read_text())
+    elif (point / PARTIAL_FILE).is_file():
+      results[p["name"]] = {**json.loads((point / PARTIAL_FILE).read_text()), "partial": True}
   return plan, results
+
+
+def stopped_points(folder: pathlib.Path, plan: dict | None, results: dict, env: dict) -> list[dict]:
+  """The points with settings `env` whose training stopped before their last epoch and that hold
+  no label: how far each got and Brax's last evaluation speed (from its metrics.jsonl)."""
+  from tars3d_mjx import sweep
+
+  if plan is None:
+    return []
+  want = json.loads(json.dumps({**BASE, **env}))
+  out = []
+  for p in plan["points"]:
+    run_dir = folder / "points" / p["name"]
+    if p["env"] != want or p["name"] in results or not (run_dir / "metrics.jsonl").is_file():
+      continue
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    evals = [r for r in rows if "eval/episode_forward_speed" in r]
+    if evals:
+      last = evals[-1]
+      speed = last["eval/episode_forward_speed"] / max(last.get("eval/avg_episode_length", 1.0), 1.0)
+      out.append(
+        {"seed": p["seed"], "step": last["step"], "planned_steps": sweep.planned_steps(run_dir), "speed": speed}
+      )
+  return out
+
+
+def _stopped_cell(stopped: list[dict]) -> str:
+  return "; ".join(
+    f"not labelled: seed {r['seed']} stopped at {r['step'] / 1e6:.1f}M of {r['planned_steps'] / 1e6:.1f}M steps, "
+    f"Brax's last evaluation {r['speed']:.3f} m/s"
+    for r in stopped
+  )
+
+
+def _seed_cell(r: dict) -> str:
+  """A result's seed, with how far its training got when a time limit stopped it (a partial label)."""
+  if not r.get("partial"):
+    return str(r["seed"])
+  return f"{r['seed']} (at {r['step'] / 1e6:.1f}M of {r['planned_steps'] / 1e6:.1f}M steps)"
+
+
+def label_stopped(folder, episodes: int = 64, seconds: float = 10.0) -> list[pathlib.Path]:
+  """Label every catalogue point whose training a time limit stopped (a checkpoint, no result)
+  from its latest checkpoint, as `run` would label a finished one: `<point>/result_partial.json`,
+  with the steps reached and planned. `run` still trains such a point to its end."""
+  from tars3d_mjx import sweep
+  from tars3d_mjx.io import atomic_write_text
+
+  written = []
+  for task in TASKS:
+    plan_path = pathlib.Path(folder) / task / sweep.PLAN_FILE
+    if not plan_path.is_file():
+      continue
+    for p in json.loads(plan_path.read_text())["points"]:
+      run_dir = pathlib.Path(folder) / task / "points" / p["name"]
+      if (run_dir / sweep.RESULT_FILE).is_file() or not sweep._resumable(run_dir):
+        continue
+      metrics = sweep.evaluate_point(run_dir, episodes, seconds, seed=1000 + p["seed"])
+      row = {**p, "run": str(run_dir), "planned_steps": sweep.planned_steps(run_dir), **metrics}
+      atomic_write_text(run_dir / PARTIAL_FILE, json.dumps(row, indent=2))
+      written.append(run_dir / PARTIAL_FILE)
+  return written
 
 
 def _rows_for(plan: dict | None, results: dict, env: dict) -> list[dict]:
@@ -223,13 +291,20 @@ def _shipped_section(folder: pathlib.Path) -> list[str]:
 
 
 def markdown(
-  folder, card: str | None, date: str | None, terrain: dict | None = None, terrain_path: str | None = None
+  folder,
+  card: str | None,
+  date: str | None,
+  terrain: dict | None = None,
+  terrain_path: str | None = None,
+  note: str | None = None,
 ) -> str:
   """docs/gaits.md from the catalogue's sweep folders (`<folder>/walk`, `<folder>/roll`), its
   labelled shipped policies (`<folder>/shipped`) and a terrain-transfer table (read from `terrain_path`)."""
   folder = pathlib.Path(folder)
   sweeps = {task: load_sweep(folder / task) for task in TASKS}
-  measured = any(results for _, results in sweeps.values())
+  measured = any(results for _, results in sweeps.values()) or any(
+    next((folder / task / "points").glob("*/metrics.jsonl"), None) for task in TASKS
+  )
   where = f"Card: {card or 'not recorded'}. Date: {date or 'not recorded'}."
   lines = [
     "# The behaviour catalogue",
@@ -238,7 +313,9 @@ def markdown(
     "each a `tars3d sweep` point trained on the GPU, evaluated deterministically and labelled by",
     "`tars3d_mjx.gaits.classify` (speed, falls, CoT from actuator power, heading drift, turns about the axle).",
     "Every point trains on the nominal robot (`randomize.enabled=false`): the behaviours come from the reward and the priors.",
-    "Generated by `python3 benchmarks/catalogue.py docs` from the sweeps' `result.json` files.",
+    "Generated by `python3 benchmarks/catalogue.py docs` from the sweeps' `result.json` files. A point whose",
+    "training a time limit stopped is labelled from its last checkpoint by `catalogue.py label` (its seed cell",
+    "says how far it got), or, without a checkpoint, shows how far it got and Brax's last evaluation.",
     "",
   ]
   if not measured:
@@ -247,7 +324,7 @@ def markdown(
       "",
     ]
   else:
-    lines += [where, ""]
+    lines += [where + (f" {note}" if note else ""), ""]
   lines += [
     "## Behaviours",
     "",
@@ -258,8 +335,9 @@ def markdown(
     plan, results = sweeps[b.task]
     rows = _rows_for(plan, results, b.env)
     if not rows:
+      found = _stopped_cell(stopped_points(folder / b.task, plan, results, b.env)) or "not measured"
       lines.append(
-        f"| {b.name} | {b.task} | {_settings(b.env)} | {b.paper} | {b.expected} | not measured | — | — | — | — | — | — |"
+        f"| {b.name} | {b.task} | {_settings(b.env)} | {b.paper} | {b.expected} | {found} | — | — | — | — | — | — |"
       )
       continue
     total = lambda key, rows=rows: sum((Counter(r.get(key, {})) for r in rows), Counter())
@@ -274,7 +352,7 @@ def markdown(
     lines.append(
       f"| {b.name} | {b.task} | {_settings(b.env)} | {b.paper} | {b.expected} | {found} | {emerged} | "
       f"{mean('forward_speed_m_s'):.3f} m/s | {mean('fall_rate'):.0%} | {_fmt(sum(cots) / len(cots) if cots else None, '.2f')} | "
-      f"{mean('heading_drift_deg'):.1f}° | {', '.join(str(r['seed']) for r in rows)} |"
+      f"{mean('heading_drift_deg'):.1f}° | {', '.join(_seed_cell(r) for r in rows)} |"
     )
   lines += ["", "Where a behaviour did not emerge, the row shows what did (the labels found, most frequent first).", ""]
   lines += _shipped_section(folder)
@@ -299,9 +377,13 @@ def markdown(
     )
     lines.append(
       f"| {r['energy_weight']} | {r['gait']} | {r['forward_speed_m_s']:.3f} m/s | {r['fall_rate']:.0%} | "
-      f"{_fmt(r['cost_of_transport'], '.2f')} | {'yes' if id(r) in on_front else 'no'} | {'yes' if meets else 'no'} | {r['seed']} |"
+      f"{_fmt(r['cost_of_transport'], '.2f')} | {'yes' if id(r) in on_front else 'no'} | {'yes' if meets else 'no'} | {_seed_cell(r)} |"
     )
-  if not energy:
+  for w in ENERGY_WEIGHTS:
+    if not _rows_for(*sweeps["roll"], _energy_env(w)):
+      for r in stopped_points(folder / "roll", *sweeps["roll"], _energy_env(w)):
+        lines.append(f"| {w} | {_stopped_cell([r])} | — | — | — | — | — | {r['seed']} |")
+  if not energy and not any(stopped_points(folder / "roll", *sweeps["roll"], _energy_env(w)) for w in ENERGY_WEIGHTS):
     lines.append("| " + ", ".join(map(str, ENERGY_WEIGHTS)) + " | not measured | — | — | — | — | — | — |")
   if energy:
     lines += ["", "![speed against CoT](gaits_front.png)"]
@@ -329,8 +411,9 @@ def markdown(
     "",
     "## Commands",
     "",
-    "On one GPU, both sweeps at once (every point sharing the card): `STAGES=catalogue bash benchmarks/gpu_campaign.sh`;",
-    "the sweeps alone:",
+    "On one GPU, one sweep per call, its points sharing the card: `STAGES=catalogue CATALOGUE_TASKS=walk bash "
+    "benchmarks/gpu_campaign.sh`, then `CATALOGUE_TASKS=roll`;",
+    "the sweeps alone (`label` labels the points a time limit stopped, from their last checkpoints):",
     "",
     "```bash",
   ]
@@ -338,6 +421,7 @@ def markdown(
     lines.append(_sweep_command(task, str(folder), sweeps[task][0]))
   for path in sorted((folder / "shipped").glob("*.json")):
     lines.append(f"python3 benchmarks/catalogue.py shipped {json.loads(path.read_text())['policy']} --out {folder}")
+  lines.append(f"python3 benchmarks/catalogue.py label {folder}")
   terrain_arg = f" --terrain {terrain_path}" if terrain_path else ""
   lines += [f"python3 benchmarks/catalogue.py docs {folder}{terrain_arg} -o docs/gaits.md", "```", ""]
   return "\n".join(lines)
@@ -396,11 +480,18 @@ def main(argv=None) -> int:
   p.add_argument("--episodes", type=int, default=64)
   p.add_argument("--seconds", type=float, default=10.0)
   p.add_argument("--seed", type=int, default=0)
+  p = sub.add_parser(
+    "label", help="label the points a time limit stopped, from their last checkpoints (-> result_partial.json)"
+  )
+  p.add_argument("folder", help="the catalogue folder")
+  p.add_argument("--episodes", type=int, default=64)
+  p.add_argument("--seconds", type=float, default=10.0)
   p = sub.add_parser("docs", help="docs/gaits.md (and its front plot) from a catalogue folder")
   p.add_argument("folder")
   p.add_argument("--card", help="the card the sweeps trained on")
   p.add_argument("--date", help="the date of the sweeps (default: today, UTC)")
   p.add_argument("--terrain", help="`tars3d terrain-transfer --json` of the GPU runs")
+  p.add_argument("--note", help="a sentence on how the sweeps ran, printed beside the card")
   p.add_argument("-o", "--output", default="docs/gaits.md")
   args = parser.parse_args(argv)
 
@@ -434,10 +525,14 @@ def main(argv=None) -> int:
     out = label_shipped(args.policy, args.out, args.episodes, args.seconds, args.seed)
     print(f"wrote {out}")
     return 0
+  if args.cmd == "label":
+    written = label_stopped(args.folder, args.episodes, args.seconds)
+    print("\n".join(f"wrote {p}" for p in written) or f"no stopped point with a checkpoint under {args.folder}")
+    return 0
   terrain = json.loads(pathlib.Path(args.terrain).read_text()) if args.terrain else None
   date = args.date or datetime.datetime.now(datetime.timezone.utc).date().isoformat()
   out = pathlib.Path(args.output)
-  text = markdown(args.folder, args.card, date, terrain, args.terrain)
+  text = markdown(args.folder, args.card, date, terrain, args.terrain, args.note)
   if plot_front(args.folder, out.parent / "gaits_front.png"):
     print(f"plot {out.parent / 'gaits_front.png'}")
   atomic_write_text(out, text)

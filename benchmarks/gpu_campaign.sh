@@ -24,8 +24,9 @@
 #             (roll_s0, roll_nominal_s0, where they exist): 256 episodes at 0 to +-2 cm
 #   catalogue benchmarks/catalogue.py: the walk and roll behaviour points and the roll's energy
 #             front (docs/gaits.md), every point at once on the card; CATALOGUE_WALK_STEPS /
-#             CATALOGUE_ROLL_STEPS env steps per point (30M / 20M), CATALOGUE_S seconds (540);
-#             results (no checkpoints) in $OUT/catalogue/catalogue.tgz
+#             CATALOGUE_ROLL_STEPS env steps per point (30M / 20M), CATALOGUE_S seconds (540),
+#             CATALOGUE_TASKS (default "walk roll": both sweeps; one of them alone fits 540 s);
+#             results and each point's latest checkpoint in $OUT/catalogue/catalogue.tgz
 #   transform the default `tars3d train --task transform --init-from policies/walk.npz` (the shipped
 #             walk; TRANSFORM_INIT=policies/transform_distilled.npz starts from the DAgger student of
 #             `tars3d distill`, TRANSFORM_INIT= from scratch), seed 0 ($TRANSFORM_S seconds); then
@@ -99,6 +100,14 @@ robust() {  # TASK: the randomized and (unless NOMINAL_S=0) the nominal run of T
   nominal "$task"
   summarise "robust_$task" "runs/${task}_robust_s0" "runs/${task}_nominal_s0"
 }
+gl_backend() {  # the first MUJOCO_GL with which MuJoCo makes a renderer, printed; fails if none does
+  local gl
+  for gl in egl osmesa; do
+    MUJOCO_GL=$gl python3 -c "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8)" \
+      > /dev/null 2>&1 && { echo "$gl"; return 0; }
+  done
+  return 1
+}
 summarise() {  # STAGE RUN...: eval rows of each run's metrics.jsonl -> $OUT/STAGE.json, logs -> $OUT/STAGE.logs.txt
   local stage=$1 speed=0.5; shift
   if [ "$1" = --speed ]; then speed=$2; shift 2; fi
@@ -146,10 +155,14 @@ stage() {  # NAME: one stage
         ${init:+--init-from "$init"} ${EXTRA:-}
       keep runs/transform_s0
       summarise transform --speed 0.2 runs/transform_s0
-      # The GIF needs an OpenGL context: EGL through the NVIDIA driver where MuJoCo can load it.
-      local gl=; MUJOCO_GL=egl python3 -c "import mujoco" > /dev/null 2>&1 && gl=egl
+      # The GIF needs an OpenGL context that MuJoCo's renderer can make (EGL, else OSMesa); without
+      # one the metrics are measured alone and the GIF is rendered elsewhere from the kept run
+      # (`MUJOCO_GL=egl tars3d eval runs/transform_s0 --episodes 1 --seconds 20 --video transform.gif`).
+      local gl video=()
+      gl=$(gl_backend) && video=(--video "$OUT/transform.gif")
+      echo "transform: OpenGL for the GIF: ${gl:-none}" >&2
       MUJOCO_GL=$gl python3 -m tars3d_mjx.cli eval runs/transform_s0 --episodes "${TRANSFORM_EPISODES:-256}" --seed 1 \
-        --json "$OUT/transform_eval.json" --video "$OUT/transform.gif" > "$OUT/transform_eval.txt" 2>&1
+        --json "$OUT/transform_eval.json" "${video[@]}" > "$OUT/transform_eval.txt" 2>&1
       echo "transform: eval exit $?" >&2
       python3 -m tars3d_mjx.cli run --policy "$OUT/runs/transform_s0/policy.npz" --backend sim \
         --mode-schedule walk:5,roll:5,walk:5,roll:5 > "$OUT/transform_sim.txt" 2>&1
@@ -174,7 +187,7 @@ stage() {  # NAME: one stage
       local walk_n roll_n walk_steps roll_steps
       read -r walk_n roll_n walk_steps roll_steps < <(python3 -c "import sys; sys.path.insert(0, 'benchmarks')
 import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAMPAIGN_STEPS['walk'], c.CAMPAIGN_STEPS['roll'])")
-      for task in walk roll; do
+      for task in ${CATALOGUE_TASKS:-walk roll}; do
         local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-$walk_steps}
         [ "$task" = roll ] && n=$roll_n steps=${CATALOGUE_ROLL_STEPS:-$roll_steps}
         TARS3D_SWEEP_MEMORY=$(python3 -c "print(round(0.85 * $n / ($walk_n + $roll_n), 3))") \
@@ -184,8 +197,14 @@ import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAM
       wait
       echo "catalogue: sweeps done" >&2
       mkdir -p "$OUT/catalogue"
-      (cd catalogue && find . \( -name result.json -o -name sweep.json -o -name 'results.*' -o -name '*.log' \
-        -o -name config.json -o -name metrics.jsonl \) -print0 | tar czf "$OUT/catalogue/catalogue.tgz" --null -T -) ;;
+      # With each point's latest checkpoint: a point a time limit stopped is labelled from it later
+      # (`python3 benchmarks/catalogue.py label catalogue`, on any machine).
+      (cd catalogue && { find . \( -name result.json -o -name sweep.json -o -name 'results.*' -o -name '*.log' \
+        -o -name config.json -o -name metrics.jsonl \) -print0
+        for run in */points/*/; do
+          last=$(ls -d "$run"checkpoints/[0-9]* 2>/dev/null | grep -v orbax-checkpoint-tmp | sort | tail -1)
+          [ -n "$last" ] && find "$last" -print0
+        done; } | tar czf "$OUT/catalogue/catalogue.tgz" --null --no-recursion -T -) ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)

@@ -167,6 +167,29 @@ def _eval_line(ev: dict, name: str) -> str:
 
 
 # ---------------------------------------------------------------------------- throughput
+def terrain_bench_block() -> str:
+  """The terrain env's default collider against the ant in one `tars3d bench` (`bench_terrain_h100.json`)."""
+  path = RESULTS_DIR / "bench_terrain_h100.json"
+  data = _load(path)
+  rows = [
+    [
+      r["env"] if r["env"] == "ant" else "terrain (closed-form collider, the default)",
+      str(r["num_envs"]),
+      f"{r['physics_steps_per_s'] / 1e6:.2f} M",
+      "1 (baseline)" if r["ratio_to_ant"] is None else f"**{r['ratio_to_ant']:.2f}**",
+    ]
+    for r in data["rows"]
+  ]
+  return (
+    "The terrain env's default since then, the closed-form heightfield collider (`tars3d_mjx/heightfield.py`: each "
+    "foot sphere against the plane of the field's triangle under it, one contact, instead of MJX's prisms), "
+    "at both sizes in one command:\n\n"
+    + _table(["env", "envs", "physics steps/s", "× ant"], rows)
+    + "\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
+  )
+
+
 def bench_section() -> str:
   paths = [RESULTS_DIR / "bench_h100_2048.json", RESULTS_DIR / "bench_h100_8192.json"]
   rows = []
@@ -191,10 +214,8 @@ def bench_section() -> str:
     + _table(["env", "envs", "physics steps/s", "× ant"], rows)
     + "\n\n"
     + _source(H100, "2026-12-15", command.replace("terrain", "terrain:physics.heightfield_collider=mjx"), *paths)
-    + "\n\nThe terrain env's default, the closed-form collider (`tars3d_mjx/heightfield.py`), is **not measured** "
-    "on a GPU yet; on the CPU it steps the terrain as fast as the plane (the profile below). The command, "
-    "terrain beside MJX's collider against the ant at both sizes, then the profile: "
-    "`STAGES=terrain_bench bash benchmarks/gpu_campaign.sh`."
+    + "\n\n"
+    + terrain_bench_block()
   )
 
 
@@ -495,14 +516,20 @@ def robustness_section() -> str:
       continue
     table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")
     parts += [table, _source(r["card"], r["date"], r["command"], path), ""]
-  parts += [
-    "Not measured yet: the randomization-trained roll and walk policies (the full config's default) and their "
-    "nominal-trained twins, trained and reported on one GPU by "
-    '`STAGES="robust_roll robust_walk" bash benchmarks/gpu_campaign.sh` (or, sharing the card, '
-    '`PARALLEL=1 STAGES="randomized_roll nominal_roll randomized_walk nominal_walk" bash '
-    "benchmarks/gpu_campaign.sh`), then "
-    "`tars3d robustness runs/roll_robust_s0 runs/roll_nominal_s0 --json r.json --plot r.png` (likewise walk).",
-  ]
+  gpu = {task for task in ("roll", "walk") for path in RESULTS_DIR.glob(f"robustness_{task}_h[12]00.json")}
+  todo = [task for task in ("roll", "walk") if task not in gpu]
+  if todo:
+    stages = " ".join(f"randomized_{t} nominal_{t}" for t in todo)
+    parts += [
+      f"Not measured yet: the full config's {' and '.join(todo)} trained with randomization (its default) beside "
+      f'the nominal-trained twin on a GPU: `PARALLEL=1 STAGES="{stages}" bash benchmarks/gpu_campaign.sh`, then '
+      + " and ".join(
+        f"`tars3d robustness runs/{t}_robust_s0 runs/{t}_nominal_s0 --json robustness_{t}_<card>.json --plot "
+        f"robustness_{t}_<card>.png`"
+        for t in todo
+      )
+      + ".",
+    ]
   return "\n".join(parts)
 
 
@@ -751,6 +778,41 @@ def results_page() -> str:
     + " Its settings are those of the `policies/walk` run (discounting 0.99, progress counted up to 0.25 m/s), "
     "another seed of the randomness: it walks more slowly and falls more; the shipped walk policy stays the H100 one.",
     "",
+    curve_section(
+      "roll_robust_h100",
+      "Roll with domain randomization on one H100: the default `tars3d train --task roll` (the "
+      "`policies/roll_robust` run, sharing the card with the two runs below)",
+      H100,
+      "2026-12-21",
+      next(p for p in cards if p["name"] == "roll_robust")["command"],
+    ),
+    "",
+    curve_section(
+      "roll_nominal_h100",
+      "Roll on the nominal robot on one H100: the same with `--set randomize.enabled=false` (sharing the card)",
+      H100,
+      "2026-12-21",
+      "tars3d train --task roll --out runs/roll_nominal_s0 --set randomize.enabled=false   # stopped by a 300 s limit\n"
+      '# with the two runs beside it: PARALLEL=1 STAGES="randomized_roll nominal_roll transform" bash benchmarks/gpu_campaign.sh',
+    ),
+    "",
+    curve_section(
+      "transform_h100",
+      "Transform from the DAgger student on one H100 (the `policies/transform` run, sharing the card; "
+      "its first evaluation follows the critic warm-up)",
+      H100,
+      "2026-12-21",
+      next(p for p in cards if p["name"] == "transform")["command"],
+    ),
+    "",
+    curve_section(
+      "terrain_h100",
+      "Terrain on one H100: the default `tars3d train --task terrain` (the `policies/terrain` run, alone on the card)",
+      H100,
+      "2026-12-21",
+      next(p for p in cards if p["name"] == "terrain")["command"],
+    ),
+    "",
   ]
   parts += [cpu_default_section(), ""]
   parts += [bench_section(), ""]
@@ -773,6 +835,7 @@ def readme_block() -> str:
     for f in ("bench_h100_2048.json", "bench_h100_8192.json")
     for r in _load(RESULTS_DIR / f)["rows"]
   }
+  terrain = {r["num_envs"]: r for r in _load(RESULTS_DIR / "bench_terrain_h100.json")["rows"] if r["env"] == "terrain"}
   lines = [
     README_START,
     "",
@@ -789,8 +852,9 @@ def readme_block() -> str:
     "",
     f"Physics on one {H100}: {bench[('roll', 2048)]['ratio_to_ant']:.2f}× Brax's MJX ant at 2048 envs and "
     f"{bench[('roll', 8192)]['ratio_to_ant']:.2f}× at 8192 (roll); terrain with MJX's heightfield collider "
-    f"{bench[('terrain', 2048)]['ratio_to_ant']:.2f}× and {bench[('terrain', 8192)]['ratio_to_ant']:.2f}× (its "
-    "closed-form default: not measured on a GPU; on 2 CPU cores as fast as the plane). "
+    f"{bench[('terrain', 2048)]['ratio_to_ant']:.2f}× and {bench[('terrain', 8192)]['ratio_to_ant']:.2f}×, with "
+    f"its closed-form default {terrain[2048]['ratio_to_ant']:.2f}× and {terrain[8192]['ratio_to_ant']:.2f}× "
+    f"({_load(RESULTS_DIR / 'bench_terrain_h100.json')['date']}). "
     "Commands and JSON: [`benchmarks/RESULTS.md`](benchmarks/RESULTS.md).",
     "",
     README_END,

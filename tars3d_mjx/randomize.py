@@ -209,7 +209,13 @@ def apply_factors(xp, model, idx: Indices, f: Factors) -> dict:
 
 def apply_to_mj_model(mj_model: mujoco.MjModel, f: Factors) -> None:
   """Change a C MuJoCo model in place to factors `f` (the runtime `sim` backend's mismatch)."""
-  for name, value in apply_factors(np, mj_model, Indices(mj_model), f).items():
+  fields = apply_factors(np, mj_model, Indices(mj_model), f)
+  # The compiler marks a body whose inertial frame is its own frame (`body_sameframe`), and C
+  # MuJoCo's kinematics then place its centre of mass at the body origin without reading
+  # body_ipos; MJX always reads body_ipos. A body whose centre of mass moves loses the mark.
+  moved = np.any(fields["body_ipos"] != mj_model.body_ipos, axis=1)
+  mj_model.body_sameframe[moved] = 0
+  for name, value in fields.items():
     getattr(mj_model, name)[...] = value
 
 

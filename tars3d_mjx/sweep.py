@@ -340,16 +340,23 @@ def slot_env(slot: int, parallel: int, gpus: list[str]) -> dict:
   return env
 
 
-def _trained(run_dir: pathlib.Path) -> bool:
-  """Whether a point's training is complete: its last checkpoint is the plan's last epoch."""
+def planned_steps(run_dir: pathlib.Path) -> int:
+  """The env steps a point's run is configured to train (its saved PPO config)."""
   import ml_collections
 
   from tars3d_mjx import ppo_config, rundir
 
+  cfg = ml_collections.ConfigDict(rundir.tuples(rundir.read_run_config(run_dir)["ppo_config"]))
+  return ppo_config.total_steps(cfg)
+
+
+def _trained(run_dir: pathlib.Path) -> bool:
+  """Whether a point's training is complete: its last checkpoint is the plan's last epoch."""
+  from tars3d_mjx import rundir
+
   if not _resumable(run_dir):
     return False
-  cfg = ml_collections.ConfigDict(rundir.tuples(rundir.read_run_config(run_dir)["ppo_config"]))
-  return rundir.checkpoint_steps(run_dir)[-1] >= ppo_config.total_steps(cfg)
+  return rundir.checkpoint_steps(run_dir)[-1] >= planned_steps(run_dir)
 
 
 COLUMNS = (

@@ -134,3 +134,48 @@ def test_the_committed_page_shows_the_committed_labels():
   rows = catalogue._shipped_section(root / "benchmarks" / "results" / "catalogue")
   assert rows and all(line in page for line in rows)
   assert "policies/walk.npz" in page and "policies/roll.npz" in page
+
+
+def test_points_a_time_limit_stopped_are_labelled_from_their_checkpoint_or_shown_as_stopped(tmp_path, monkeypatch):
+  from tars3d_mjx import rundir
+
+  committed = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "catalogue" / "roll" / "points"
+  config = next(committed.glob("*/config.json")).read_text()  # a full-config roll point: 20.07M steps planned
+  _write_sweep(tmp_path, "roll", {0: ("roll", 0.72, 0.37)})
+  plan = json.loads((tmp_path / "roll" / sweep.PLAN_FILE).read_text())
+  i_energy = catalogue.points("roll").index({**catalogue.BASE, "reward.scales.energy": -0.5})
+  stopped, unsaved = (tmp_path / "roll" / "points" / plan["points"][i]["name"] for i in (i_energy, i_energy + 1))
+  for run_dir in (stopped, unsaved):
+    run_dir.mkdir(parents=True)
+    (run_dir / rundir.CONFIG_FILE).write_text(config)
+    evals = [{"step": 0, "eval/episode_forward_speed": 0.0}, {"step": 12_042_240, "eval/episode_forward_speed": 612.0}]
+    (run_dir / "metrics.jsonl").write_text(
+      "\n".join(json.dumps(dict(e, **{"eval/avg_episode_length": 1000.0})) for e in evals)
+    )
+  checkpoint = stopped / rundir.CHECKPOINT_DIR / "000012042240"
+  checkpoint.mkdir(parents=True)
+  (checkpoint / rundir.COMPLETE_MARKER).write_text("")
+  # Before labelling, both show how far they got and Brax's last evaluation, and nothing else.
+  page = catalogue.markdown(tmp_path, None, None)
+  line = "not labelled: seed 0 stopped at 12.0M of 20.1M steps, Brax's last evaluation 0.612 m/s"
+  assert page.count(line) == 2
+  evaluated = []
+
+  def fake_evaluate(run_dir, episodes, seconds, seed=0):
+    evaluated.append((pathlib.Path(run_dir), episodes, seconds, seed))
+    metrics = {k: v for k, v in _result("", {}, 0, "roll", 0.6, 0.2).items() if k not in ("name", "env", "seed")}
+    return {"step": 12_042_240, **metrics}  # as sweep.evaluate_point returns: the metrics, not the point
+
+  monkeypatch.setattr(sweep, "evaluate_point", fake_evaluate)
+  written = catalogue.label_stopped(tmp_path, episodes=3, seconds=2.0)
+  # Only the stopped point with a checkpoint: not the finished one, not the one without a checkpoint.
+  assert written == [stopped / catalogue.PARTIAL_FILE] and evaluated == [(stopped, 3, 2.0, 1000)]
+  row = json.loads(written[0].read_text())
+  assert row["name"] == plan["points"][i_energy]["name"] and row["planned_steps"] == 20_070_400
+  page = catalogue.markdown(tmp_path, None, None)
+  assert "| -0.5 | roll | 0.600 m/s | 0% | 0.20 | yes | no | 0 (at 12.0M of 20.1M steps) |" in page
+  assert page.count(line) == 1  # the point without a checkpoint is still only shown as stopped
+  # A finished run of the point (`run` trains it on) takes the place of the partial label.
+  (stopped / sweep.RESULT_FILE).write_text(json.dumps(_result(row["name"], row["env"], 0, "roll", 0.65, 0.25)))
+  assert "| -0.5 | roll | 0.650 m/s | 0% | 0.25 | yes | no | 0 |" in catalogue.markdown(tmp_path, None, None)
+  assert catalogue.label_stopped(tmp_path) == []

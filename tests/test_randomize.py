@@ -266,6 +266,27 @@ def test_the_sim_backend_steps_the_training_physics_and_the_case_mismatch():
   np.testing.assert_allclose(m.imu_gyro[0] - noisy.data.qvel[3], 0.05)
 
 
+def test_a_moved_centre_of_mass_moves_it_in_c_mujoco_as_in_mjx():
+  """The com_forward case: C MuJoCo skips body_ipos for bodies compiled as `sameframe`, so the
+  runtime must clear the mark where the offset moves the centre of mass."""
+  import mujoco
+
+  from tars3d_mjx import robustness
+  from tars3d_mjx.runtime.sim import SimBackend
+
+  env = tars3d_mjx.make_env("roll")
+  case = robustness.CASES["com_forward"]
+  nominal = SimBackend(initial_joints=env.init_joints)
+  shifted = SimBackend(initial_joints=env.init_joints, mismatch=robustness.case_mismatch(case, seed=0))
+  for b in (nominal, shifted):
+    mujoco.mj_forward(b.model, b.data)
+  legs = randomize.Indices(env.mj_model).legs
+  moved = np.linalg.norm(shifted.data.xipos[legs] - nominal.data.xipos[legs], axis=1)
+  np.testing.assert_allclose(moved, case["com_offset_m"], rtol=1e-6)  # MJX's xipos: xpos + xmat @ body_ipos
+  others = np.setdiff1d(np.arange(env.mj_model.nbody), legs)
+  np.testing.assert_array_equal(shifted.data.xipos[others], nominal.data.xipos[others])
+
+
 def mujoco_integrator(name):
   from tars3d_mjx.envs.base import INTEGRATORS
 
