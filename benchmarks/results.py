@@ -351,6 +351,31 @@ def curve_section(name: str, title: str, card: str, date: str, command: str) -> 
   )
 
 
+def gpu_timing_section() -> str:
+  """A full-config run's time by phase on a GPU (`terrain_h100_timing.json`: the run's timing record)."""
+  path = RESULTS_DIR / "terrain_h100_timing.json"
+  t = _load(path)[0]
+  steps = [r["step"] for r in _evaluations("terrain_h100")]
+  per_epoch = (steps[-1] - steps[0]) / len(t["epoch_s"])
+  rows = [
+    [str(k + 1), f"{s:.1f}", f"{per_epoch / s / 1e3:,.0f}k", str(n), f"{e:.1f}", str(m), f"{c:.2f}"]
+    for k, (s, n, e, m, c) in enumerate(
+      zip(t["epoch_s"], t["epoch_compiles"], t["eval_s"], t["eval_compiles"], t["checkpoint_s"])
+    )
+  ]
+  return (
+    "### Where a full-config run's time goes on one H100 (the `policies/terrain` run)\n\n"
+    f"The run's timing record (`metrics.jsonl`, printed at its end): {t['total_s']:.0f} s in all, of which "
+    f"{t['startup_s']:.0f} s from launch to the first training epoch (compilation with an empty cache and the "
+    f"first evaluation); {t['compiles']} XLA compilations took {t['compile_s']:.0f} s. Each epoch is "
+    f"{per_epoch / 1e6:.2f}M env steps; the first compiles the training step, no later epoch or evaluation "
+    "compiles again.\n\n"
+    + _table(["epoch", "s", "env steps/s", "compilations", "evaluation s", "compilations", "checkpoint s"], rows)
+    + "\n\n"
+    + _source(H100, "2026-12-21", next(p for p in policies() if p["name"] == "terrain")["command"], path)
+  )
+
+
 def cpu_default_section() -> str:
   """The README's first command (`tars3d train`: the small config, IsaacLab's progress term) in a
   fresh clone on a 2-core machine with an empty compilation cache."""
@@ -812,6 +837,8 @@ def results_page() -> str:
       "2026-12-21",
       next(p for p in cards if p["name"] == "terrain")["command"],
     ),
+    "",
+    gpu_timing_section(),
     "",
   ]
   parts += [cpu_default_section(), ""]
