@@ -67,5 +67,6 @@ def test_project_files_speak_of_the_project():
 def test_the_tracked_tree_is_small_and_holds_no_checkpoints():
   files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
   present = [REPO / f for f in files if (REPO / f).is_file()]
-  assert sum(p.stat().st_size for p in present) < 5e6
+  # The shipped policies (about 0.5 MB each), the results' JSON and figures; no run directories.
+  assert sum(p.stat().st_size for p in present) < 8e6
   assert not [f for f in files if "/checkpoints/" in f or f.startswith("checkpoints/")]
