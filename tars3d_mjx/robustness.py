@@ -189,9 +189,11 @@ def mjx_cases(env, policy, names, episodes: int, seconds: float, seed: int = 0, 
 
 
 # ---------------------------------------------------------------------------------- runtime
-def runtime_episode(policy, spec, env_cfg, initial, case: dict, seconds: float, seed: int) -> dict:
+def runtime_episode(policy, spec, env_cfg, initial, case: dict, seconds: float, seed: int, mode_schedule=None) -> dict:
   """One episode of the exported `policy` through the runtime loop and the `sim` backend under
-  `case`, from a start drawn like the env's reset: speed, fall, drift, work."""
+  `case`, from a start drawn like the env's reset: speed, fall, drift, work. A commanded policy
+  follows `mode_schedule` (`modes.parse_schedule`'s); its transitions and speed per mode (the
+  loop's summary) come back too."""
   import mujoco
 
   from tars3d_mjx.runtime import loop
@@ -207,13 +209,19 @@ def runtime_episode(policy, spec, env_cfg, initial, case: dict, seconds: float, 
   mujoco.mj_forward(backend.model, backend.data)
   backend.history = []
   start = backend.ground_truth()["centre"]
-  loop.run(policy.action, backend, spec, seconds)
-  return episode_outcome(backend.history, start, spec, env_cfg, float(backend.model.body_mass.sum()))
+  summary = loop.run(policy.action, backend, spec, seconds, mode_schedule=mode_schedule)
+  # The transform env applies its leg-axis rule only while a walk is commanded and performed, and
+  # not just after a change; a scheduled run is scored by the axle rules, which hold in both modes.
+  mass = float(backend.model.body_mass.sum())
+  out = episode_outcome(backend.history, start, spec, env_cfg, mass, up_rule=not mode_schedule)
+  if mode_schedule:
+    out.update(transitions=summary["transitions"], speed_by_mode_m_s=summary.get("speed_by_mode_m_s", {}))
+  return out
 
 
-def episode_outcome(history, start, spec, env_cfg, mass_kg: float) -> dict:
+def episode_outcome(history, start, spec, env_cfg, mass_kg: float, up_rule: bool = True) -> dict:
   """Speed until the first fall, whether it fell, heading drift and CoT from a `SimBackend`
-  history; the falls are the env's termination rules."""
+  history; the falls are the env's termination rules (without `up_rule`, the axle's alone)."""
   from tars3d_mjx import observation as obs_lib
 
   t = env_cfg.termination
@@ -221,7 +229,11 @@ def episode_outcome(history, start, spec, env_cfg, mass_kg: float) -> dict:
   for k, (centre, axle, legs, _) in enumerate(history):
     roll = math.atan2(axle[2], float(np.linalg.norm(axle[:2])))
     up = obs_lib.up_projection_axle(np, axle) if spec.up_kind == "axle" else obs_lib.up_projection_legs(np, legs)
-    if centre[2] < t.min_axle_height_m or abs(roll) > math.radians(t.max_axle_tilt_deg) or up < t.min_up_proj:
+    if (
+      centre[2] < t.min_axle_height_m
+      or abs(roll) > math.radians(t.max_axle_tilt_deg)
+      or (up_rule and up < t.min_up_proj)
+    ):
       alive = k + 1
       break
   end = history[alive - 1][0]

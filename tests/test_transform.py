@@ -483,3 +483,24 @@ def test_transform_runs_saved_before_the_wrong_mode_cost_keep_their_reward():
   assert env.config.reward.scales.wrong_mode == 0.0
   roll = rundir.env_from_run({"task": "roll", "env_config": tars3d_mjx.default_config("roll").to_dict()})
   assert "wrong_mode" not in roll.config.reward.scales
+
+
+def test_the_schedule_through_the_runtime_from_several_starts():
+  import json
+  import sys
+
+  root = pathlib.Path(__file__).resolve().parents[1]
+  sys.path.insert(0, str(root / "benchmarks"))
+  import transform_runtime
+
+  config = json.loads((root / "benchmarks" / "results" / "transform_h100_config.json").read_text())
+  r = transform_runtime.measure(root / "policies" / "transform.npz", config, starts=2, progress=False)
+  # Each start follows walk -> roll -> walk -> roll: three commanded changes, each timed or None.
+  assert [len(run["transitions"]) for run in r["runs"]] == [3, 3]
+  assert r["transitions"]["walk->roll"]["count"] == 4 and r["transitions"]["roll->walk"]["count"] == 2
+  assert set(r["speed_by_mode_m_s"]) == {"walk", "roll"} and 0.0 <= r["fall_rate"] <= 1.0
+  assert r["physics"] == {k: config["env_config"]["physics"][k] for k in r["physics"]}
+  # Two starts are two draws of the reset noise.
+  assert r["runs"][0]["speed"] != r["runs"][1]["speed"]
+  with pytest.raises(SystemExit, match="takes no mode command"):
+    transform_runtime.measure(root / "policies" / "roll.npz", config, starts=1, progress=False)
