@@ -720,6 +720,24 @@ def transform_section() -> str:
     ]
     if r.get("note"):  # what the figures say of the run, written beside them
       parts += [r["note"], ""]
+  for path in sorted(RESULTS_DIR.glob("transform_runtime_*.json")):
+    r = _load(path)
+    parts += [
+      f"The same schedule through the robot runtime (`benchmarks/transform_runtime.py`): `{r['policy']}` from "
+      f"{r['starts']} reset-noise starts, the runtime loop (estimator, safety layer, rate limits) on the `sim` backend "
+      f"stepping the training physics ({r['physics']['integrator']}, {r['physics']['solver_iterations']} Newton "
+      "iteration), the nominal robot; a fall is the axle low or tipped.",
+      "",
+      "| starts | falls | walk->roll | roll->walk | speed in walk | speed in roll |",
+      "| ---: | ---: | ---: | ---: | ---: | ---: |",
+      f"| {r['starts']} | {r['fall_rate']:.1%} | {_transition_cell(r, 'walk->roll')} | "
+      f"{_transition_cell(r, 'roll->walk')} | {_mode_speed(r, 'walk')} | {_mode_speed(r, 'roll')} |",
+      "",
+      _source(r["card"], r["date"], r["command"], path),
+      "",
+    ]
+    if r.get("note"):
+      parts += [r["note"], ""]
   distilled = distill_section()
   if distilled:
     parts.append(distilled)
