@@ -728,9 +728,11 @@ def transform_section() -> str:
       f"stepping the training physics ({r['physics']['integrator']}, {r['physics']['solver_iterations']} Newton "
       "iteration), the nominal robot; a fall is the axle low or tipped.",
       "",
-      "| starts | falls | walk->roll | roll->walk | speed in walk | speed in roll |",
-      "| ---: | ---: | ---: | ---: | ---: | ---: |",
-      f"| {r['starts']} | {r['fall_rate']:.1%} | {_transition_cell(r, 'walk->roll')} | "
+      "| starts | falls | falls by phase | walk->roll | roll->walk | speed in walk | speed in roll |",
+      "| ---: | ---: | --- | ---: | ---: | ---: | ---: |",
+      f"| {r['starts']} | {r['fall_rate']:.1%} | "
+      + ", ".join(f"{p} {share:.0%}" for p, share in r.get("falls_by_phase", {}).items())
+      + f" | {_transition_cell(r, 'walk->roll')} | "
       f"{_transition_cell(r, 'roll->walk')} | {_mode_speed(r, 'walk')} | {_mode_speed(r, 'roll')} |",
       "",
       _source(r["card"], r["date"], r["command"], path),

@@ -43,6 +43,9 @@ def measure(policy_path, run_config: dict, starts: int, seed: int = 0, progress:
         policy, policy.spec, env.config, env.init_joints, {}, seconds, seed + i, mode_schedule=schedule
       )
     )
+  ends = np.cumsum([s for _, s in schedule])
+  phases = [f"{m} {a:g}-{b:g} s" for (m, _), a, b in zip(schedule, np.concatenate([[0.0], ends[:-1]]), ends)]
+  fall_phase = [int(np.searchsorted(ends, r["fall_s"], side="left")) for r in runs if r["fell"]]
   directions = {}
   for r in runs:
     for t in r["transitions"]:
@@ -53,6 +56,8 @@ def measure(policy_path, run_config: dict, starts: int, seed: int = 0, progress:
     "schedule": evaluate.TRANSFORM_SCHEDULE,
     "physics": {k: env.config.physics[k] for k in ("integrator", "solver_iterations", "max_contact_points")},
     "fall_rate": float(np.mean([r["fell"] for r in runs])),
+    # The share of the falls in each phase of the schedule.
+    "falls_by_phase": {p: fall_phase.count(i) / max(len(fall_phase), 1) for i, p in enumerate(phases)},
     "transitions": {
       d: {
         "count": len(times),
@@ -89,7 +94,8 @@ def main(argv=None) -> int:
     card=f"{os.cpu_count()}-core CPU ({platform.machine()})",
     command="python3 benchmarks/transform_runtime.py " + " ".join(argv if argv is not None else sys.argv[1:]),
   )
-  print(f"falls {result['fall_rate']:.0%} of {args.starts} starts")
+  by_phase = ", ".join(f"{p} {share:.0%}" for p, share in result["falls_by_phase"].items())
+  print(f"falls {result['fall_rate']:.0%} of {args.starts} starts (by phase: {by_phase})")
   for d, t in result["transitions"].items():
     median = "-" if t["median_time_s"] is None else f"{t['median_time_s']:.2f} s"
     print(f"{d}: {t['success_rate']:.0%} of {t['count']} reached, median {median}")

@@ -225,7 +225,7 @@ def episode_outcome(history, start, spec, env_cfg, mass_kg: float, up_rule: bool
   from tars3d_mjx import observation as obs_lib
 
   t = env_cfg.termination
-  alive = len(history)
+  alive, fell = len(history), False
   for k, (centre, axle, legs, _) in enumerate(history):
     roll = math.atan2(axle[2], float(np.linalg.norm(axle[:2])))
     up = obs_lib.up_projection_axle(np, axle) if spec.up_kind == "axle" else obs_lib.up_projection_legs(np, legs)
@@ -234,7 +234,7 @@ def episode_outcome(history, start, spec, env_cfg, mass_kg: float, up_rule: bool
       or abs(roll) > math.radians(t.max_axle_tilt_deg)
       or (up_rule and up < t.min_up_proj)
     ):
-      alive = k + 1
+      alive, fell = k + 1, True
       break
   end = history[alive - 1][0]
   travel = end[:2] - start[:2]
@@ -244,7 +244,8 @@ def episode_outcome(history, start, spec, env_cfg, mass_kg: float, up_rule: bool
   drift = math.degrees(math.atan2(travel[1], travel[0]) - math.atan2(spec.target_dir[1], spec.target_dir[0]))
   return {
     "speed": float(travel @ spec.target_dir / duration),
-    "fell": alive < len(history),
+    "fell": fell,
+    "fall_s": alive * c.CONTROL_DT_S if fell else None,
     "drift_deg": abs((drift + 180) % 360 - 180),
     "cot": work / (mass_kg * c.GRAVITY_M_S2 * distance),
   }

@@ -1,6 +1,7 @@
 """Domain randomization: the draws, the nominal limit, latency, noise, pushes and the critic's inputs."""
 
 import functools
+import pathlib
 
 from conftest import NUM_ENVS
 import jax
@@ -337,3 +338,20 @@ def test_the_robustness_report_of_a_tiny_policy(tiny_roll_run, tmp_path):
   row = next(line for line in table if line.startswith("| latency |"))
   assert row.count(f"{latency['speed_vs_nominal']:.2f} ({latency['forward_speed_m_s']:.3f} m/s)") == 2
   assert next(line for line in table if line.startswith("| combined |")).endswith("| not run |")
+
+
+def test_a_runtime_episode_falls_by_the_env_rules_and_says_when():
+  from tars3d_mjx import robustness
+  from tars3d_mjx.runtime import Policy
+
+  env = tars3d_mjx.make_env("roll")
+  spec = Policy.load(pathlib.Path(__file__).resolve().parents[1] / "policies" / "roll.npz").spec
+  up, axle = np.array([0.0, 0.0, 0.1]), np.array([0.0, 1.0, 0.0])
+  legs = np.tile([0.0, 0.0, 1.0], (4, 1))
+  history = [(up + [0.01 * k, 0, 0], axle, legs, 1.0) for k in range(10)]
+  ok = robustness.episode_outcome(history, up, spec, env.config, 1.0)
+  assert not ok["fell"] and ok["fall_s"] is None
+  # The axle drops below its limit at the last step: a fall, 10 control periods in.
+  low = history[:-1] + [(np.array([0.09, 0.0, 0.01]), axle, legs, 1.0)]
+  fell = robustness.episode_outcome(low, up, spec, env.config, 1.0)
+  assert fell["fell"] and fell["fall_s"] == pytest.approx(10 * c.CONTROL_DT_S)

@@ -500,6 +500,8 @@ def test_the_schedule_through_the_runtime_from_several_starts():
   assert r["transitions"]["walk->roll"]["count"] == 4 and r["transitions"]["roll->walk"]["count"] == 2
   assert set(r["speed_by_mode_m_s"]) == {"walk", "roll"} and 0.0 <= r["fall_rate"] <= 1.0
   assert r["physics"] == {k: config["env_config"]["physics"][k] for k in r["physics"]}
+  assert list(r["falls_by_phase"]) == ["walk 0-5 s", "roll 5-10 s", "walk 10-15 s", "roll 15-20 s"]
+  assert sum(r["falls_by_phase"].values()) == pytest.approx(1.0 if r["fall_rate"] else 0.0)
   # Two starts are two draws of the reset noise.
   assert r["runs"][0]["speed"] != r["runs"][1]["speed"]
   with pytest.raises(SystemExit, match="takes no mode command"):
