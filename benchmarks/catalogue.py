@@ -159,7 +159,7 @@ def _stopped_cell(stopped: list[dict]) -> str:
 
 def _seed_cell(r: dict) -> str:
   """A result's seed, with how far its training got when a time limit stopped it (a partial label)."""
-  if not r.get("partial"):
+  if not r.get("partial") or r["step"] >= r["planned_steps"]:
     return str(r["seed"])
   return f"{r['seed']} (at {r['step'] / 1e6:.1f}M of {r['planned_steps'] / 1e6:.1f}M steps)"
 

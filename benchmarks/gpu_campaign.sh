@@ -226,4 +226,4 @@ if [ "${PARALLEL:-0}" = 1 ]; then
 else
   for name in $STAGES; do stage "$name" & wait $!; done  # in the background: a TERM is handled at once
 fi
-tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null
+tar czf "$OUT/metrics.tar.gz" runs/*/metrics.jsonl runs/*/config.json 2>/dev/null || true  # none for the catalogue alone
