@@ -25,11 +25,12 @@
 #   catalogue benchmarks/catalogue.py: the walk and roll behaviour points and the roll's energy
 #             front (docs/gaits.md), every point at once on the card; CATALOGUE_WALK_STEPS /
 #             CATALOGUE_ROLL_STEPS env steps per point (30M / 20M), CATALOGUE_S seconds (540),
-#             CATALOGUE_TASKS (default "walk roll": both sweeps; one of them alone fits 540 s);
+#             CATALOGUE_TASKS (default "walk roll": both sweeps at once; "walk" or "roll": one alone);
 #             results and each point's latest checkpoint in $OUT/catalogue/catalogue.tgz
-#   transform the default `tars3d train --task transform --init-from policies/walk.npz` (the shipped
-#             walk; TRANSFORM_INIT=policies/transform_distilled.npz starts from the DAgger student of
-#             `tars3d distill`, TRANSFORM_INIT= from scratch), seed 0 ($TRANSFORM_S seconds); then
+#   transform the default `tars3d train --task transform --init-from policies/transform.npz` (the
+#             shipped transform policy; TRANSFORM_INIT=policies/transform_distilled.npz starts from the
+#             DAgger student of `tars3d distill`, policies/walk.npz from the walk, TRANSFORM_INIT= from
+#             scratch), seed 0 ($TRANSFORM_S seconds); then
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
 #             runtime `sim` backend on the same schedule
@@ -150,7 +151,7 @@ stage() {  # NAME: one stage
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
     transform)
-      local init=${TRANSFORM_INIT-policies/walk.npz}
+      local init=${TRANSFORM_INIT-policies/transform.npz}
       TARS3D_COMPILE_CACHE=/tmp/cache_transform train transform_s0 "$TRANSFORM_S" --task transform --seed 0 \
         ${init:+--init-from "$init"} ${EXTRA:-}
       keep runs/transform_s0

@@ -743,15 +743,14 @@ def transform_section() -> str:
   distilled = distill_section()
   if distilled:
     parts.append(distilled)
-  if not gpu_measured:
-    parts.append(
-      "Not measured yet: no transform policy has been trained on a GPU. The command: "
-      "`STAGES=transform bash benchmarks/gpu_campaign.sh` (trains `tars3d train --task transform --init-from "
-      "policies/walk.npz`, or from the DAgger student with `TRANSFORM_INIT=policies/transform_distilled.npz`, evaluates 256 "
-      "episodes with a GIF, runs the exported policy through the runtime `sim` backend on the same schedule); "
-      "save its `transform_eval.json` as `benchmarks/results/transform_eval_<card>.json` with `card`, `date` and "
-      "`command` added."
-    )
+  parts.append(
+    ("The aim of < 5 % falls is not reached yet. " if gpu_measured else "Not measured yet on a GPU. ")
+    + "The command that trains on: `STAGES=transform TRANSFORM_S=540 bash benchmarks/gpu_campaign.sh` (`tars3d train "
+    "--task transform --init-from policies/transform.npz`, alone on the card; `TRANSFORM_INIT=` names another start), "
+    "then 256 episodes of `tars3d eval` and the exported policy through the runtime `sim` backend; save its "
+    "`transform_eval.json` as `benchmarks/results/transform_eval_<card>.json` with `card`, `date`, `command` and "
+    "`note` added, and run `benchmarks/transform_runtime.py` on its policy."
+  )
   return "\n".join(parts)
 
 
