@@ -702,11 +702,12 @@ def transform_section() -> str:
     "commanded. The aim: < 5 % falls over >= 256 episodes.",
     "",
   ]
-  gpu_measured = False
+  gpu_measured = aim_met = False
   for path in sorted(RESULTS_DIR.glob("transform_eval_*.json")):
     r = _load(path)
     gpu_measured |= "CPU" not in r["card"]
     t = r["transform"]
+    aim_met |= "CPU" not in r["card"] and t["episodes"] >= 256 and t["fall_rate"] < 0.05
     parts += [
       "| episodes | falls | walk->roll | roll->walk | speed in walk | speed in roll |",
       "| ---: | ---: | ---: | ---: | ---: | ---: |",
@@ -743,14 +744,15 @@ def transform_section() -> str:
   distilled = distill_section()
   if distilled:
     parts.append(distilled)
-  parts.append(
-    ("The aim of < 5 % falls is not reached yet. " if gpu_measured else "Not measured yet on a GPU. ")
-    + "The command that trains on: `STAGES=transform TRANSFORM_S=540 bash benchmarks/gpu_campaign.sh` (`tars3d train "
-    "--task transform --init-from policies/transform.npz`, alone on the card; `TRANSFORM_INIT=` names another start), "
-    "then 256 episodes of `tars3d eval` and the exported policy through the runtime `sim` backend; save its "
-    "`transform_eval.json` as `benchmarks/results/transform_eval_<card>.json` with `card`, `date`, `command` and "
-    "`note` added, and run `benchmarks/transform_runtime.py` on its policy."
-  )
+  if not aim_met:
+    parts.append(
+      ("The aim of < 5 % falls is not reached yet. " if gpu_measured else "Not measured yet on a GPU. ")
+      + "The command that trains on: `STAGES=transform TRANSFORM_S=540 bash benchmarks/gpu_campaign.sh` (`tars3d train "
+      "--task transform --init-from policies/transform.npz`, alone on the card; `TRANSFORM_INIT=` names another start), "
+      "then 256 episodes of `tars3d eval` and the exported policy through the runtime `sim` backend; save its "
+      "`transform_eval.json` as `benchmarks/results/transform_eval_<card>.json` with `card`, `date`, `command` and "
+      "`note` added, and run `benchmarks/transform_runtime.py` on its policy."
+    )
   return "\n".join(parts)
 
 
