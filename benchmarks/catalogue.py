@@ -130,13 +130,10 @@ def stopped_points(folder: pathlib.Path, plan: dict | None, results: dict, env: 
   no label: how far each got and Brax's last evaluation speed (from its metrics.jsonl)."""
   from tars3d_mjx import sweep
 
-  if plan is None:
-    return []
-  want = json.loads(json.dumps({**BASE, **env}))
   out = []
-  for p in plan["points"]:
+  for p in _points_for(plan, env):
     run_dir = folder / "points" / p["name"]
-    if p["env"] != want or p["name"] in results or not (run_dir / "metrics.jsonl").is_file():
+    if p["name"] in results or not (run_dir / "metrics.jsonl").is_file():
       continue
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line.strip()]
     evals = [r for r in rows if "eval/episode_forward_speed" in r]
@@ -187,12 +184,17 @@ def label_stopped(folder, episodes: int = 64, seconds: float = 10.0) -> list[pat
   return written
 
 
-def _rows_for(plan: dict | None, results: dict, env: dict) -> list[dict]:
-  """The results of every seed of the point with settings `env` (compared as JSON: tuples are lists there)."""
+def _points_for(plan: dict | None, env: dict) -> list[dict]:
+  """The plan's points (every seed) with settings `env` (compared as JSON: tuples are lists there)."""
   if plan is None:
     return []
   want = json.loads(json.dumps({**BASE, **env}))
-  return [results[p["name"]] for p in plan["points"] if p["env"] == want and p["name"] in results]
+  return [p for p in plan["points"] if p["env"] == want]
+
+
+def _rows_for(plan: dict | None, results: dict, env: dict) -> list[dict]:
+  """The results of every seed of the point with settings `env`."""
+  return [results[p["name"]] for p in _points_for(plan, env) if p["name"] in results]
 
 
 def front(rows: list[dict]) -> list[dict]:
@@ -379,11 +381,10 @@ def markdown(
       f"| {r['energy_weight']} | {r['gait']} | {r['forward_speed_m_s']:.3f} m/s | {r['fall_rate']:.0%} | "
       f"{_fmt(r['cost_of_transport'], '.2f')} | {'yes' if id(r) in on_front else 'no'} | {'yes' if meets else 'no'} | {_seed_cell(r)} |"
     )
-  for w in ENERGY_WEIGHTS:
-    if not _rows_for(*sweeps["roll"], _energy_env(w)):
-      for r in stopped_points(folder / "roll", *sweeps["roll"], _energy_env(w)):
-        lines.append(f"| {w} | {_stopped_cell([r])} | — | — | — | — | — | {r['seed']} |")
-  if not energy and not any(stopped_points(folder / "roll", *sweeps["roll"], _energy_env(w)) for w in ENERGY_WEIGHTS):
+  stopped = [(w, r) for w in ENERGY_WEIGHTS for r in stopped_points(folder / "roll", *sweeps["roll"], _energy_env(w))]
+  for w, r in stopped:
+    lines.append(f"| {w} | {_stopped_cell([r])} | — | — | — | — | — | {r['seed']} |")
+  if not energy and not stopped:
     lines.append("| " + ", ".join(map(str, ENERGY_WEIGHTS)) + " | not measured | — | — | — | — | — | — |")
   if energy:
     lines += ["", "![speed against CoT](gaits_front.png)"]

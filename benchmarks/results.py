@@ -351,7 +351,7 @@ def curve_section(name: str, title: str, card: str, date: str, command: str) -> 
   )
 
 
-def gpu_timing_section() -> str:
+def gpu_timing_section(command: str) -> str:
   """A full-config run's time by phase on a GPU (`terrain_h100_timing.json`: the run's timing record)."""
   path = RESULTS_DIR / "terrain_h100_timing.json"
   t = _load(path)[0]
@@ -372,7 +372,7 @@ def gpu_timing_section() -> str:
     "compiles again.\n\n"
     + _table(["epoch", "s", "env steps/s", "compilations", "evaluation s", "compilations", "checkpoint s"], rows)
     + "\n\n"
-    + _source(H100, "2026-12-21", next(p for p in policies() if p["name"] == "terrain")["command"], path)
+    + _source(H100, "2026-12-21", command, path)
   )
 
 
@@ -541,8 +541,7 @@ def robustness_section() -> str:
       continue
     table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")
     parts += [table, _source(r["card"], r["date"], r["command"], path), ""]
-  gpu = {task for task in ("roll", "walk") for path in RESULTS_DIR.glob(f"robustness_{task}_h[12]00.json")}
-  todo = [task for task in ("roll", "walk") if task not in gpu]
+  todo = [task for task in ("roll", "walk") if not any(RESULTS_DIR.glob(f"robustness_{task}_h[12]00.json"))]
   if todo:
     stages = " ".join(f"randomized_{t} nominal_{t}" for t in todo)
     parts += [
@@ -859,7 +858,7 @@ def results_page() -> str:
       next(p for p in cards if p["name"] == "terrain")["command"],
     ),
     "",
-    gpu_timing_section(),
+    gpu_timing_section(next(p for p in cards if p["name"] == "terrain")["command"]),
     "",
   ]
   parts += [cpu_default_section(), ""]
@@ -883,7 +882,8 @@ def readme_block() -> str:
     for f in ("bench_h100_2048.json", "bench_h100_8192.json")
     for r in _load(RESULTS_DIR / f)["rows"]
   }
-  terrain = {r["num_envs"]: r for r in _load(RESULTS_DIR / "bench_terrain_h100.json")["rows"] if r["env"] == "terrain"}
+  terrain_bench = _load(RESULTS_DIR / "bench_terrain_h100.json")
+  terrain = {r["num_envs"]: r for r in terrain_bench["rows"] if r["env"] == "terrain"}
   lines = [
     README_START,
     "",
@@ -902,7 +902,7 @@ def readme_block() -> str:
     f"{bench[('roll', 8192)]['ratio_to_ant']:.2f}× at 8192 (roll); terrain with MJX's heightfield collider "
     f"{bench[('terrain', 2048)]['ratio_to_ant']:.2f}× and {bench[('terrain', 8192)]['ratio_to_ant']:.2f}×, with "
     f"its closed-form default {terrain[2048]['ratio_to_ant']:.2f}× and {terrain[8192]['ratio_to_ant']:.2f}× "
-    f"({_load(RESULTS_DIR / 'bench_terrain_h100.json')['date']}). "
+    f"({terrain_bench['date']}). "
     "Commands and JSON: [`benchmarks/RESULTS.md`](benchmarks/RESULTS.md).",
     "",
     README_END,

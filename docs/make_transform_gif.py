@@ -41,10 +41,9 @@ def trace(policy_path: pathlib.Path, seconds: float):
   step = jax.jit(env.step)
   state = jax.jit(env.reset)(jax.random.PRNGKey(0))
   schedule = modes.parse_schedule(evaluate.TRANSFORM_SCHEDULE)
-  bounds = np.cumsum([s for _, s in schedule])
   qpos, commanded, done = [np.asarray(state.pipeline_state.qpos)], [], False
   for k in range(int(round(seconds / env.dt))):
-    commanded.append(schedule[min(int(np.searchsorted(bounds, k * env.dt, side="right")), len(schedule) - 1)][0])
+    commanded.append(modes.MODES[modes.schedule_at(schedule, k * env.dt)])
     state = step(state, policy.action(np.asarray(state.obs)))
     qpos.append(np.asarray(state.pipeline_state.qpos))
     if bool(state.done):
