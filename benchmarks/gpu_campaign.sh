@@ -42,19 +42,28 @@
 #      PARALLEL (1: the stages run at once, sharing the card, each with MEM_FRACTION (default
 #      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels),
 #      PACK (default 1: at the end, or when a time limit stops the campaign, the kept runs go into
-#      $OUT/runs.tgz and every other result into $OUT/results.tgz).
+#      $OUT/runs.tgz and every other result into $OUT/results.tgz, either split into 15 MiB parts
+#      when larger: `cat results.tgz.part-* | tar xz`).
 set -u
 OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
 ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
 ROBUST_S=${ROBUST_S:-300}; NOMINAL_S=${NOMINAL_S:-240}; TRANSFORM_S=${TRANSFORM_S:-480}
 mkdir -p "$OUT" runs
 unset MUJOCO_GL
-pack() {  # $OUT/runs -> $OUT/runs.tgz, everything else of $OUT -> $OUT/results.tgz
+pack() {  # $OUT/runs -> $OUT/runs.tgz, everything else of $OUT -> $OUT/results.tgz, each in parts
   trap - EXIT TERM
   [ -d "$OUT/runs" ] && tar czf "$OUT/runs.tgz" -C "$OUT" runs && rm -rf "$OUT/runs"
   local rest
   rest=$(cd "$OUT" && find . -mindepth 1 -maxdepth 1 ! -name runs.tgz ! -name results.tgz)
   [ -n "$rest" ] && (cd "$OUT" && tar czf results.tgz $rest && rm -rf $rest)
+  # The device machine returns files of at most 16 MiB: a larger archive goes in 15 MiB parts
+  # (NAME.tgz.part-aa, -ab, ...; `cat NAME.tgz.part-* | tar xz` joins them).
+  local archive
+  for archive in "$OUT/runs.tgz" "$OUT/results.tgz"; do
+    if [ -f "$archive" ] && [ "$(stat -c %s "$archive")" -gt $((15 * 1024 * 1024)) ]; then
+      split -b 15M "$archive" "$archive.part-" && rm "$archive"
+    fi
+  done
   return 0
 }
 kill_tree() {  # PID: every process below PID, the deepest first
