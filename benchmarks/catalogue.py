@@ -292,6 +292,15 @@ def _shipped_section(folder: pathlib.Path) -> list[str]:
   return lines + [""]
 
 
+MACHINE_FILE = "machine.json"
+
+
+def _machine(sweep_folder: pathlib.Path) -> dict | None:
+  """A sweep's `machine.json` (card, date, command, note: written where it ran), or None."""
+  path = sweep_folder / MACHINE_FILE
+  return json.loads(path.read_text()) if path.is_file() else None
+
+
 def markdown(
   folder,
   card: str | None,
@@ -308,6 +317,16 @@ def markdown(
     next((folder / task / "points").glob("*/metrics.jsonl"), None) for task in TASKS
   )
   where = f"Card: {card or 'not recorded'}. Date: {date or 'not recorded'}."
+  machines = {task: _machine(folder / task) for task in TASKS}
+  if any(machines.values()):  # each sweep's own record, the arguments standing in where one has none
+    where = " ".join(
+      f"{task.capitalize()} sweep: card {m.get('card') or card or 'not recorded'}, "
+      f"date {m.get('date') or date or 'not recorded'}"
+      + (f", `{m['command']}`" if m.get("command") else "")
+      + (f"; {m['note']}" if m.get("note") else "")
+      + "."
+      for task, m in ((t, machines[t] or {}) for t in TASKS)
+    )
   lines = [
     "# The behaviour catalogue",
     "",

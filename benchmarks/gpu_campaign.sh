@@ -206,10 +206,19 @@ import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAM
       done
       wait
       echo "catalogue: sweeps done" >&2
+      local card
+      card=$(nvidia-smi --query-gpu=name --format=csv,noheader 2> /dev/null | head -1)
+      for task in ${CATALOGUE_TASKS:-walk roll}; do  # where each sweep ran, for `catalogue.py docs`
+        [ -d "catalogue/$task" ] && python3 -c "import datetime, json, sys
+json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.timezone.utc).date().isoformat(),
+           'command': sys.argv[2]}, open(sys.argv[3], 'w'), indent=1)" "$card" \
+          "${PARALLEL:+PARALLEL=$PARALLEL }STAGES=\"$STAGES\" CATALOGUE_TASKS=\"${CATALOGUE_TASKS:-walk roll}\" bash benchmarks/gpu_campaign.sh" \
+          "catalogue/$task/machine.json"
+      done
       mkdir -p "$OUT/catalogue"
       # With each point's latest checkpoint: a point a time limit stopped is labelled from it later
       # (`python3 benchmarks/catalogue.py label catalogue`, on any machine).
-      (cd catalogue && { find . \( -name result.json -o -name sweep.json -o -name 'results.*' -o -name '*.log' \
+      (cd catalogue && { find . \( -name result.json -o -name sweep.json -o -name machine.json -o -name 'results.*' -o -name '*.log' \
         -o -name config.json -o -name metrics.jsonl \) -print0
         for run in */points/*/; do
           last=$(ls -d "$run"checkpoints/[0-9]* 2>/dev/null | grep -v orbax-checkpoint-tmp | sort | tail -1)

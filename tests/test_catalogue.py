@@ -179,3 +179,15 @@ def test_points_a_time_limit_stopped_are_labelled_from_their_checkpoint_or_shown
   (stopped / sweep.RESULT_FILE).write_text(json.dumps(_result(row["name"], row["env"], 0, "roll", 0.65, 0.25)))
   assert "| -0.5 | roll | 0.650 m/s | 0% | 0.25 | yes | no | 0 |" in catalogue.markdown(tmp_path, None, None)
   assert catalogue.label_stopped(tmp_path) == []
+
+
+def test_each_sweep_names_the_machine_it_ran_on(tmp_path):
+  _write_sweep(tmp_path, "walk", {0: ("walk", 0.35, 1.2)})
+  (tmp_path / "walk" / catalogue.MACHINE_FILE).write_text(
+    json.dumps({"card": "NVIDIA H200", "date": "2026-12-21", "command": "STAGES=catalogue", "note": "alone"})
+  )
+  page = catalogue.markdown(tmp_path, "NVIDIA H100 80GB HBM3", "2026-12-18")
+  assert "Walk sweep: card NVIDIA H200, date 2026-12-21, `STAGES=catalogue`; alone." in page
+  # A sweep without its own record takes the card and date given to `docs`.
+  assert "Roll sweep: card NVIDIA H100 80GB HBM3, date 2026-12-18." in page
+  assert "Card: NVIDIA H100 80GB HBM3. Date: 2026-12-18." not in page
