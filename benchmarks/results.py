@@ -842,6 +842,24 @@ def results_page() -> str:
     ),
     "",
     curve_section(
+      "walk_robust_h200",
+      "Walk with domain randomization on one H200: the default `tars3d train --task walk` (the "
+      "`policies/walk_robust` run, sharing the card with the run below)",
+      H200,
+      "2026-12-21",
+      next(p for p in cards if p["name"] == "walk_robust")["command"],
+    ),
+    "",
+    curve_section(
+      "walk_nominal_h200",
+      "Walk on the nominal robot on one H200: the same with `--set randomize.enabled=false` (sharing the card)",
+      H200,
+      "2026-12-21",
+      "tars3d train --task walk --out runs/walk_nominal_s0 --set randomize.enabled=false   # stopped by a 300 s limit\n"
+      '# with the run beside it: PARALLEL=1 STAGES="randomized_walk nominal_walk" ROBUST_S=300 NOMINAL_S=300 bash benchmarks/gpu_campaign.sh',
+    ),
+    "",
+    curve_section(
       "transform_h100",
       "Transform from the DAgger student on one H100 (the `policies/transform` run, sharing the card; "
       "its first evaluation follows the critic warm-up)",
