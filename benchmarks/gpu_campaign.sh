@@ -42,8 +42,8 @@
 #      PARALLEL (1: the stages run at once, sharing the card, each with MEM_FRACTION (default
 #      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels),
 #      PACK (default 1: at the end, or when a time limit stops the campaign, the kept runs go into
-#      $OUT/runs.tgz and every other result into $OUT/results.tgz, either split into 15 MiB parts
-#      when larger: `cat results.tgz.part-* | tar xz`).
+#      $OUT/runs.tgz and every other result into $OUT/results.tgz, either split into PART_MB
+#      (default 15) MiB parts when larger: `cat results.tgz.part-* | tar xz`).
 set -u
 OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
 ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
@@ -56,12 +56,12 @@ pack() {  # $OUT/runs -> $OUT/runs.tgz, everything else of $OUT -> $OUT/results.
   local rest
   rest=$(cd "$OUT" && find . -mindepth 1 -maxdepth 1 ! -name runs.tgz ! -name results.tgz)
   [ -n "$rest" ] && (cd "$OUT" && tar czf results.tgz $rest && rm -rf $rest)
-  # The device machine returns files of at most 16 MiB: a larger archive goes in 15 MiB parts
-  # (NAME.tgz.part-aa, -ab, ...; `cat NAME.tgz.part-* | tar xz` joins them).
-  local archive
+  # An archive over PART_MB (default 15) MiB is kept in parts of that size (NAME.tgz.part-aa,
+  # -ab, ...; `cat NAME.tgz.part-* | tar xz` joins them).
+  local archive part_mb=${PART_MB:-15}
   for archive in "$OUT/runs.tgz" "$OUT/results.tgz"; do
-    if [ -f "$archive" ] && [ "$(stat -c %s "$archive")" -gt $((15 * 1024 * 1024)) ]; then
-      split -b 15M "$archive" "$archive.part-" && rm "$archive"
+    if [ -f "$archive" ] && [ "$(stat -c %s "$archive")" -gt $((part_mb * 1024 * 1024)) ]; then
+      split -b "${part_mb}M" "$archive" "$archive.part-" && rm "$archive"
     fi
   done
   return 0

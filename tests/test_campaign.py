@@ -1,5 +1,5 @@
-"""benchmarks/gpu_campaign.sh: what it packs comes back from the device machine (files of at most
-16 MiB) and unpacks to what was written."""
+"""benchmarks/gpu_campaign.sh: what it packs is kept in archives of at most 15 MiB each that unpack
+to what was written."""
 
 from __future__ import annotations
 
@@ -24,14 +24,14 @@ def test_pack_splits_an_archive_over_the_return_limit_into_parts_that_join(tmp_p
   out = tmp_path / "out"
   (out / "runs" / "a").mkdir(parents=True)
   (out / "catalogue").mkdir()
-  big = os.urandom(20 * 1024 * 1024)  # incompressible: the archive stays over 16 MiB
+  big = os.urandom(20 * 1024 * 1024)  # incompressible: the archive stays over 15 MiB
   (out / "catalogue" / "big.bin").write_bytes(big)
   (out / "card.txt").write_text("card\n")
   (out / "runs" / "a" / "metrics.jsonl").write_text("{}\n")
   _pack(out)
   names = sorted(p.name for p in out.iterdir())
   assert names == ["results.tgz.part-aa", "results.tgz.part-ab", "runs.tgz"], names
-  assert all(p.stat().st_size <= 16 * 1024 * 1024 for p in out.iterdir())
+  assert all(p.stat().st_size <= 15 * 1024 * 1024 for p in out.iterdir())
   joined = tmp_path / "results.tgz"
   joined.write_bytes(b"".join((out / n).read_bytes() for n in names[:2]))
   with tarfile.open(joined) as tar:
