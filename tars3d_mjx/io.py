@@ -27,15 +27,21 @@ def atomic_write_text(path, text: str) -> None:
 
 
 def atomic_save_figure(fig, path, dpi: int = 120) -> None:
-  """A matplotlib figure as a PNG, written atomically; the figure is closed."""
+  """A matplotlib figure as a PNG of 256 palette colours (plots use few; the file is about 2.5x
+  smaller than matplotlib's RGBA), written atomically; the figure is closed."""
   import io
 
   import matplotlib.pyplot as plt
+  from PIL import Image
 
   buf = io.BytesIO()
   fig.savefig(buf, format="png", dpi=dpi)
   plt.close(fig)
-  atomic_write_bytes(path, buf.getvalue())
+  buf.seek(0)
+  image = Image.open(buf).convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+  out = io.BytesIO()
+  image.save(out, format="png", optimize=True)
+  atomic_write_bytes(path, out.getvalue())
 
 
 def write_report(report: dict, json_path=None, markdown_path=None, to_markdown=None) -> None:

@@ -65,3 +65,27 @@ def test_plot_a_trained_run(tiny_roll_run, tmp_path, capsys):
   s = curves.series(curves.read_rows(tiny_roll_run))
   # The tiny run's epochs are too short for Brax's training-episode rows: its evaluations only.
   assert len(s["eval speed"][0]) == 4 and "term alive" in s and "eval length" in s
+
+
+def test_figures_are_palette_pngs_that_keep_the_plot(tmp_path):
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  import numpy as np
+  from PIL import Image
+
+  from tars3d_mjx.io import atomic_save_figure
+
+  fig, ax = plt.subplots(figsize=(4, 3))
+  ax.plot([0, 1], [0, 1], color="tab:orange", lw=4)
+  rgba = tmp_path / "rgba.png"
+  fig.savefig(rgba, dpi=120)
+  atomic_save_figure(fig, tmp_path / "fig.png")
+  image = Image.open(tmp_path / "fig.png")
+  assert image.format == "PNG" and image.mode == "P"
+  # Each pixel within a few levels of matplotlib's own rendering: the palette holds the plot's colours.
+  ours = np.asarray(image.convert("RGB"), dtype=int)
+  theirs = np.asarray(Image.open(rgba).convert("RGB"), dtype=int)
+  assert ours.shape == theirs.shape and np.abs(ours - theirs).max() <= 8
+  assert (tmp_path / "fig.png").stat().st_size < rgba.stat().st_size
