@@ -6,6 +6,8 @@ through the runtime loop (`tars3d_mjx.runtime.loop`: estimator, safety layer, ra
 schedule walk 5 s, roll 5 s, walk 5 s, roll 5 s (`tars3d eval`'s). Per start: a fall (the axle low
 or tipped: the env's rules for both modes), each transition's time from the loop's summary (the
 measured hips performing the new mode for 10 steps), and the speed while each mode is commanded.
+`--state truth` feeds the policy the true axle velocity and position instead of the estimator's:
+the difference between the two is the estimator's share of the gap to MJX.
 
   python3 benchmarks/transform_runtime.py --policy policies/transform.npz \\
       --config benchmarks/results/transform_h100_config.json --starts 16 --json transform_runtime.json
@@ -24,7 +26,9 @@ import sys
 import numpy as np
 
 
-def measure(policy_path, run_config: dict, starts: int, seed: int = 0, progress: bool = True) -> dict:
+def measure(
+  policy_path, run_config: dict, starts: int, seed: int = 0, progress: bool = True, state: str = "estimator"
+) -> dict:
   from tqdm.auto import tqdm
 
   from tars3d_mjx import evaluate, modes, robustness, rundir
@@ -40,7 +44,7 @@ def measure(policy_path, run_config: dict, starts: int, seed: int = 0, progress:
   for i in tqdm(range(starts), desc="runtime starts", disable=not progress):
     runs.append(
       robustness.runtime_episode(
-        policy, policy.spec, env.config, env.init_joints, {}, seconds, seed + i, mode_schedule=schedule
+        policy, policy.spec, env.config, env.init_joints, {}, seconds, seed + i, mode_schedule=schedule, state=state
       )
     )
   ends = np.cumsum([s for _, s in schedule])
@@ -54,6 +58,7 @@ def measure(policy_path, run_config: dict, starts: int, seed: int = 0, progress:
     "starts": starts,
     "seconds": seconds,
     "schedule": evaluate.TRANSFORM_SCHEDULE,
+    "state": state,
     "physics": {k: env.config.physics[k] for k in ("integrator", "solver_iterations", "max_contact_points")},
     "fall_rate": float(np.mean([r["fell"] for r in runs])),
     # The share of the falls in each phase of the schedule.
@@ -81,13 +86,20 @@ def main(argv=None) -> int:
   parser.add_argument("--config", required=True, help="the run's config.json (its env: physics, noise, termination)")
   parser.add_argument("--starts", type=int, default=16)
   parser.add_argument("--seed", type=int, default=0)
+  parser.add_argument(
+    "--state",
+    choices=("estimator", "truth"),
+    default="estimator",
+    help="the observation's axle velocity and position: the runtime's estimator (as on the robot) or the true ones",
+  )
   parser.add_argument("--json")
   args = parser.parse_args(argv)
   if args.starts < 1:
     raise SystemExit(f"transform_runtime: --starts {args.starts}: at least 1")
   from tars3d_mjx.io import atomic_write_text
 
-  result = measure(args.policy, json.loads(pathlib.Path(args.config).read_text()), args.starts, args.seed)
+  config = json.loads(pathlib.Path(args.config).read_text())
+  result = measure(args.policy, config, args.starts, args.seed, state=args.state)
   result.update(
     policy=args.policy,
     date=datetime.date.today().isoformat(),

@@ -189,11 +189,14 @@ def mjx_cases(env, policy, names, episodes: int, seconds: float, seed: int = 0, 
 
 
 # ---------------------------------------------------------------------------------- runtime
-def runtime_episode(policy, spec, env_cfg, initial, case: dict, seconds: float, seed: int, mode_schedule=None) -> dict:
+def runtime_episode(
+  policy, spec, env_cfg, initial, case: dict, seconds: float, seed: int, mode_schedule=None, state: str = "estimator"
+) -> dict:
   """One episode of the exported `policy` through the runtime loop and the `sim` backend under
   `case`, from a start drawn like the env's reset: speed, fall, drift, work. A commanded policy
   follows `mode_schedule` (`modes.parse_schedule`'s); its transitions and speed per mode (the
-  loop's summary) come back too."""
+  loop's summary) come back too. `state`: the loop's source of axle velocity and position
+  (`loop.STATE_SOURCES`)."""
   import mujoco
 
   from tars3d_mjx.runtime import loop
@@ -209,7 +212,7 @@ def runtime_episode(policy, spec, env_cfg, initial, case: dict, seconds: float, 
   mujoco.mj_forward(backend.model, backend.data)
   backend.history = []
   start = backend.ground_truth()["centre"]
-  summary = loop.run(policy.action, backend, spec, seconds, mode_schedule=mode_schedule)
+  summary = loop.run(policy.action, backend, spec, seconds, mode_schedule=mode_schedule, state=state)
   # The transform env applies its leg-axis rule only while a walk is commanded and performed, and
   # not just after a change; a scheduled run is scored by the axle rules, which hold in both modes.
   mass = float(backend.model.body_mass.sum())

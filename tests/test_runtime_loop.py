@@ -181,3 +181,33 @@ def test_a_signal_stops_tars3d_run_in_the_safe_state_with_the_log_on_disk(tmp_pa
   last = json.loads(log.read_text().splitlines()[-1])
   assert last["ended"]["safe_state"] == "torque_off"
   assert last["ended"]["reason"].startswith("KeyboardInterrupt" if sig == signal.SIGINT else "SystemExit")
+
+
+def test_the_true_state_source_feeds_the_sim_backend_s_axle_velocity_and_height():
+  from tars3d_mjx import observation as obs_lib
+  from tars3d_mjx.runtime.sim import SimBackend
+
+  spec = Policy.load(SHIPPED).spec
+  seen = {}
+  for state in loop.STATE_SOURCES:
+    backend = SimBackend(initial_joints=np.where(spec.locked_mask, spec.locked_value, 0.0))
+    rows = []
+
+    def policy(obs, backend=backend, rows=rows):
+      truth = backend.ground_truth()  # the state this observation was built from
+      rows.append((obs, truth))
+      return np.full(7, 0.5)  # moves the legs: the estimate and the truth part
+
+    loop.run(policy, backend, spec, 0.5, state=state)
+    seen[state] = rows
+  for state, rows in seen.items():
+    speed = np.array([np.linalg.norm(o[obs_lib.OBS_SLICES["lin_vel"]]) for o, _ in rows])
+    true_speed = np.array([np.linalg.norm(t["lin_vel"]) for _, t in rows])
+    height = np.array([o[obs_lib.OBS_SLICES["base_height"]][0] for o, _ in rows])
+    true_height = np.array([t["centre"][2] for _, t in rows])
+    matches = np.allclose(speed, true_speed, atol=1e-5) and np.allclose(height, true_height, atol=1e-5)
+    assert matches == (state == "truth"), state
+  with pytest.raises(ValueError, match="state source 'oracle'; valid: estimator, truth"):
+    loop.run(lambda obs: np.zeros(7), FakeBackend(), spec, 0.1, state="oracle")
+  with pytest.raises(ValueError, match="FakeBackend does not"):
+    loop.run(lambda obs: np.zeros(7), FakeBackend(), spec, 0.1, state="truth")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 
@@ -16,6 +17,9 @@ from tars3d_mjx.runtime.safety import check_limits, safe_targets
 from tars3d_mjx.spec import TaskSpec, robot_limits
 
 SAFE_STATES = ("hold", "torque_off")
+# Where the observation's axle velocity and position come from: the estimator (as on the robot),
+# or, on a backend that knows it (`sim`), the true state: the estimator's share of a sim-to-sim gap.
+STATE_SOURCES = ("estimator", "truth")
 
 
 def observe(spec: TaskSpec, est, meas, target_xy, last_action, mode: int | None = None) -> np.ndarray:
@@ -117,6 +121,7 @@ def run(
   max_overrun_s: float = 0.02,
   escalate_after_s: float = 0.5,
   mode_schedule=None,
+  state: str = "estimator",
 ) -> dict:
   """Run the loop for duration_s; returns a summary (speed, jitter, faults).
 
@@ -131,9 +136,18 @@ def run(
 
   A commanded policy (`spec.takes_command`) follows `mode_schedule` (`modes.parse_schedule`'s
   ((mode, seconds), ...)); the summary then holds each transition and its time, from the mode
-  the measured hips perform. The safety layer and rate limits apply during a fold as always."""
+  the measured hips perform. The safety layer and rate limits apply during a fold as always.
+
+  `state="truth"` (a backend with `ground_truth`, i.e. `sim`) replaces the estimated axle velocity
+  and position with the true ones; orientation and rates still come from the IMU reading."""
   if safe_state not in SAFE_STATES:
     raise ValueError(f"unknown safe state {safe_state!r}; valid: {', '.join(SAFE_STATES)}")
+  if state not in STATE_SOURCES:
+    raise ValueError(f"unknown state source {state!r}; valid: {', '.join(STATE_SOURCES)}")
+  if state == "truth" and not hasattr(backend, "ground_truth"):
+    raise ValueError(
+      f"state='truth' needs a backend that knows the true state (sim); {type(backend).__name__} does not"
+    )
   if not (escalate_after_s > 0):
     raise ValueError(f"escalate_after_s = {escalate_after_s} must be positive")
   if spec.takes_command and not mode_schedule:
@@ -186,6 +200,9 @@ def run(
       else:
         fault_since = None
         est = estimator.update(meas)
+        if state == "truth":
+          truth = backend.ground_truth()
+          est = dataclasses.replace(est, lin_vel=truth["lin_vel"], position=truth["centre"])
         mode = modes.schedule_at(mode_schedule, k * c.CONTROL_DT_S) if mode_schedule else None
         obs = observe(spec, est, meas, target_xy, last_action, mode)
         if mode is not None:
