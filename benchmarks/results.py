@@ -724,7 +724,13 @@ def transform_section() -> str:
     r = _load(path)
     parts += [
       f"The same schedule through the robot runtime (`benchmarks/transform_runtime.py`): `{r['policy']}` from "
-      f"{r['starts']} reset-noise starts, the runtime loop (estimator, safety layer, rate limits) on the `sim` backend "
+      f"{r['starts']} reset-noise starts, the runtime loop ("
+      + (
+        "the true axle velocity and position in place of the estimator's, `--state truth`; "
+        if r.get("state") == "truth"
+        else "estimator, "
+      )
+      + "safety layer, rate limits) on the `sim` backend "
       f"stepping the training physics ({r['physics']['integrator']}, {r['physics']['solver_iterations']} Newton "
       "iteration), the nominal robot; a fall is the axle low or tipped.",
       "",
