@@ -236,3 +236,33 @@ def test_sim_backend_takes_the_envs_terrain_feet():
     if m.geom_contype[g] & m.geom_conaffinity[floor]
   }
   assert touching == set(c.FOOT_GEOMS)
+
+
+@pytest.mark.parametrize("name", ["walk", "roll"])
+def test_estimator_tracks_the_shipped_policies_axle_velocity(name, monkeypatch):
+  """Along the shipped walk's and roll's own trajectories (the loop fed the true state, so that
+  the estimate cannot change the motion), the estimated axle velocity follows the truth: the
+  contact leg's slide and the IMU's offset from the axle centre are accounted for."""
+  import pathlib
+
+  from tars3d_mjx.runtime import Policy
+
+  policy = Policy.load(pathlib.Path(__file__).resolve().parents[1] / "policies" / f"{name}.npz")
+  spec = policy.spec
+  backend = SimBackend(
+    initial_joints=np.where(spec.locked_mask, spec.locked_value, np.asarray(compiled(name)[0].init_joints))
+  )
+  errors = []
+
+  class Recording(ComplementaryEstimator):
+    def update(self, meas):
+      e = super().update(meas)
+      errors.append(e.lin_vel - backend.ground_truth()["lin_vel"])
+      return e
+
+  monkeypatch.setattr(loop, "ComplementaryEstimator", Recording)
+  loop.run(policy.action, backend, spec, 5.0, state="truth")
+  err = np.array(errors[50:])  # after the first half second
+  rms = np.sqrt(np.mean(err**2, axis=0))
+  assert rms[0] < 0.06 and rms[2] < 0.03, rms  # m/s, forward and vertical
+  assert abs(err[:, 2].mean()) < 0.01, err[:, 2].mean()  # no drift of the height rate

@@ -86,11 +86,20 @@ class ComplementaryEstimator:
     rot = quat_to_mat(np.asarray(meas.imu_quat, float))
     omega = rot @ np.asarray(meas.imu_gyro, float)
     r_contact, leg = lowest_contact(rot, np.asarray(meas.joint_pos, float))
-    hip_vel = np.asarray(meas.joint_vel, float)[: len(c.HIP_JOINTS)]
+    joint_pos, joint_vel = np.asarray(meas.joint_pos, float), np.asarray(meas.joint_vel, float)
+    hip_vel, slide_vel = joint_vel[: len(c.HIP_JOINTS)], joint_vel[len(c.HIP_JOINTS) :]
     v_odom = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -r_contact)
+    # The contact foot's slide moves the foot along its leg's z: the axle moves the other way.
+    leg_z = leg_rotations(rot, joint_pos[: len(c.HIP_JOINTS)])[leg][:, 2]
+    v_odom = v_odom - leg_z * slide_vel[leg]
     acc_world = rot @ np.asarray(meas.imu_acc, float) - np.array([0.0, 0.0, c.GRAVITY_M_S2])
-    self._vel = self.blend * (self._vel + acc_world * self.dt_s) + (1 - self.blend) * v_odom
+    # The IMU sits on the axle at L1, off its centre: the accelerometer integrates to the velocity
+    # of that point, which differs from the centre's by omega x (IMU - centre). The filter keeps
+    # the IMU point's velocity and reports the centre's.
+    lever = np.cross(omega, rot @ np.array([0.0, LEG_Y_M[0], 0.0]))
+    self._vel = self.blend * (self._vel + acc_world * self.dt_s) + (1 - self.blend) * (v_odom + lever)
+    vel = self._vel - lever
     if self._xy is None:
       self._xy = np.array(self.start_xy, float)
-    self._xy = self._xy + self._vel[:2] * self.dt_s
-    return Estimate(rot, omega, self._vel.copy(), np.array([*self._xy, -r_contact[2]]))
+    self._xy = self._xy + vel[:2] * self.dt_s
+    return Estimate(rot, omega, vel, np.array([*self._xy, -r_contact[2]]))
