@@ -3,10 +3,12 @@ acceleration fused with leg odometry by a complementary filter; axle height from
 
 Leg odometry assumes the lowest foot-arc point is a rolling, non-slipping contact: the axle
 then moves at omega_leg x (axle - contact), with omega_leg the angular velocity of the leg that
-carries that contact. The IMU sits on L1; each hip adds its rate about the axle to the legs past
-it. (Using the IMU leg's own rate for every contact was right only while L1 stood: a walker on
-another pair got a speed ~3x too small through the runtime, 0.10 against MJX's 0.29 m/s.) The IMU's integrated acceleration follows fast changes;
-the odometry removes its drift. `blend` is the weight kept on the integrated IMU per period.
+carries that contact, less the rate at which that leg's slide moves the foot along the leg. The
+IMU sits on L1; each hip adds its rate about the axle to the legs past it (using the IMU leg's
+own rate for every contact is right only while L1 stands). The integrated acceleration is that
+of the IMU's point, on the axle at L1, which moves at the centre's velocity plus omega x its
+offset; it follows fast changes and the odometry removes its drift. `blend` is the weight kept
+on the integrated IMU per period.
 """
 
 from __future__ import annotations
