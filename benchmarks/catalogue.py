@@ -170,10 +170,8 @@ def label_stopped(folder, episodes: int = 64, seconds: float = 10.0) -> list[pat
 
   written = []
   for task in TASKS:
-    plan_path = pathlib.Path(folder) / task / sweep.PLAN_FILE
-    if not plan_path.is_file():
-      continue
-    for p in json.loads(plan_path.read_text())["points"]:
+    plan, _ = load_sweep(pathlib.Path(folder) / task)
+    for p in plan["points"] if plan else []:
       run_dir = pathlib.Path(folder) / task / "points" / p["name"]
       if (run_dir / sweep.RESULT_FILE).is_file() or not sweep._resumable(run_dir):
         continue

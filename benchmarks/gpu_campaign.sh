@@ -82,11 +82,14 @@ train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
   timeout --foreground "$seconds" python3 -m tars3d_mjx.cli train --out "runs/$name" "$@" > "runs/$name.log" 2>&1
   echo "$name: train exit $?" >&2
 }
+last_checkpoint() {  # RUN: the run's latest finished checkpoint folder (names are zero-padded), or nothing
+  ls -d "$1"/checkpoints/[0-9]* 2> /dev/null | grep -v orbax-checkpoint-tmp | sort | tail -1
+}
 keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exported policy -> $OUT/runs
   for run in "$@"; do
     local name; name=$(basename "$run"); mkdir -p "$OUT/runs/$name/checkpoints"
     cp "$run"/*.json "$run"/*.jsonl "$OUT/runs/$name/" 2>/dev/null
-    last=$(ls -d "$run"/checkpoints/[0-9]* 2>/dev/null | grep -v orbax-checkpoint-tmp | sort | tail -1)  # zero-padded
+    last=$(last_checkpoint "$run")
     [ -n "$last" ] && cp -r "$last" "$OUT/runs/$name/checkpoints/"
     python3 -m tars3d_mjx.cli export "$run" -o "$OUT/runs/$name/policy.npz" > /dev/null 2>&1 || echo "$name: no checkpoint to export" >&2
   done
@@ -220,9 +223,8 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       # (`python3 benchmarks/catalogue.py label catalogue`, on any machine).
       (cd catalogue && { find . \( -name result.json -o -name sweep.json -o -name machine.json -o -name 'results.*' -o -name '*.log' \
         -o -name config.json -o -name metrics.jsonl \) -print0
-        for run in */points/*/; do
-          last=$(ls -d "$run"checkpoints/[0-9]* 2>/dev/null | grep -v orbax-checkpoint-tmp | sort | tail -1)
-          [ -n "$last" ] && find "$last" -print0
+        for run in */points/*; do
+          [ -d "$run" ] && last=$(last_checkpoint "$run") && [ -n "$last" ] && find "$last" -print0
         done; } | tar czf "$OUT/catalogue/catalogue.tgz" --null --no-recursion -T -) ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;

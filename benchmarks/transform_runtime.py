@@ -86,9 +86,11 @@ def main(argv=None) -> int:
   parser.add_argument("--config", required=True, help="the run's config.json (its env: physics, noise, termination)")
   parser.add_argument("--starts", type=int, default=16)
   parser.add_argument("--seed", type=int, default=0)
+  from tars3d_mjx.runtime import loop
+
   parser.add_argument(
     "--state",
-    choices=("estimator", "truth"),
+    choices=loop.STATE_SOURCES,
     default="estimator",
     help="the observation's axle velocity and position: the runtime's estimator (as on the robot) or the true ones",
   )

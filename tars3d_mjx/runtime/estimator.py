@@ -87,8 +87,8 @@ class ComplementaryEstimator:
   def update(self, meas) -> Estimate:
     rot = quat_to_mat(np.asarray(meas.imu_quat, float))
     omega = rot @ np.asarray(meas.imu_gyro, float)
-    r_contact, leg = lowest_contact(rot, np.asarray(meas.joint_pos, float))
     joint_pos, joint_vel = np.asarray(meas.joint_pos, float), np.asarray(meas.joint_vel, float)
+    r_contact, leg = lowest_contact(rot, joint_pos)
     hip_vel, slide_vel = joint_vel[: len(c.HIP_JOINTS)], joint_vel[len(c.HIP_JOINTS) :]
     v_odom = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -r_contact)
     # The contact foot's slide moves the foot along its leg's z: the axle moves the other way.
