@@ -41,6 +41,8 @@
 #      WARM (default 1: the roll stage ends with a run on the warm cache),
 #      PARALLEL (1: the stages run at once, sharing the card, each with MEM_FRACTION (default
 #      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels),
+#      RESUME (1: a run whose folder is already under runs/ with a checkpoint, e.g. one kept by an
+#      earlier campaign and put back there, continues to its planned steps instead of starting over),
 #      PACK (default 1: at the end, or when a time limit stops the campaign, the kept runs go into
 #      $OUT/runs.tgz and every other result into $OUT/results.tgz, either split into PART_MB
 #      (default 15) MiB parts when larger: `cat results.tgz.part-* | tar xz`).
@@ -76,14 +78,21 @@ if [ "${PACK:-1}" = 1 ]; then
 fi
 # Every step's `timeout --foreground` keeps it in the campaign's process group: a time limit on the
 # whole campaign (`timeout S bash benchmarks/gpu_campaign.sh`) stops the step too.
-train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
-  local name=$1 seconds=$2; shift 2
-  rm -rf "runs/$name"
-  timeout --foreground "$seconds" python3 -m tars3d_mjx.cli train --out "runs/$name" "$@" > "runs/$name.log" 2>&1
-  echo "$name: train exit $?" >&2
-}
 last_checkpoint() {  # RUN: the run's latest finished checkpoint folder (names are zero-padded), or nothing
   ls -d "$1"/checkpoints/[0-9]* 2> /dev/null | grep -v orbax-checkpoint-tmp | sort | tail -1
+}
+train() {  # NAME SECONDS ARGS...: one training run, its log in runs/NAME.log
+  local name=$1 seconds=$2; shift 2
+  if [ "${RESUME:-0}" = 1 ] && [ -n "$(last_checkpoint "runs/$name")" ]; then
+    # A run already under runs/ continues from its last checkpoint with the settings it was
+    # started with (ARGS would only repeat them).
+    echo "$name: resuming from $(last_checkpoint "runs/$name")" >&2
+    timeout --foreground "$seconds" python3 -m tars3d_mjx.cli train --resume "runs/$name" >> "runs/$name.log" 2>&1
+  else
+    rm -rf "runs/$name"
+    timeout --foreground "$seconds" python3 -m tars3d_mjx.cli train --out "runs/$name" "$@" > "runs/$name.log" 2>&1
+  fi
+  echo "$name: train exit $?" >&2
 }
 keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exported policy -> $OUT/runs
   for run in "$@"; do

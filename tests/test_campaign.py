@@ -46,3 +46,27 @@ def test_pack_leaves_small_archives_whole(tmp_path):
   (out / "card.txt").write_text("card\n")
   _pack(out)
   assert sorted(p.name for p in out.iterdir()) == ["results.tgz"]
+
+
+def _train_args(cwd: pathlib.Path, resume: str) -> str:
+  """The `tars3d train` arguments the campaign's `train` function passes for run `w`, with a
+  `python3` on PATH that only records them."""
+  bin_dir = cwd / "bin"
+  bin_dir.mkdir(exist_ok=True)
+  (bin_dir / "python3").write_text('#!/bin/sh\necho "$@" > "$ARGS_FILE"\n')
+  (bin_dir / "python3").chmod(0o755)
+  funcs = f'source <(sed -n "/^last_checkpoint() {{/,/^}}/p;/^train() {{/,/^}}/p" {SCRIPT})'
+  env = {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "ARGS_FILE": str(cwd / "args"), "RESUME": resume}
+  subprocess.run(["bash", "-c", f"{funcs}; train w 10 --task walk --seed 0"], cwd=cwd, env=env, check=True)
+  return (cwd / "args").read_text().split(" ", 3)[-1].strip()
+
+
+def test_train_resumes_a_kept_run_only_when_asked_and_only_from_a_finished_checkpoint(tmp_path):
+  (tmp_path / "runs" / "w" / "checkpoints" / "000000000000.orbax-checkpoint-tmp-1").mkdir(parents=True)
+  assert _train_args(tmp_path, "1") == "--out runs/w --task walk --seed 0"  # no finished checkpoint
+  (tmp_path / "runs" / "w" / "checkpoints" / "000010000000").mkdir(parents=True)
+  assert _train_args(tmp_path, "0") == "--out runs/w --task walk --seed 0"
+  assert not (tmp_path / "runs" / "w").exists()  # a new run replaces the old folder
+  (tmp_path / "runs" / "w" / "checkpoints" / "000010000000").mkdir(parents=True)
+  assert _train_args(tmp_path, "1") == "--resume runs/w"
+  assert (tmp_path / "runs" / "w" / "checkpoints" / "000010000000").is_dir()
