@@ -224,7 +224,7 @@ import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAM
         [ -d "catalogue/$task" ] && python3 -c "import datetime, json, sys
 json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.timezone.utc).date().isoformat(),
            'command': sys.argv[2]}, open(sys.argv[3], 'w'), indent=1)" "$card" \
-          "${PARALLEL:+PARALLEL=$PARALLEL }STAGES=\"$STAGES\" CATALOGUE_TASKS=\"${CATALOGUE_TASKS:-walk roll}\" bash benchmarks/gpu_campaign.sh" \
+          "${PARALLEL:+PARALLEL=$PARALLEL }STAGES=\"$STAGES\" CATALOGUE_TASKS=\"${CATALOGUE_TASKS:-walk roll}\"${CATALOGUE_WALK_STEPS:+ CATALOGUE_WALK_STEPS=$CATALOGUE_WALK_STEPS}${CATALOGUE_ROLL_STEPS:+ CATALOGUE_ROLL_STEPS=$CATALOGUE_ROLL_STEPS}${CATALOGUE_S:+ CATALOGUE_S=$CATALOGUE_S} bash benchmarks/gpu_campaign.sh" \
           "catalogue/$task/machine.json"
       done
       mkdir -p "$OUT/catalogue"
