@@ -34,6 +34,10 @@
 #             `tars3d eval` over 256 episodes (the walk -> roll -> walk -> roll schedule: falls,
 #             transition times, speed per mode) with a GIF, and the exported policy through the
 #             runtime `sim` backend on the same schedule
+#   notebook  benchmarks/run_notebook.py: the whole Colab notebook, its wall time per section in
+#             $OUT/notebook_times.json and the executed notebook beside it; a detached job that
+#             NOTEBOOK_WAIT_S (540) seconds of each `STAGES=notebook` wait on until it ends
+#             (NOTEBOOK_ARGS="--smoke": the smoke mode, e.g. on a CPU)
 # Env: EXTRA (more `tars3d train` arguments of the robust stages, e.g. "--size tiny" for a smoke run;
 #      NOMINAL_S=0 skips their nominal twins),
 #      OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
@@ -235,6 +239,15 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
         for run in */points/*; do
           [ -d "$run" ] && last=$(last_checkpoint "$run") && [ -n "$last" ] && find "$last" -print0
         done; } | tar czf "$OUT/catalogue/catalogue.tgz" --null --no-recursion -T -) ;;
+    notebook)
+      # The whole notebook (10 to 25 minutes on a GPU) may outlast one campaign: it runs as a
+      # detached job (benchmarks/gpu_detached.sh), and a later `STAGES=notebook` on the same
+      # machine waits on that job instead of starting another.
+      [ -f runs/notebook.detached.pid ] || bash benchmarks/gpu_detached.sh start notebook \
+        python3 benchmarks/run_notebook.py --dir runs/notebook --json runs/notebook_times.json --executed runs/notebook_executed.ipynb ${NOTEBOOK_ARGS:-}
+      bash benchmarks/gpu_detached.sh wait notebook "${NOTEBOOK_WAIT_S:-540}" > "$OUT/notebook.log.txt" 2>&1
+      echo "notebook: exit $? (124: still running, STAGES=notebook waits on)" >&2
+      cp runs/notebook_times.json runs/notebook_executed.ipynb "$OUT/" 2> /dev/null ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
@@ -245,7 +258,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk ppo terrain_bench terrain catalogue robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

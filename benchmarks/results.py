@@ -563,9 +563,9 @@ def notebook_section() -> str:
     "## The Colab notebook (`notebooks/tars3d_colab.ipynb`)",
     "",
     "Wall time of each section of a full run (Runtime > Run all on a GPU runtime, or "
-    "`jupyter nbconvert --to notebook --execute notebooks/tars3d_colab.ipynb`), as the notebook writes it to "
-    "`runs/notebook_times.json`. The test suite executes it in smoke mode (`TARS3D_NOTEBOOK_SMOKE=1`, the tiny "
-    "config) on a CPU.",
+    "`python benchmarks/run_notebook.py --json notebook_times.json`, which executes every cell in a fresh "
+    "kernel), as the notebook writes it to `runs/notebook_times.json`. The test suite executes it the same way "
+    "in smoke mode (`TARS3D_NOTEBOOK_SMOKE=1`, the tiny config) on a CPU.",
     "",
   ]
   found = sorted(RESULTS_DIR.glob("notebook_times_*.json"))
@@ -576,8 +576,9 @@ def notebook_section() -> str:
     parts += ["", _source(r["card"], r["date"], r["command"], path), ""]
   if not found:
     parts.append(
-      "Not measured yet on a GPU: run the notebook there and save `runs/notebook_times.json` as "
-      "`benchmarks/results/notebook_times_<card>.json` with `card`, `date` and `command` added."
+      "Not measured yet on a GPU. The command: `STAGES=notebook bash benchmarks/gpu_campaign.sh` (the notebook "
+      "as a job that outlives one shell command, `benchmarks/gpu_detached.sh`; the same command again waits on "
+      "it), then save its `notebook_times.json` as `benchmarks/results/notebook_times_<card>.json`."
     )
   return "\n".join(parts)
 

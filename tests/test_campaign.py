@@ -70,3 +70,30 @@ def test_train_resumes_a_kept_run_only_when_asked_and_only_from_a_finished_check
   (tmp_path / "runs" / "w" / "checkpoints" / "000010000000").mkdir(parents=True)
   assert _train_args(tmp_path, "1") == "--resume runs/w"
   assert (tmp_path / "runs" / "w" / "checkpoints" / "000010000000").is_dir()
+
+
+DETACHED = ROOT / "benchmarks" / "gpu_detached.sh"
+
+
+def test_a_detached_job_outlives_the_process_group_that_started_it(tmp_path):
+  """`gpu_detached.sh start` in a shell whose whole process group is then killed (as a timed-out
+  command's is): the job runs on, and `wait` returns its exit code and shows its output."""
+  import signal
+  import time
+
+  starter = subprocess.Popen(
+    ["bash", "-c", f"bash {DETACHED} start j bash -c 'sleep 2; echo finished; exit 3'; sleep 60"],
+    cwd=tmp_path,
+    start_new_session=True,
+  )
+  time.sleep(1)
+  os.killpg(starter.pid, signal.SIGKILL)
+  starter.wait()
+  still = subprocess.run(["bash", str(DETACHED), "wait", "j", "0"], cwd=tmp_path, capture_output=True, text=True)
+  assert still.returncode == 124, still.stderr  # running on after its starter's group was killed
+  done = subprocess.run(["bash", str(DETACHED), "wait", "j", "30"], cwd=tmp_path, capture_output=True, text=True)
+  assert done.returncode == 3 and "finished" in done.stdout, (done.stdout, done.stderr)
+  again = subprocess.run(["bash", str(DETACHED), "start", "j", "true"], cwd=tmp_path, capture_output=True, text=True)
+  assert again.returncode == 0
+  bad = subprocess.run(["bash", str(DETACHED), "wait", "j", "soon"], cwd=tmp_path, capture_output=True, text=True)
+  assert bad.returncode == 2 and "'soon'" in bad.stderr

@@ -26,19 +26,16 @@ def test_readme_badge_opens_this_notebook():
 
 
 def test_notebook_executes_in_smoke_mode(tmp_path, monkeypatch):
-  """Every cell runs without error on the CPU; the artefacts each section promises exist."""
-  nbformat = pytest.importorskip("nbformat")
-  nbclient = pytest.importorskip("nbclient")
-  monkeypatch.setenv("TARS3D_NOTEBOOK_SMOKE", "1")
-  monkeypatch.setenv("TARS3D_CHECKOUT", str(ROOT))
-  monkeypatch.setenv("TARS3D_NOTEBOOK_DIR", str(tmp_path))
+  """Every cell runs without error on the CPU (benchmarks/run_notebook.py's execution, which a
+  full run on a GPU uses too); the artefacts each section promises exist."""
+  pytest.importorskip("nbformat")
+  pytest.importorskip("nbclient")
   monkeypatch.delenv("MUJOCO_GL", raising=False)
-  nb = nbformat.read(NOTEBOOK, as_version=4)
-  client = nbclient.NotebookClient(
-    nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
-  )
-  client.execute()  # raises CellExecutionError, with the cell and its traceback, on any failing cell
-  times = json.loads((tmp_path / "runs" / "notebook_times.json").read_text())
+  monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+  import run_notebook
+
+  # raises CellExecutionError, with the cell and its traceback, on any failing cell
+  nb, times = run_notebook.execute(tmp_path, smoke=True, cell_timeout=600)
   assert times["smoke"] is True and times["size"] == "tiny"
   assert set(times["seconds"]) >= {
     "install",
