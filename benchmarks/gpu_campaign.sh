@@ -26,7 +26,9 @@
 #             front (docs/gaits.md), every point at once on the card; CATALOGUE_WALK_STEPS /
 #             CATALOGUE_ROLL_STEPS env steps per point (30M / 20M), CATALOGUE_S seconds (540),
 #             CATALOGUE_TASKS (default "walk roll": both sweeps at once; "walk" or "roll": one alone);
-#             results and each point's latest checkpoint in $OUT/catalogue/catalogue.tgz
+#             results and each point's latest checkpoint in $OUT/catalogue/catalogue.tgz; the sweeps
+#             run in sweeps/catalogue, so the same command again (or with that folder put back from
+#             the archive) resumes points a time limit stopped
 #   transform the default `tars3d train --task transform --init-from policies/transform.npz` (the
 #             shipped transform policy; TRANSFORM_INIT=policies/transform_distilled.npz starts from the
 #             DAgger student of `tars3d distill`, policies/walk.npz from the walk, TRANSFORM_INIT= from
@@ -217,7 +219,7 @@ import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAM
         local n=$walk_n steps=${CATALOGUE_WALK_STEPS:-$walk_steps}
         [ "$task" = roll ] && n=$roll_n steps=${CATALOGUE_ROLL_STEPS:-$roll_steps}
         TARS3D_SWEEP_MEMORY=$(python3 -c "print(round(0.85 * $n / ($walk_n + $roll_n), 3))") \
-          timeout --foreground "${CATALOGUE_S:-540}" python3 benchmarks/catalogue.py run --task "$task" --out catalogue \
+          timeout --foreground "${CATALOGUE_S:-540}" python3 benchmarks/catalogue.py run --task "$task" --out sweeps/catalogue \
           --parallel "$n" --timesteps "$steps" ${EXTRA:-} > "$OUT/catalogue_$task.log" 2>&1 &
       done
       wait
@@ -225,16 +227,16 @@ import catalogue as c; print(len(c.points('walk')), len(c.points('roll')), c.CAM
       local card
       card=$(nvidia-smi --query-gpu=name --format=csv,noheader 2> /dev/null | head -1)
       for task in ${CATALOGUE_TASKS:-walk roll}; do  # where each sweep ran, for `catalogue.py docs`
-        [ -d "catalogue/$task" ] && python3 -c "import datetime, json, sys
+        [ -d "sweeps/catalogue/$task" ] && python3 -c "import datetime, json, sys
 json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.timezone.utc).date().isoformat(),
            'command': sys.argv[2]}, open(sys.argv[3], 'w'), indent=1)" "$card" \
-          "${PARALLEL:+PARALLEL=$PARALLEL }STAGES=\"$STAGES\" CATALOGUE_TASKS=\"${CATALOGUE_TASKS:-walk roll}\"${CATALOGUE_WALK_STEPS:+ CATALOGUE_WALK_STEPS=$CATALOGUE_WALK_STEPS}${CATALOGUE_ROLL_STEPS:+ CATALOGUE_ROLL_STEPS=$CATALOGUE_ROLL_STEPS}${CATALOGUE_S:+ CATALOGUE_S=$CATALOGUE_S} bash benchmarks/gpu_campaign.sh" \
-          "catalogue/$task/machine.json"
+          "${PARALLEL:+PARALLEL=$PARALLEL }STAGES=\"$STAGES\" CATALOGUE_TASKS=\"${CATALOGUE_TASKS:-walk roll}\"${CATALOGUE_WALK_STEPS:+ CATALOGUE_WALK_STEPS=$CATALOGUE_WALK_STEPS}${CATALOGUE_ROLL_STEPS:+ CATALOGUE_ROLL_STEPS=$CATALOGUE_ROLL_STEPS}${CATALOGUE_S:+ CATALOGUE_S=$CATALOGUE_S}${EXTRA:+ EXTRA=\"$EXTRA\"} bash benchmarks/gpu_campaign.sh" \
+          "sweeps/catalogue/$task/machine.json"
       done
       mkdir -p "$OUT/catalogue"
       # With each point's latest checkpoint: a point a time limit stopped is labelled from it later
       # (`python3 benchmarks/catalogue.py label catalogue`, on any machine).
-      (cd catalogue && { find . \( -name result.json -o -name sweep.json -o -name machine.json -o -name 'results.*' -o -name '*.log' \
+      (cd sweeps/catalogue && { find . \( -name result.json -o -name sweep.json -o -name machine.json -o -name 'results.*' -o -name '*.log' \
         -o -name config.json -o -name metrics.jsonl \) -print0
         for run in */points/*; do
           [ -d "$run" ] && last=$(last_checkpoint "$run") && [ -n "$last" ] && find "$last" -print0
