@@ -62,7 +62,9 @@ def card() -> str:
       return out.stdout.strip().splitlines()[0]
   except (OSError, subprocess.TimeoutExpired):
     pass
-  return f"{os.cpu_count()}-core CPU"
+  import platform
+
+  return f"{os.cpu_count()}-core CPU ({platform.machine().replace('_', '-')})"
 
 
 def main(argv=None) -> int:

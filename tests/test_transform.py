@@ -506,3 +506,27 @@ def test_the_schedule_through_the_runtime_from_several_starts():
   assert r["runs"][0]["speed"] != r["runs"][1]["speed"]
   with pytest.raises(SystemExit, match="takes no mode command"):
     transform_runtime.measure(root / "policies" / "roll.npz", config, starts=1, progress=False)
+
+
+def test_unfold_falls_splits_the_walk_phase_falls_by_speed_and_spoke_angle():
+  """benchmarks/transform_falls.py on hand-made arrays: 8 episodes, the command at step 4, the walk
+  phase to step 8; one episode down before the command, two fall in the walk, one after it (not counted)."""
+  import sys
+
+  sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
+  import transform_falls as tf
+
+  steps, episodes = 10, 8
+  done = np.zeros((steps, episodes))
+  done[2, 0] = 1  # down before the command: not counted
+  done[5, 1] = done[6, 2] = 1  # fall in the walk phase
+  done[9, 3] = 1  # after it
+  speed = np.tile(np.array([0.0, 0.1, 0.2, 0.3, 0.5, 0.6, 0.7, 0.8]), (steps, 1))
+  spoke = math.radians(45)
+  pitch = np.tile(np.array([0.0, 0.1, 0.1, 0.3, 0.55, 0.8, 0.8, 0.8]) * spoke + 3 * spoke, (steps, 1))
+  r = tf.unfold_falls(speed, pitch, done, command_step=4, end_step=8)
+  assert (r["episodes"], r["up_at_command"], r["fell_in_walk"], r["fell_by_walk_end"]) == (8, 7, 2, 3)
+  assert [b["episodes"] for b in r["by_speed"]] == [2, 1, 2, 2]  # quartile edges 0.1, 0.25, 0.5, 0.65, 0.8
+  assert [b["fell"] for b in r["by_speed"]] == [2, 0, 0, 0]  # both falls are the slowest two
+  assert [b["episodes"] for b in r["by_spoke"]] == [2, 1, 1, 3]  # 0.1, 0.1 | 0.3 | 0.55 | 0.8 x3 of a spoke
+  assert [b["fell"] for b in r["by_spoke"]] == [2, 0, 0, 0]
