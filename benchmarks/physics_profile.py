@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 
@@ -125,12 +123,6 @@ def format_table(rows) -> str:
   return "\n".join(lines)
 
 
-def _card() -> str:
-  if jax.default_backend() == "cpu":
-    return f"{os.cpu_count()}-core CPU ({platform.machine().replace('_', '-')}), jax {jax.__version__}"
-  return jax.devices()[0].device_kind
-
-
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("--envs", nargs="+", default=["roll", "terrain"])
@@ -149,7 +141,7 @@ def main(argv=None) -> int:
       print(f"{name} x{n}: {rows[-1]['physics_steps_per_s']:,.0f} physics steps/s", file=sys.stderr, flush=True)
       if args.json:
         payload = {
-          "card": _card(),
+          "card": bench.card(),
           "device": str(jax.devices()[0]),
           "jax": jax.__version__,
           "command": " ".join(["python3", "benchmarks/physics_profile.py"] + (argv or sys.argv[1:])),

@@ -748,24 +748,18 @@ def transform_section() -> str:
     if r.get("note"):
       parts += [r["note"], ""]
   for path in sorted(RESULTS_DIR.glob("transform_falls_*.json")):
+    if str(REPO / "benchmarks") not in sys.path:  # this file also runs imported from its path, by the tests
+      sys.path.insert(0, str(REPO / "benchmarks"))
+    import transform_falls  # its tables, as the script prints them
+
     r = _load(path)
-    rows = [
-      [f"{b['from_m_s']:.2f} to {b['to_m_s']:.2f} m/s", str(b["episodes"]), f"{b['fell'] / max(b['episodes'], 1):.0%}"]
-      for b in r["by_speed"]
-    ]
-    spoke = [
-      [f"{b['from_deg']:g} to {b['to_deg']:g} deg", str(b["episodes"]), f"{b['fell'] / max(b['episodes'], 1):.0%}"]
-      for b in r["by_spoke"]
-    ]
     parts += [
       f"Where the unfold fails (`benchmarks/transform_falls.py`): `{r['policy']}`, {r['episodes']} episodes of the "
       f"schedule in MJX on the nominal robot; of the {r['up_at_command']} still up at the roll -> walk command "
       f"({r['command_s']:g} s), {r['fell_in_walk']} fall before {r['walk_ends_s']:g} s ({r['fell_by_walk_end']} of "
       f"{r['episodes']} down by then), split by the forward speed and by the IMU leg's angle within one 45 deg spoke of the wheel at the command.",
       "",
-      _table(["forward speed at the command", "episodes", "fell"], rows),
-      "",
-      _table(["angle within the spoke", "episodes", "fell"], spoke),
+      transform_falls.tables(r),
       "",
       _source(r["card"], r["date"], r["command"], path),
       "",

@@ -18,9 +18,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
 import pathlib
-import platform
 import shlex
 import sys
 
@@ -75,6 +73,19 @@ def unfold_falls(speed, pitch, done, command_step: int, end_step: int) -> dict:
   }
 
 
+def tables(r: dict) -> str:
+  """The falls of `unfold_falls`'s result as two markdown tables: by speed, by spoke angle."""
+
+  def share(b):
+    return f"{b['fell'] / max(b['episodes'], 1):.0%}"
+
+  lines = ["| forward speed at the command | episodes | fell |", "| --- | ---: | ---: |"]
+  lines += [f"| {b['from_m_s']:.2f} to {b['to_m_s']:.2f} m/s | {b['episodes']} | {share(b)} |" for b in r["by_speed"]]
+  lines += ["", "| angle within the 45 deg spoke | episodes | fell |", "| --- | ---: | ---: |"]
+  lines += [f"| {b['from_deg']:g} to {b['to_deg']:g} deg | {b['episodes']} | {share(b)} |" for b in r["by_spoke"]]
+  return "\n".join(lines)
+
+
 def measure(policy_path: str, episodes: int, seed: int) -> dict:
   import jax
 
@@ -118,28 +129,14 @@ def main(argv=None) -> None:
     f"{args.policy}: {r['fell_in_walk']} of {r['up_at_command']} episodes up at the roll -> walk command "
     f"({r['command_s']:g} s) fall before {r['walk_ends_s']:g} s ({r['fell_by_walk_end']} of {r['episodes']} down by then)"
   )
-  print("| forward speed at the command | episodes | fell |\n| --- | ---: | ---: |")
-  for b in r["by_speed"]:
-    print(
-      f"| {b['from_m_s']:.2f} to {b['to_m_s']:.2f} m/s | {b['episodes']} | {b['fell'] / max(b['episodes'], 1):.0%} |"
-    )
-  print("| angle within the 45 deg spoke | episodes | fell |\n| --- | ---: | ---: |")
-  for b in r["by_spoke"]:
-    print(f"| {b['from_deg']:g} to {b['to_deg']:g} deg | {b['episodes']} | {b['fell'] / max(b['episodes'], 1):.0%} |")
+  print(tables(r))
   if args.json:
-    import jax
-
+    from tars3d_mjx.bench import card
     from tars3d_mjx.io import atomic_write_text
 
-    device = jax.devices()[0]
-    card = (
-      device.device_kind
-      if device.platform != "cpu"
-      else f"{os.cpu_count()}-core CPU ({platform.machine().replace('_', '-')}), jax {jax.__version__}"
-    )
     payload = dict(
       r,
-      card=card,
+      card=card(),
       policy=args.policy,
       seed=args.seed,
       date=datetime.date.today().isoformat(),

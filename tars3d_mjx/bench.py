@@ -9,12 +9,21 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 import json
+import os
+import platform
 import time
 
 import jax
 
 from tars3d_mjx import compat
 from tars3d_mjx.rollout import rollout
+
+
+def card() -> str:
+  """What a figure was measured on: the accelerator's name, or the CPU's cores, architecture and jax."""
+  if jax.default_backend() == "cpu":
+    return f"{os.cpu_count()}-core CPU ({platform.machine().replace('_', '-')}), jax {jax.__version__}"
+  return jax.devices()[0].device_kind
 
 
 @dataclass
