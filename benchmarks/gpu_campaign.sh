@@ -15,6 +15,11 @@
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
 #   randomized_roll, nominal_roll (likewise walk)
 #             one of those two runs each, for sharing the card (PARALLEL=1)
+#   finetune_roll, finetune_walk
+#             the default (randomized) run started from the nominal run runs/TASK_nominal_s0
+#             (`--init-from`: its policy, value and normaliser; FINETUNE_INIT=RUN|POLICY.npz
+#             starts from another), seed 0 ($FINETUNE_S seconds, default ROBUST_S), kept like the
+#             robust stages' runs as runs/TASK_finetune_s0
 #   terrain_bench
 #             `tars3d bench` of terrain with each heightfield collider ($BENCH_VARIANTS) at 2048 and
 #             8192 envs against Brax's MJX ant, then benchmarks/physics_profile.py of roll and
@@ -119,6 +124,13 @@ nominal() {  # TASK: the same with the nominal env
   TARS3D_COMPILE_CACHE=/tmp/cache_nominal_$task train "${task}_nominal_s0" "$NOMINAL_S" --task "$task" --seed 0 \
     --set randomize.enabled=false ${EXTRA:-}
   keep "runs/${task}_nominal_s0"
+}
+finetune() {  # TASK: the randomized run of TASK from a trained policy instead of from scratch
+  local task=$1 init=${FINETUNE_INIT:-runs/${1}_nominal_s0}
+  [ -e "$init" ] || { echo "finetune_$task: no $init to start from" >&2; return 1; }
+  TARS3D_COMPILE_CACHE=/tmp/cache_robust_$task train "${task}_finetune_s0" "${FINETUNE_S:-$ROBUST_S}" --task "$task" --seed 0 \
+    --init-from "$init" ${EXTRA:-}
+  keep "runs/${task}_finetune_s0"
 }
 robust() {  # TASK: the randomized and (unless NOMINAL_S=0) the nominal run of TASK, one after the other
   local task=$1
@@ -254,13 +266,15 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
       randomized "${stage#randomized_}"; summarise "$stage" "runs/${stage#randomized_}_robust_s0" ;;
+    finetune_roll | finetune_walk)
+      finetune "${stage#finetune_}" && summarise "$stage" "runs/${stage#finetune_}_finetune_s0" ;;
     nominal_roll | nominal_walk)
       nominal "${stage#nominal_}"; summarise "$stage" "runs/${stage#nominal_}_nominal_s0" ;;
   esac
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

@@ -234,15 +234,17 @@ def complete_init_tree(template: dict, init: dict) -> dict:
   """The state dict that starts a new run from `init` (`init_from_source`), on the new run's
   fresh state dict `template`: the source's normaliser, policy and value replace the fresh ones
   (the optimizer state and step count stay the template's). What a policy file lacks comes from
-  the template: the value function; where the critic sees {"state", "privileged_state"}, the
-  privileged statistics take the file's for the clean observation they begin with, and mean 0,
-  std 1 over the same count for the privileged values after it."""
+  the template: the value function; where the critic sees {"state", "privileged_state"} and the
+  source's saw the observation alone (a policy file, or a run of the nominal env starting a
+  randomized one), the privileged statistics take the source's for the clean observation they
+  begin with, and mean 0, std 1 over the same count for the privileged values after it; a
+  source run's value function takes those values with zero weights (it starts as it was)."""
   params = dict(template["params"], **init["params"])
   norm, fresh = init["normalizer_params"], template["normalizer_params"]
   if isinstance(fresh["mean"], dict) and not isinstance(norm["mean"], dict):
-    n = norm["mean"].shape[-1]
+    n = np.asarray(norm["mean"]).shape[-1]
     extra = fresh["mean"]["privileged_state"].shape[-1] - n
-    count = float(norm["count"])
+    count = _sample_count(norm["count"])
     fill = {"mean": 0.0, "std": 1.0, "summed_variance": count}
     norm = dict(
       norm,
@@ -254,10 +256,30 @@ def complete_init_tree(template: dict, init: dict) -> dict:
         for key in fill
       },
     )
+    if "value" in init["params"]:
+      params["value"] = _widen_first_kernel(init["params"]["value"], extra)
   if not isinstance(norm["count"], dict) and isinstance(fresh["count"], dict):  # Brax's two uint32 halves
     count = int(norm["count"])
     norm = dict(norm, count={"hi": np.uint32(count >> 32), "lo": np.uint32(count & 0xFFFFFFFF)})
   return dict(template, params=params, normalizer_params=dict(fresh, **norm))
+
+
+def _sample_count(count) -> float:
+  """A normaliser's sample count, which Brax may keep as two uint32 halves {"hi", "lo"}."""
+  return float((int(count["hi"]) << 32) + int(count["lo"])) if isinstance(count, dict) else float(count)
+
+
+def _widen_first_kernel(net: dict, extra: int) -> dict:
+  """A network's parameters whose first layer takes `extra` more inputs after its own, with zero
+  weights: the same outputs for the inputs it had, whatever the new ones are."""
+  import copy
+
+  net = copy.deepcopy(jax.tree_util.tree_map(np.asarray, net))
+  layers = net["params"]
+  first = sorted(layers, key=lambda name: int(name.rsplit("_", 1)[-1]))[0]
+  kernel = layers[first]["kernel"]
+  layers[first]["kernel"] = np.concatenate([kernel, np.zeros((extra, kernel.shape[1]), kernel.dtype)], axis=0)
+  return net
 
 
 def takes_command_after(env, obs_size: int) -> bool:
@@ -278,8 +300,7 @@ def widen_observation(tree: dict, at: int, extra: int) -> dict:
 
   tree = copy.deepcopy(jax.tree_util.tree_map(np.asarray, tree))
   norm = tree["normalizer_params"]
-  count = norm["count"]  # Brax may keep it as two uint32 halves
-  count = float((int(count["hi"]) << 32) + int(count["lo"])) if isinstance(count, dict) else float(count)
+  count = _sample_count(norm["count"])
 
   def grow(value, fill):
     return np.insert(np.asarray(value), [at] * extra, fill, axis=-1)

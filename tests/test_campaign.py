@@ -72,6 +72,47 @@ def test_train_resumes_a_kept_run_only_when_asked_and_only_from_a_finished_check
   assert (tmp_path / "runs" / "w" / "checkpoints" / "000010000000").is_dir()
 
 
+def _finetune_calls(cwd: pathlib.Path, extra_env: dict[str, str] | None = None) -> tuple[int, list[str]]:
+  """The campaign's `finetune walk` with a `python3` that only records each call's arguments:
+  (its exit code, one line per python3 call)."""
+  bin_dir = cwd / "bin"
+  bin_dir.mkdir(exist_ok=True)
+  (bin_dir / "python3").write_text('#!/bin/sh\necho "$@" >> "$ARGS_FILE"\n')
+  (bin_dir / "python3").chmod(0o755)
+  funcs = "".join(f"/^{f}() {{/,/^}}/p;" for f in ("last_checkpoint", "train", "keep", "finetune"))
+  env = {
+    **os.environ,
+    "PATH": f"{bin_dir}:{os.environ['PATH']}",
+    "ARGS_FILE": str(cwd / "args"),
+    "OUT": str(cwd / "out"),
+  }
+  env.update(extra_env or {})
+  proc = subprocess.run(
+    ["bash", "-c", f'source <(sed -n "{funcs}" {SCRIPT}); ROBUST_S=10; finetune walk'], cwd=cwd, env=env
+  )
+  args = cwd / "args"
+  return proc.returncode, args.read_text().splitlines() if args.exists() else []
+
+
+def test_finetune_starts_the_randomized_run_from_the_nominal_one_and_refuses_without_it(tmp_path):
+  code, calls = _finetune_calls(tmp_path)
+  assert code == 1 and calls == []  # no runs/walk_nominal_s0: nothing trains
+  (tmp_path / "runs" / "walk_nominal_s0").mkdir(parents=True)
+  code, calls = _finetune_calls(tmp_path)
+  assert code == 0, calls
+  assert calls[0] == (
+    "-m tars3d_mjx.cli train --out runs/walk_finetune_s0 --task walk --seed 0 --init-from runs/walk_nominal_s0"
+  )
+  assert calls[1].startswith("-m tars3d_mjx.cli export runs/walk_finetune_s0 -o ")  # kept and exported
+  (tmp_path / "args").unlink()
+  code, calls = _finetune_calls(tmp_path, {"FINETUNE_INIT": "policies/walk.npz"})
+  assert code == 1 and calls == []  # a named start that does not exist
+  (tmp_path / "policies").mkdir()
+  (tmp_path / "policies" / "walk.npz").write_bytes(b"")
+  code, calls = _finetune_calls(tmp_path, {"FINETUNE_INIT": "policies/walk.npz"})
+  assert code == 0 and calls[0].endswith("--init-from policies/walk.npz"), calls
+
+
 DETACHED = ROOT / "benchmarks" / "gpu_detached.sh"
 
 

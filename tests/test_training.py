@@ -342,3 +342,60 @@ def jax_leaves(tree):
   import jax
 
   return jax.tree_util.tree_leaves(tree)
+
+
+def test_a_nominal_run_starts_a_randomized_one_with_its_critic_blind_to_the_privileged_values():
+  """`--init-from` a run of the nominal env (critic on the observation alone, Brax's split sample
+  count) into the randomized env (critic on {"state", "privileged_state"}): the value function's
+  first kernel gains zero rows for the privileged values, so it gives the source's values; the
+  normaliser keeps the source's statistics for the observation and mean 0, std 1 after it."""
+  import numpy as np
+
+  n, extra, hidden = 5, 3, 4
+  rng = np.random.default_rng(0)
+
+  def net(inputs):
+    return {
+      "params": {
+        "hidden_0": {"kernel": rng.normal(size=(inputs, hidden)), "bias": rng.normal(size=hidden)},
+        "hidden_1": {"kernel": rng.normal(size=(hidden, 1)), "bias": rng.normal(size=1)},
+      }
+    }
+
+  count = 3 * 2**32 + 7
+  source = {
+    "params": {"policy": net(n), "value": net(n)},
+    "normalizer_params": {
+      "mean": rng.normal(size=n),
+      "std": rng.uniform(0.5, 2, size=n),
+      "summed_variance": rng.uniform(1, 2, size=n),
+      "count": {"hi": np.uint32(3), "lo": np.uint32(7)},
+    },
+  }
+  fresh = {"state": np.zeros(n), "privileged_state": np.zeros(n + extra)}
+  template = {
+    "params": {"policy": net(n), "value": net(n + extra)},
+    "normalizer_params": {
+      "mean": fresh,
+      "std": fresh,
+      "summed_variance": fresh,
+      "count": {"hi": np.uint32(0), "lo": np.uint32(0)},
+    },
+    "env_steps": np.zeros(()),
+  }
+  full = training.complete_init_tree(template, source)
+  kernel = full["params"]["value"]["params"]["hidden_0"]["kernel"]
+  assert kernel.shape == (n + extra, hidden)
+  np.testing.assert_array_equal(kernel[:n], source["params"]["value"]["params"]["hidden_0"]["kernel"])
+  np.testing.assert_array_equal(kernel[n:], 0.0)
+  x = rng.normal(size=n + extra)
+  np.testing.assert_allclose(x @ kernel, x[:n] @ source["params"]["value"]["params"]["hidden_0"]["kernel"])
+  assert full["params"]["policy"] is source["params"]["policy"]
+  norm = full["normalizer_params"]
+  np.testing.assert_array_equal(norm["mean"]["state"], source["normalizer_params"]["mean"])
+  np.testing.assert_array_equal(norm["mean"]["privileged_state"][:n], source["normalizer_params"]["mean"])
+  np.testing.assert_array_equal(norm["mean"]["privileged_state"][n:], 0.0)
+  np.testing.assert_array_equal(norm["std"]["privileged_state"][n:], 1.0)
+  np.testing.assert_allclose(norm["summed_variance"]["privileged_state"][n:], float(count))
+  assert (int(norm["count"]["hi"]), int(norm["count"]["lo"])) == (3, 7)
+  assert source["params"]["value"]["params"]["hidden_0"]["kernel"].shape == (n, hidden)  # the source is left as it was
