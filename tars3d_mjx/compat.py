@@ -149,21 +149,39 @@ def one_layout(tree, like):
 
 @contextlib.contextmanager
 def evaluations_compiled_once():
-  """Within the block, Brax's `Evaluator` compiles its evaluation once.
+  """Within the block, Brax's `Evaluator` compiles its evaluation once, and its env reset never.
 
   `Evaluator.run_evaluation` donates an env state to its jitted unroll: first the one its
   `__init__` made by `reset` (uncommitted arrays), then the one the previous evaluation returned
   (committed to the parameters' device, one field weak-typed). Two argument layouts, so the
   second evaluation compiled the whole 1000-step unroll again (as long as the first). Here every
-  call gets the state in one layout: strong types, committed where the parameters are."""
+  call gets the state in one layout: strong types, committed where the parameters are.
+
+  The unroll resets the envs itself and only donates that first state's buffers, so `__init__`
+  here builds it as zeros of the reset's shapes (`jax.eval_shape`, traced but not compiled)
+  instead of compiling and running a reset of its own: the same Evaluator as Brax 0.14.2's
+  (`brax/training/acting.py`), without that program (about 6 s of a CPU start-up)."""
+  from brax import envs
   from brax.training import acting
 
   original = acting.Evaluator.__init__
 
-  def init(self, *args, **kwargs):
-    original(self, *args, **kwargs)
-    unroll = self._generate_eval_unroll
+  def init(self, eval_env, eval_policy_fn, num_eval_envs, episode_length, action_repeat, key):
+    self._key = key
+    self._eval_walltime = 0.0
+    eval_env = envs.training.EvalWrapper(eval_env)
+    shapes = jax.eval_shape(eval_env.reset, jax.random.split(key, num_eval_envs))
+    self._eval_state_to_donate = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), shapes)
+
+    def generate_eval_unroll(eval_env_state_donated, policy_params, key):
+      eval_first_state = eval_env.reset(jax.random.split(key, num_eval_envs))
+      return acting.generate_unroll(
+        eval_env, eval_first_state, eval_policy_fn(policy_params), key, unroll_length=episode_length // action_repeat
+      )[0]
+
+    unroll = jax.jit(generate_eval_unroll, donate_argnums=(0,), keep_unused=True)
     self._generate_eval_unroll = lambda state, params, key: unroll(one_layout(state, params), params, key)
+    self._steps_per_unroll = episode_length * num_eval_envs
 
   acting.Evaluator.__init__ = init
   try:

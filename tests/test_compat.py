@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import jax
+import numpy as np
 
 from tars3d_mjx import compat
 
@@ -29,9 +30,10 @@ def test_compat_shim_on_installed_jax(monkeypatch):
 
 def test_the_cache_holds_the_training_epoch_and_the_evaluation(tiny_roll_run):
   """The session's tiny run wrote its programs to the cache, the epoch among them: it carries no
-  host callback (whose pointer would make its cache key differ in every process)."""
+  host callback (whose pointer would make its cache key differ in every process). No evaluator
+  reset among them: `compat.evaluations_compiled_once` builds its first state without one."""
   names = {p.name.split("-")[0] for p in pathlib.Path(os.environ[compat.CACHE_ENV]).iterdir()}
-  assert {"jit__fun", "jit_generate_eval_unroll", "jit_reset"} <= names, names
+  assert {"jit__fun", "jit_generate_eval_unroll"} <= names and "jit_reset" not in names, names
 
 
 def test_the_cache_is_on_by_default_and_off_with_one_flag(tmp_path, tiny_roll_run):
@@ -104,3 +106,68 @@ def test_fast_cpu_compile_sets_its_flag_only_where_jaxlib_has_it(monkeypatch):
   assert run("0.10.2", opt_out="0") is None
   assert run("0.11.2") is None and run("0.9.0") is None  # XLA aborts on a flag it does not know
   assert run("unknown") is None
+
+
+def test_the_evaluator_compiles_no_reset_and_its_unroll_once():
+  """Brax's `Evaluator` under the training hooks: building it compiles nothing (Brax's own
+  compiles and runs an env reset only to have buffers to donate), two evaluations compile the
+  unroll once, and they score as Brax's own Evaluator does with the same key."""
+  from brax.envs import base as envs_base
+  from brax.envs import training as env_training
+  from brax.training import acting
+
+  from tars3d_mjx import timing
+
+  jnp = jax.numpy
+
+  class Drift(envs_base.Env):
+    """obs += action each step; reward: the action; done once obs passes 3 (a short episode)."""
+
+    observation_size, action_size, backend = 2, 2, "none"
+
+    def reset(self, rng):
+      obs = jax.random.uniform(rng, (2,))
+      zero = jnp.zeros(())
+      return envs_base.State(None, obs, zero, zero, {"moved": zero})
+
+    def step(self, state, action):
+      obs = state.obs + action
+      return state.replace(
+        obs=obs,
+        reward=action.sum(),
+        done=(obs.sum() > 3.0).astype(jnp.float32),
+        metrics={**state.metrics, "moved": obs.sum()},
+      )
+
+  env = env_training.wrap(Drift(), episode_length=6, action_repeat=1)
+
+  def policy_fn(params):
+    return lambda obs, key: (jnp.tanh(obs * params), {})
+
+  compiles = [0]
+  jax.monitoring.register_event_duration_secs_listener(
+    lambda event, duration, **kw: compiles.__setitem__(0, compiles[0] + (event == timing.COMPILE_EVENT))
+  )
+  key, params = jax.random.PRNGKey(3), jnp.float32(0.7)
+  jax.random.split(key, 5)  # the key split's own small program, compiled before counting
+  results = {}
+  for hooked in (True, False):
+    before = compiles[0]
+    if hooked:
+      with compat.evaluations_compiled_once():
+        evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
+    else:
+      evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
+    built = compiles[0] - before
+    runs = []
+    for _ in range(2):
+      before = compiles[0]
+      metrics = evaluator.run_evaluation(params, {})
+      runs.append((compiles[0] - before, metrics["eval/episode_reward"], metrics["eval/episode_moved"]))
+    results[hooked] = built, runs
+  built, runs = results[True]
+  assert built == 0, built
+  assert runs[0][0] >= 1 and runs[1][0] == 0, runs
+  assert results[False][0] >= 1  # Brax's own compiles a reset
+  for (_, *mine), (_, *brax) in zip(runs, results[False][1], strict=True):
+    np.testing.assert_allclose(mine, brax, rtol=1e-6)
