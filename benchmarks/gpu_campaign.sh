@@ -8,6 +8,10 @@
 #   roll      the default `tars3d train --task roll`, seeds $SEEDS one after another, each alone on
 #             the card, each with an empty compilation cache; then seed 0 again with the cache warm
 #   walk      the default `tars3d train --task walk`, seed 0, alone on the card
+#   startup   the default `tars3d train --task roll` for one epoch (STARTUP_STEPS, 5M env steps),
+#             twice: with an empty compilation cache, then with the cache the first run filled;
+#             each run's timing.json and metrics.jsonl (start-up = compilation and the first
+#             evaluation) as $OUT/startup_{cold,warm}_*; STARTUP_S (150) seconds per run
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   robust_roll, robust_walk
 #             the default `tars3d train` (the full config: domain randomization) and the same with
@@ -186,6 +190,14 @@ stage() {  # NAME: one stage
     walk)
       TARS3D_COMPILE_CACHE=/tmp/cache_walk train walk_s0 "$WALK_S" --task walk --seed 0 --ppo num_evals=15
       summarise walk runs/walk_s0 ;;
+    startup)
+      rm -rf /tmp/cache_startup
+      for cache in cold warm; do
+        TARS3D_COMPILE_CACHE=/tmp/cache_startup train "startup_$cache" "${STARTUP_S:-150}" --task roll --seed 0 \
+          --timesteps "${STARTUP_STEPS:-5000000}" --ppo num_evals=2 ${EXTRA:-}
+        cp "runs/startup_$cache/timing.json" "$OUT/startup_${cache}_timing.json" 2> /dev/null
+        cp "runs/startup_$cache/metrics.jsonl" "$OUT/startup_${cache}_metrics.jsonl" 2> /dev/null
+      done ;;
     ppo)
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
@@ -274,7 +286,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk startup ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

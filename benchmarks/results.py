@@ -484,6 +484,61 @@ def cpu_compile_section() -> str:
   )
 
 
+def startup_section() -> str:
+  """A training run's start-up with an empty and with a warm compilation cache
+  (`startup_h100.json` names the two runs' metrics.jsonl and timing.json in results/)."""
+  path = RESULTS_DIR / "startup_h100.json"
+  meta = _load(path)
+  rows, paths = [], [path]
+  for cache, stem in meta["runs"].items():
+    metrics_path = RESULTS_DIR / f"{stem}_metrics.jsonl"
+    timing_path = RESULTS_DIR / f"{stem}_timing.json"
+    paths.append(metrics_path)
+    evals = [r for r in _load(metrics_path) if "eval/episode_reward" in r]
+    first = evals[0]
+    if timing_path.is_file():
+      paths.append(timing_path)
+      t = _load(timing_path)[-1]
+      epoch = f"{t['epoch_s'][0]:.1f} s ({(evals[1]['step'] - first['step']) / t['epoch_s'][0] / 1e3:.0f}k env steps/s)"
+      after = f"{_eval_speed(evals[1]):.3f} m/s, {evals[1]['wall_s']:.1f} s from launch"
+    else:
+      epoch, after = f"not measured: a {meta['limit_s']} s limit stopped the run inside it", "not measured"
+    rows.append(
+      [
+        cache,
+        f"{first['timing/startup_s']:.1f} s",
+        f"{first['eval/walltime']:.1f} s",
+        str(first["timing/startup_compiles"]),
+        epoch,
+        after,
+      ]
+    )
+  warm = _load(RESULTS_DIR / f"{meta['runs']['warm']}_timing.json")[-1]
+  steps = max(r["step"] for r in _load(RESULTS_DIR / f"{meta['runs']['warm']}_metrics.jsonl")) / 1e6
+  return (
+    "## Training start-up with an empty and a warm compilation cache (`STAGES=startup`)\n\n"
+    f"The default `tars3d train --task roll` (the full config: 2048 envs, domain randomization) for one epoch of "
+    f"{steps:.2f}M env steps, twice, each in a fresh process: first with an empty JAX compilation cache, then "
+    "with the cache the first run filled. Start-up runs from launch to the end of the evaluation of the starting "
+    "policy (building the env, compiling or loading the training and evaluation programs, that first "
+    "evaluation); the first evaluation's own time includes compiling or loading its unroll.\n\n"
+    + _table(
+      [
+        "cache",
+        "start-up",
+        "first evaluation",
+        "programs in start-up",
+        f"first epoch ({steps:.2f}M steps)",
+        "Brax's evaluation after it",
+      ],
+      rows,
+    )
+    + f"\n\nWith the warm cache the whole run compiled or loaded {warm['compiles']} programs in "
+    f"{warm['compile_s']:.1f} s (cache loads count; programs that compile in under 1 s are not cached). "
+    f"Commit `{meta['commit']}`.\n\n" + _source(meta["card"], meta["date"], meta["command"], *paths)
+  )
+
+
 def dynamixel_section() -> str:
   path = RESULTS_DIR / "dynamixel_loop.json"
   r = _load(path)["rows"]
@@ -909,7 +964,18 @@ def results_page() -> str:
   parts += [bench_section(), ""]
   for section in physics_profile_sections() + terrain_transfer_sections():
     parts += [section, ""]
-  parts += [ppo_section(), "", physics_checks_section(), "", cpu_compile_section(), "", dynamixel_section(), ""]
+  parts += [
+    ppo_section(),
+    "",
+    physics_checks_section(),
+    "",
+    startup_section(),
+    "",
+    cpu_compile_section(),
+    "",
+    dynamixel_section(),
+    "",
+  ]
   if (RESULTS_DIR / "fault_matrix.json").is_file():
     parts += [fault_matrix_section(), ""]
   if any(RESULTS_DIR.glob("critic_warmup_*.json")):
