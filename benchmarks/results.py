@@ -489,7 +489,7 @@ def startup_section() -> str:
   (`startup_h100.json` names the two runs' metrics.jsonl and timing.json in results/)."""
   path = RESULTS_DIR / "startup_h100.json"
   meta = _load(path)
-  rows, paths = [], [path]
+  rows, paths, timings, steps = [], [path], {}, 0.0
   for cache, stem in meta["runs"].items():
     metrics_path = RESULTS_DIR / f"{stem}_metrics.jsonl"
     timing_path = RESULTS_DIR / f"{stem}_timing.json"
@@ -498,7 +498,8 @@ def startup_section() -> str:
     first = evals[0]
     if timing_path.is_file():
       paths.append(timing_path)
-      t = _load(timing_path)[-1]
+      t = timings[cache] = _load(timing_path)[-1]
+      steps = max(steps, evals[-1]["step"] / 1e6)
       epoch = f"{t['epoch_s'][0]:.1f} s ({(evals[1]['step'] - first['step']) / t['epoch_s'][0] / 1e3:.0f}k env steps/s)"
       after = f"{_eval_speed(evals[1]):.3f} m/s, {evals[1]['wall_s']:.1f} s from launch"
     else:
@@ -513,8 +514,7 @@ def startup_section() -> str:
         after,
       ]
     )
-  warm = _load(RESULTS_DIR / f"{meta['runs']['warm']}_timing.json")[-1]
-  steps = max(r["step"] for r in _load(RESULTS_DIR / f"{meta['runs']['warm']}_metrics.jsonl")) / 1e6
+  warm = timings["warm"]
   return (
     "## Training start-up with an empty and a warm compilation cache (`STAGES=startup`)\n\n"
     f"The default `tars3d train --task roll` (the full config: 2048 envs, domain randomization) for one epoch of "

@@ -257,7 +257,7 @@ def complete_init_tree(template: dict, init: dict) -> dict:
       },
     )
     if "value" in init["params"]:
-      params["value"] = _widen_first_kernel(init["params"]["value"], extra)
+      params["value"] = _widen_first_kernel(init["params"]["value"], n, extra)
   if not isinstance(norm["count"], dict) and isinstance(fresh["count"], dict):  # Brax's two uint32 halves
     count = int(norm["count"])
     norm = dict(norm, count={"hi": np.uint32(count >> 32), "lo": np.uint32(count & 0xFFFFFFFF)})
@@ -269,17 +269,14 @@ def _sample_count(count) -> float:
   return float((int(count["hi"]) << 32) + int(count["lo"])) if isinstance(count, dict) else float(count)
 
 
-def _widen_first_kernel(net: dict, extra: int) -> dict:
-  """A network's parameters whose first layer takes `extra` more inputs after its own, with zero
-  weights: the same outputs for the inputs it had, whatever the new ones are."""
-  import copy
-
-  net = copy.deepcopy(jax.tree_util.tree_map(np.asarray, net))
-  layers = net["params"]
+def _widen_first_kernel(net: dict, at: int, extra: int) -> dict:
+  """A network's parameters whose first layer takes `extra` more inputs from index `at` on, with
+  zero weights: the same outputs for the inputs it had, whatever the new ones are."""
+  layers = dict(net["params"])
   first = sorted(layers, key=lambda name: int(name.rsplit("_", 1)[-1]))[0]
-  kernel = layers[first]["kernel"]
-  layers[first]["kernel"] = np.concatenate([kernel, np.zeros((extra, kernel.shape[1]), kernel.dtype)], axis=0)
-  return net
+  kernel = np.asarray(layers[first]["kernel"])
+  layers[first] = dict(layers[first], kernel=np.insert(kernel, [at] * extra, 0.0, axis=0))
+  return dict(net, params=layers)
 
 
 def takes_command_after(env, obs_size: int) -> bool:
@@ -309,12 +306,8 @@ def widen_observation(tree: dict, at: int, extra: int) -> dict:
     value = norm[key]
     norm[key] = {k: grow(v, fill) for k, v in value.items()} if isinstance(value, dict) else grow(value, fill)
   for net in ("policy", "value"):
-    if net not in tree["params"]:  # a policy file holds no value function
-      continue
-    layers = tree["params"][net]["params"]
-    first = sorted(layers, key=lambda name: int(name.rsplit("_", 1)[-1]))[0]
-    kernel = np.asarray(layers[first]["kernel"])
-    layers[first]["kernel"] = np.insert(kernel, [at] * extra, 0.0, axis=0)
+    if net in tree["params"]:  # a policy file holds no value function
+      tree["params"][net] = _widen_first_kernel(tree["params"][net], at, extra)
   return tree
 
 
