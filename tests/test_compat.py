@@ -30,10 +30,11 @@ def test_compat_shim_on_installed_jax(monkeypatch):
 
 def test_the_cache_holds_the_training_epoch_and_the_evaluation(tiny_roll_run):
   """The session's tiny run wrote its programs to the cache, the epoch among them: it carries no
-  host callback (whose pointer would make its cache key differ in every process). No evaluator
-  reset among them: `compat.evaluations_compiled_once` builds its first state without one."""
+  host callback (whose pointer would make its cache key differ in every process). The cache is
+  the whole session's (other tests jit env resets into it): that the evaluator compiles no reset
+  of its own is `test_the_evaluator_compiles_no_reset_and_its_unroll_once`'s to show."""
   names = {p.name.split("-")[0] for p in pathlib.Path(os.environ[compat.CACHE_ENV]).iterdir()}
-  assert {"jit__fun", "jit_generate_eval_unroll"} <= names and "jit_reset" not in names, names
+  assert {"jit__fun", "jit_generate_eval_unroll"} <= names, names
 
 
 def test_the_cache_is_on_by_default_and_off_with_one_flag(tmp_path, tiny_roll_run):
