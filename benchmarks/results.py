@@ -533,8 +533,10 @@ def startup_section() -> str:
       ],
       rows,
     )
-    + f"\n\nWith the warm cache the whole run compiled or loaded {warm['compiles']} programs in "
-    f"{warm['compile_s']:.1f} s (cache loads count; programs that compile in under 1 s are not cached). "
+    + f"\n\nThe first epoch compiles (empty cache) or loads (warm cache) the {timings['warm']['epoch_compiles'][0]} "
+    f"programs of the training step. In all, the empty-cache run spent {timings['empty']['compile_s']:.1f} s "
+    f"compiling, the warm one {warm['compile_s']:.1f} s compiling or loading its {warm['compiles']} programs (cache "
+    "loads count; programs that compile in under 1 s are not cached). "
     f"Commit `{meta['commit']}`.\n\n" + _source(meta["card"], meta["date"], meta["command"], *paths)
   )
 
