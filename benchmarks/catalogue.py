@@ -209,6 +209,31 @@ def front(rows: list[dict]) -> list[dict]:
   return out
 
 
+def front_summary(energy: list[dict]) -> str:
+  """One sentence on the energy sweep's rolls against the paper's: which meet its aim, else the
+  cheapest roll and how far the heaviest energy weight moved the cost from the lightest's."""
+  rolls = [r for r in energy if r.get("gait") == "roll" and r.get("cost_of_transport") is not None]
+  if not rolls:
+    return "No point of the energy sweep rolled."
+  speed, cot = PAPER_ROLL["forward_speed_m_s"], PAPER_ROLL["cost_of_transport"]
+  meets = [r for r in rolls if r["forward_speed_m_s"] >= speed and r["cost_of_transport"] <= cot]
+  if meets:
+    best = max(meets, key=lambda r: r["forward_speed_m_s"])
+    return (
+      f"{len(meets)} of {len(rolls)} rolls meet the paper's aim; the fastest of them rolls at "
+      f"{best['forward_speed_m_s']:.3f} m/s with CoT {best['cost_of_transport']:.2f} (energy weight {best['energy_weight']})."
+    )
+  cheapest = min(rolls, key=lambda r: r["cost_of_transport"])
+  light, heavy = (max(rolls, key=lambda r: r["energy_weight"]), min(rolls, key=lambda r: r["energy_weight"]))
+  return (
+    f"No roll meets the paper's aim. The cheapest, at energy weight {cheapest['energy_weight']}, rolls at "
+    f"{cheapest['forward_speed_m_s']:.3f} m/s with CoT {cheapest['cost_of_transport']:.2f}, "
+    f"{cheapest['cost_of_transport'] / cot:.1f}x the paper's {cot}; from weight {light['energy_weight']} to "
+    f"{heavy['energy_weight']} the CoT goes from {light['cost_of_transport']:.2f} to {heavy['cost_of_transport']:.2f} "
+    f"and the speed from {light['forward_speed_m_s']:.3f} to {heavy['forward_speed_m_s']:.3f} m/s."
+  )
+
+
 def _fmt(v, spec=".3f"):
   return "—" if v is None else format(v, spec)
 
@@ -404,7 +429,7 @@ def markdown(
   if not energy and not stopped:
     lines.append("| " + ", ".join(map(str, ENERGY_WEIGHTS)) + " | not measured | — | — | — | — | — | — |")
   if energy:
-    lines += ["", "![speed against CoT](gaits_front.png)"]
+    lines += ["", front_summary(energy), "", "![speed against CoT](gaits_front.png)"]
   lines += ["", "## Rough ground (the paper's Table I)", ""]
   if terrain:
     from tars3d_mjx import terrain_transfer

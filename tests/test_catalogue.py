@@ -75,6 +75,17 @@ def test_front_keeps_only_the_rolls_no_other_is_faster_and_cheaper():
   assert [r["forward_speed_m_s"] for r in catalogue.front(rows)] == [0.2, 0.5, 0.7]
 
 
+def test_the_front_summary_names_the_rolls_that_meet_the_paper_or_the_cheapest():
+  row = lambda w, v, c, gait="roll": {"energy_weight": w, "gait": gait, "forward_speed_m_s": v, "cost_of_transport": c}
+  short = [row(-0.05, 0.70, 0.46), row(-2.0, 0.675, 0.28), row(-5.0, 0.9, 0.1, "hop")]
+  text = catalogue.front_summary(short)
+  assert text.startswith("No roll meets the paper's aim. The cheapest, at energy weight -2.0, rolls at 0.675 m/s")
+  assert "CoT 0.28, 1.6x the paper's 0.18" in text and "CoT goes from 0.46 to 0.28" in text
+  text = catalogue.front_summary(short + [row(-3.0, 0.52, 0.17), row(-4.0, 0.6, 0.18)])
+  assert text.startswith("2 of 4 rolls meet the paper's aim; the fastest of them rolls at 0.600 m/s with CoT 0.18")
+  assert catalogue.front_summary([row(-1.0, 0.1, 0.5, "rock")]) == "No point of the energy sweep rolled."
+
+
 def test_the_page_says_what_emerged_and_what_was_not_measured(tmp_path):
   empty = catalogue.markdown(tmp_path / "none", None, None)
   # One row per behaviour and one for the energy front.
