@@ -53,6 +53,8 @@
 #      NOMINAL_S=0 skips their nominal twins),
 #      OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
 #      EVALS (evaluations of the full-size runs, default 11: one every 5M steps of roll),
+#      ROLL_ARGS (more `tars3d train` arguments of the roll stage's runs, e.g. "--num-envs 8192
+#      --timesteps 40000000" with EVALS=9: one evaluation per epoch of 5.08M steps),
 #      WARM (default 1: the roll stage ends with a run on the warm cache),
 #      PARALLEL (1: the stages run at once, sharing the card, each with MEM_FRACTION (default
 #      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels),
@@ -178,12 +180,12 @@ stage() {  # NAME: one stage
     roll)
       runs=()
       for seed in $SEEDS; do
-        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s$seed train "roll_s$seed" "$ROLL_S" --task roll --seed "$seed" --ppo num_evals=$EVALS
+        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s$seed train "roll_s$seed" "$ROLL_S" --task roll --seed "$seed" --ppo num_evals=$EVALS ${ROLL_ARGS:-}
         runs+=("runs/roll_s$seed")
         summarise roll "${runs[@]}"
       done
       if [ "${WARM:-1}" = 1 ]; then
-        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s0 train roll_s0_warm "$ROLL_S" --task roll --seed 0 --ppo num_evals=$EVALS
+        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s0 train roll_s0_warm "$ROLL_S" --task roll --seed 0 --ppo num_evals=$EVALS ${ROLL_ARGS:-}
         runs+=(runs/roll_s0_warm)
         summarise roll "${runs[@]}"
       fi ;;

@@ -541,6 +541,82 @@ def startup_section() -> str:
   )
 
 
+def time_to_roll_section() -> str:
+  """Wall time from launch to a rolling policy with 8192 envs, empty and warm compilation cache
+  (`roll8192_h100.json` names the two runs' files in results/)."""
+  path = RESULTS_DIR / "roll8192_h100.json"
+  meta = _load(path)
+  bar = meta["bar"]
+  paths, rows, curves = [path], [], {}
+  for cache, stem in meta["runs"].items():
+    paths += [RESULTS_DIR / f"{stem}_metrics.jsonl", RESULTS_DIR / f"{stem}_config.json"]
+    limit = _load(RESULTS_DIR / f"{stem}_config.json")["ppo_config"]["episode_length"]
+    evals = _evaluations(stem)
+    curves[cache] = {r["step"]: r for r in evals}
+    hit = next(
+      (
+        r
+        for r in evals
+        if _eval_speed(r) >= bar["speed_m_s"] and _episode_length(r) >= bar["min_episode_fraction"] * limit
+      ),
+      None,
+    )
+    last = evals[-1]
+    rows.append(
+      [
+        cache,
+        f"{evals[0]['timing/startup_s']:.1f} s",
+        f"**{hit['wall_s']:.1f} s** ({hit['step'] / 1e6:.1f}M steps, {_eval_speed(hit):.3f} m/s)"
+        if hit
+        else f"not reached: its {meta['limit_s'][cache]} s limit stopped it at {last['step'] / 1e6:.1f}M steps",
+        f"{_eval_speed(last):.3f} m/s at {last['step'] / 1e6:.1f}M steps, {last['wall_s']:.1f} s",
+      ]
+    )
+  timing_note = ""
+  timing_path = RESULTS_DIR / f"{meta['runs']['warm']}_timing.json"
+  if timing_path.is_file():
+    paths.append(timing_path)
+    t = _load(timing_path)[-1]
+    later = t["epoch_s"][1:]
+    warm_steps = sorted(curves["warm"])
+    per_epoch = warm_steps[1] - warm_steps[0]
+    recompiles = sum(t["epoch_compiles"][1:]) + sum(t["eval_compiles"])
+    timing_note = (
+      f"\n\nThe warm run's time by phase: start-up {t['startup_s']:.1f} s, first epoch {t['epoch_s'][0]:.1f} s "
+      f"(it loads the training step), later epochs {min(later):.1f}-{max(later):.1f} s "
+      f"({per_epoch / (sum(later) / len(later)) / 1e6:.2f}M env steps/s), evaluations "
+      f"{min(t['eval_s']):.1f}-{max(t['eval_s']):.1f} s; "
+      + (
+        "no later epoch and no evaluation compiled."
+        if not recompiles
+        else f"{recompiles} compilations after the first epoch."
+      )
+    )
+  steps = sorted(set().union(*curves.values()))
+  curve_rows = [
+    [f"{k / 1e6:.1f}M"]
+    + [
+      f"{_eval_speed(c[k]):.3f} m/s, {_episode_length(c[k]):.0f} steps, {c[k]['wall_s']:.1f} s" if k in c else "—"
+      for c in curves.values()
+    ]
+    for k in steps
+  ]
+  return (
+    "## Time to a rolling policy with 8192 envs (`--num-envs 8192`)\n\n"
+    "The full roll config (domain randomization) with 8192 envs instead of the default 2048 (minibatches of 1024 "
+    "envs), one epoch per 5.08M env steps, twice in fresh processes: with an empty compilation cache, then with "
+    f"the cache the first run filled. The bar: Brax's evaluation (64 episodes) at >= {bar['speed_m_s']} m/s with "
+    f"episodes lasting >= {bar['min_episode_fraction']:.0%} of their 1000 steps on average (falls end episodes). "
+    "Seed 0 only; the default stays 2048 envs until three seeds agree.\n\n"
+    + _table(["cache", "start-up", "first evaluation at the bar, from launch", "last evaluation"], rows)
+    + "\n\nEvery evaluation (speed, mean episode steps, seconds from launch):\n\n"
+    + _table(["env steps"] + [f"{c} cache" for c in curves], curve_rows)
+    + timing_note
+    + f"\n\nCommit `{meta['commit']}`.\n\n"
+    + _source(meta["card"], meta["date"], meta["command"], *paths)
+  )
+
+
 def dynamixel_section() -> str:
   path = RESULTS_DIR / "dynamixel_loop.json"
   r = _load(path)["rows"]
@@ -972,6 +1048,8 @@ def results_page() -> str:
     physics_checks_section(),
     "",
     startup_section(),
+    "",
+    time_to_roll_section(),
     "",
     cpu_compile_section(),
     "",

@@ -138,3 +138,26 @@ def test_a_detached_job_outlives_the_process_group_that_started_it(tmp_path):
   assert again.returncode == 0
   bad = subprocess.run(["bash", str(DETACHED), "wait", "j", "soon"], cwd=tmp_path, capture_output=True, text=True)
   assert bad.returncode == 2 and "'soon'" in bad.stderr
+
+
+def test_the_roll_stage_passes_roll_args_to_every_run_seed_by_seed_then_warm(tmp_path):
+  bin_dir = tmp_path / "bin"
+  bin_dir.mkdir()
+  (bin_dir / "python3").write_text('#!/bin/sh\necho "$@" >> "$ARGS_FILE"\n')
+  (bin_dir / "python3").chmod(0o755)
+  env = {
+    **os.environ,
+    "PATH": f"{bin_dir}:{os.environ['PATH']}",
+    "ARGS_FILE": str(tmp_path / "args"),
+    "OUT": str(tmp_path / "out"),
+    "STAGES": "roll",
+    "SEEDS": "0 1",
+    "EVALS": "9",
+    "ROLL_ARGS": "--num-envs 8192 --timesteps 40000000",
+  }
+  subprocess.run(["bash", str(SCRIPT)], cwd=tmp_path, env=env, check=True, capture_output=True)
+  trains = [line for line in (tmp_path / "args").read_text().splitlines() if " train " in f" {line} "]
+  assert trains == [
+    f"-m tars3d_mjx.cli train --out runs/{run} --task roll --seed {seed} --ppo num_evals=9 --num-envs 8192 --timesteps 40000000"
+    for run, seed in (("roll_s0", 0), ("roll_s1", 1), ("roll_s0_warm", 0))
+  ]
