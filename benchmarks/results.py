@@ -519,9 +519,14 @@ def startup_section() -> str:
     "## Training start-up with an empty and a warm compilation cache (`STAGES=startup`)\n\n"
     f"The default `tars3d train --task roll` (the full config: 2048 envs, domain randomization) for one epoch of "
     f"{steps:.2f}M env steps, twice, each in a fresh process: first with an empty JAX compilation cache, then "
-    "with the cache the first run filled. Start-up runs from launch to the end of the evaluation of the starting "
-    "policy (building the env, compiling or loading the training and evaluation programs, that first "
-    "evaluation); the first evaluation's own time includes compiling or loading its unroll.\n\n"
+    "with the cache the first run filled. "
+    + meta.get(
+      "startup",
+      "Start-up runs from launch to the end of the evaluation of the starting policy (building the env, "
+      "compiling or loading the training and evaluation programs, that first evaluation); the first "
+      "evaluation's own time includes compiling or loading its unroll.",
+    )
+    + "\n\n"
     + _table(
       [
         "cache",
@@ -536,8 +541,39 @@ def startup_section() -> str:
     + f"\n\nThe first epoch compiles (empty cache) or loads (warm cache) the {timings['warm']['epoch_compiles'][0]} "
     f"programs of the training step. In all, the empty-cache run spent {timings['empty']['compile_s']:.1f} s "
     f"compiling, the warm one {warm['compile_s']:.1f} s compiling or loading its {warm['compiles']} programs (cache "
-    "loads count; programs that compile in under 1 s are not cached). "
-    f"Commit `{meta['commit']}`.\n\n" + _source(meta["card"], meta["date"], meta["command"], *paths)
+    "loads count"
+    + (
+      f"; programs that compile in under {meta['cache_min_compile_s']:g} s are not cached). "
+      if meta.get("cache_min_compile_s")
+      else "). "
+    )
+    + f"Commit `{meta['commit']}`.\n\n"
+    + _source(meta["card"], meta["date"], meta["command"], *paths)
+  )
+
+
+def startup_cpu_section() -> str:
+  """The evaluation of the starting policy before and beside the first epoch (`benchmarks/startup_cpu.py`)."""
+  path = RESULTS_DIR / "startup_cpu.json"
+  data = _load(path)
+  cols = [
+    ("startup_s", "start-up", "{:.1f} s"),
+    ("first_epoch_s", "first epoch", "{:.1f} s"),
+    ("to_first_trained_eval_s", "launch to the first evaluation after training", "{:.1f} s"),
+    ("total_s", "whole run", "{:.1f} s"),
+    ("compile_s", "XLA compilation", "{:.1f} s"),
+    ("compiles", "programs", "{}"),
+  ]
+  rows = [[name] + [fmt.format(r[key]) for key, _, fmt in cols] for name, r in data["rows"].items()]
+  return (
+    f"## The starting policy's evaluation beside the first epoch on {data['card']} (`benchmarks/startup_cpu.py`)\n\n"
+    f"The {data['size']} roll config with domain randomization (as the full config trains), each run in a fresh "
+    "process: Brax evaluates the starting policy before the first epoch, or (the default, "
+    "`compat.evaluations_compiled_once`) compiles and runs that evaluation in a thread beside the first epoch, "
+    "its row written when the next evaluation comes. Start-up runs from launch to the first epoch (with the evaluation before it, that evaluation included).\n\n"
+    + _table(["setting"] + [c[1] for c in cols], rows)
+    + "\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
   )
 
 
@@ -1051,6 +1087,10 @@ def results_page() -> str:
     "",
     time_to_roll_section(),
     "",
+  ]
+  if (RESULTS_DIR / "startup_cpu.json").is_file():
+    parts += [startup_cpu_section(), ""]
+  parts += [
     cpu_compile_section(),
     "",
     dynamixel_section(),

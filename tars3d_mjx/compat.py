@@ -23,6 +23,8 @@ import functools
 import importlib.util
 import io
 import sys
+import threading
+import time
 
 import jax
 import jax.numpy as jnp
@@ -67,13 +69,19 @@ def default_cache_dir() -> str | None:
   return str(root / "tars3d" / "jax")
 
 
+# Programs that compile faster than this are not written to the cache. All of them are: a warm
+# start of the tiny roll config on 2 CPU cores spent 3.5 s compiling or loading its programs with
+# every one cached, 5.8 s with those under 1 s left out.
+CACHE_MIN_COMPILE_S = 0.0
+
+
 def enable_compilation_cache(path: str | None) -> bool:
   """JAX's persistent compilation cache in `path` (None: leave it off): a second run of the
   same config loads the training, evaluation and env programs instead of compiling them."""
   if path is None:
     return False
   jax.config.update("jax_compilation_cache_dir", str(path))
-  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)  # only what is worth a file
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
   jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
   return True
 
@@ -126,16 +134,17 @@ def check_brax_version(version: str | None = None) -> None:
 
 
 @contextlib.contextmanager
-def training_state_hook(tap):
+def training_state_hook(tap, first_evaluation_beside: bool = False):
   """Within the block, Brax PPO's epoch loop passes (training_state, env_state[, metrics])
-  through `tap(original, tree)` before and after each epoch; `tap` returns the tree to use."""
+  through `tap(original, tree)` before and after each epoch; `tap` returns the tree to use.
+  `first_evaluation_beside`: see `evaluations_compiled_once`."""
   check_brax_version()
   from brax.training.agents.ppo import train as ppo_train
 
   original = ppo_train._strip_weak_type
   ppo_train._strip_weak_type = lambda tree: tap(original, tree)
   try:
-    with evaluations_compiled_once(), training_metrics_on_host():
+    with evaluations_compiled_once(first_evaluation_beside), training_metrics_on_host():
       yield
   finally:
     ppo_train._strip_weak_type = original
@@ -147,9 +156,42 @@ def one_layout(tree, like):
   return jax.tree_util.tree_map(lambda x: jax.device_put(jnp.asarray(x, dtype=x.dtype), sharding), tree)
 
 
+PENDING_EVALUATION = "eval/pending"  # the key of the metrics of an evaluation still running
+
+
+class PendingEvaluation:
+  """An evaluation running in a thread of its own; `result()` waits for its metrics."""
+
+  def __init__(self, run):
+    self._metrics, self._error = None, None
+    self.done_at: float | None = None  # time.time() when it finished
+    self._thread = threading.Thread(target=self._run, args=(run,), name="tars3d-first-evaluation", daemon=True)
+    self._thread.start()
+
+  def _run(self, run) -> None:
+    try:
+      self._metrics = run()
+    except BaseException as error:  # raised again in the thread that asks for the result
+      self._error = error
+    self.done_at = time.time()
+
+  def result(self) -> dict:
+    self._thread.join()
+    if self._error is not None:
+      raise self._error
+    return self._metrics
+
+
 @contextlib.contextmanager
-def evaluations_compiled_once():
+def evaluations_compiled_once(first_evaluation_beside: bool = False):
   """Within the block, Brax's `Evaluator` compiles its evaluation once, and its env reset never.
+
+  With `first_evaluation_beside`, an Evaluator's first `run_evaluation` (Brax's evaluation of
+  the starting policy, before any training) runs in a thread and returns at once
+  `{PENDING_EVALUATION: PendingEvaluation}`: compiling the 1000-step evaluation unroll no
+  longer holds up compiling and running the first training epoch, which needs nothing from it.
+  The next `run_evaluation` waits for it first, so the evaluations still run one after another,
+  with the same keys as without.
 
   `Evaluator.run_evaluation` donates an env state to its jitted unroll: first the one its
   `__init__` made by `reset` (uncommitted arrays), then the one the previous evaluation returned
@@ -179,15 +221,44 @@ def evaluations_compiled_once():
         eval_env, eval_first_state, eval_policy_fn(policy_params), key, unroll_length=episode_length // action_repeat
       )[0]
 
-    unroll = jax.jit(generate_eval_unroll, donate_argnums=(0,), keep_unused=True)
+    unroll = self._unroll = jax.jit(generate_eval_unroll, donate_argnums=(0,), keep_unused=True)
     self._generate_eval_unroll = lambda state, params, key: unroll(one_layout(state, params), params, key)
     self._steps_per_unroll = episode_length * num_eval_envs
+    if first_evaluation_beside:
+      self.run_evaluation = functools.partial(_first_beside, self, [])
 
   acting.Evaluator.__init__ = init
   try:
     yield
   finally:
     acting.Evaluator.__init__ = original
+
+
+def _first_beside(evaluator, pending: list, policy_params, training_metrics, aggregate_episodes=True):
+  """`Evaluator.run_evaluation` whose first call runs in a thread (`evaluations_compiled_once`).
+  `pending` holds the evaluator's running evaluation, if any."""
+  from brax.training import acting
+
+  run = functools.partial(
+    acting.Evaluator.run_evaluation, evaluator, policy_params, training_metrics, aggregate_episodes
+  )
+  if not hasattr(evaluator, "_first_started"):
+    evaluator._first_started = True
+    # Traced here, compiled and run in the thread: Brax's randomization wrapper traces the env by
+    # setting the shared env's `sys` to a tracer, so two traces at once would mix their models.
+    state = one_layout(evaluator._eval_state_to_donate, policy_params)
+    lowered = evaluator._unroll.lower(state, policy_params, evaluator._key)
+
+    def compile_and_run():
+      compiled = lowered.compile()
+      evaluator._generate_eval_unroll = lambda state, params, key: compiled(one_layout(state, params), params, key)
+      return run()
+
+    pending.append(PendingEvaluation(compile_and_run))
+    return {PENDING_EVALUATION: pending[-1]}
+  while pending:  # the evaluator's key and donated state are the running evaluation's until it ends
+    pending.pop().result()
+  return run()
 
 
 @contextlib.contextmanager

@@ -16,6 +16,7 @@ computes. `enabled=False` (the default of the env config) is the nominal env its
 
 from __future__ import annotations
 
+import types
 from typing import NamedTuple
 
 import jax
@@ -185,6 +186,20 @@ def _scatter(xp, size, index, values, fill):
   return out.at[index].set(values)
 
 
+# The model fields `apply_factors` reads and replaces.
+FIELDS = (
+  "geom_friction",
+  "body_mass",
+  "body_inertia",
+  "body_ipos",
+  "actuator_gainprm",
+  "actuator_biasprm",
+  "actuator_forcerange",
+  "dof_armature",
+  "dof_damping",
+)
+
+
 def apply_factors(xp, model, idx: Indices, f: Factors) -> dict:
   """The model fields under factors `f`: {field name: new array}. `model` is an `mjx.Model`
   (xp = jax.numpy) or a `mujoco.MjModel` (xp = numpy); the same arithmetic for both."""
@@ -225,8 +240,15 @@ def model_fn(cfg, mj_model: mujoco.MjModel):
   check_config(cfg)
   idx = Indices(mj_model)
 
+  # One program for every env's draws and fields: Brax calls this eagerly, where op by op under
+  # vmap it was about a hundred small programs, each compiled on its own (a few seconds of start-up).
+  @jax.jit
+  def draw_fields(arrays, rng):
+    model = types.SimpleNamespace(**arrays)
+    return jax.vmap(lambda key: apply_factors(jnp, model, idx, draw_factors(cfg, key)))(rng)
+
   def randomize(model, rng):
-    fields = jax.vmap(lambda key: apply_factors(jnp, model, idx, draw_factors(cfg, key)))(rng)
+    fields = draw_fields({name: getattr(model, name) for name in FIELDS}, rng)
     batched = model.tree_replace(fields)
     in_axes = jax.tree_util.tree_map(lambda _: None, model)
     in_axes = in_axes.tree_replace({name: 0 for name in fields})

@@ -1,7 +1,8 @@
 """Where a training run's wall time goes: the critic warm-up of a run started from a policy file
-(`training.critic_warmup`, where there is one), start-up (to the first evaluation's end: building
-the env, compiling, evaluating the starting policy), then each epoch, checkpoint write and
-evaluation, each with the XLA compilations it asked for.
+(`training.critic_warmup`, where there is one), start-up (to the start of the first training
+epoch: building the env, compiling; the evaluation of the starting policy runs beside the first
+epoch, `compat.evaluations_compiled_once`), then each epoch, checkpoint write and evaluation,
+each with the XLA compilations it asked for.
 
 Compilations are counted from JAX's monitoring event for a backend compile, which fires for every
 program JAX hands to XLA, loaded from the persistent cache or not: a phase with none ran only

@@ -360,6 +360,7 @@ def train(
   progress: bool = True,
   init_from=None,
   compile_cache: bool | str = True,
+  first_evaluation_beside: bool = True,
 ) -> dict:
   """Train (or resume) a run; returns a summary with the final step and metrics.
 
@@ -369,7 +370,8 @@ def train(
   file (`.npz`: its policy and normaliser, a fresh value function); its optimizer and step
   count start fresh. `progress`: the progress bar and the status lines on stderr. `compile_cache`:
   True for JAX's persistent compilation cache in `compat.default_cache_dir()`, a folder, or
-  False."""
+  False. `first_evaluation_beside`: Brax's evaluation of the starting policy compiles and runs
+  beside the first epoch instead of before it (`compat.evaluations_compiled_once`)."""
   import tars3d_mjx
 
   compat.import_mjx()
@@ -504,13 +506,29 @@ def train(
         if tap.latest is not None and step > resumed_step:
           timer.end("epoch")  # Brax has waited for the epoch's results to read its step count
 
+      # Brax's evaluation of the starting policy runs beside the first epoch
+      # (`compat.evaluations_compiled_once`); its row is written when the next evaluation comes.
+      first_evaluation = []
+
       def progress_fn(step, metrics):
+        starting = step <= resumed_step and (resume_tree is not None or init_tree is not None)
+        pending = metrics.get(compat.PENDING_EVALUATION)
+        if pending is not None:
+          timer.end("startup")
+          if not starting:  # a resumed (or --init-from) run's first evaluation sees the fresh initial policy
+            first_evaluation.append((int(step), pending, timer.pop_fields()))
+          logger.started(evaluation_beside=True)
+          return
         evaluation = "eval/episode_reward" in metrics
         if evaluation:
           timer.end("eval" if any(p["phase"] == "startup" for p in timer.phases) else "startup")
-        if step <= resumed_step and (resume_tree is not None or init_tree is not None):
+        while evaluation and first_evaluation:
+          first_step, first, fields = first_evaluation.pop()
+          extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **fields}
+          logger.log(first_step, first.result(), extra, at=first.done_at)
+        if starting:
           logger.started()
-          return  # the pre-training evaluation of a resumed (or --init-from) run sees the fresh initial policy
+          return
         if not evaluation:
           # Brax counts the steps of its training-metrics rows from 0 at each ppo.train call.
           step = int(step) + resumed_step
@@ -532,7 +550,7 @@ def train(
         logger.log(int(step), metrics, extra)
 
       try:
-        with compat.training_state_hook(tap):
+        with compat.training_state_hook(tap, first_evaluation_beside):
           _, params, metrics = ppo_train.train(
             environment=env,
             num_timesteps=remaining_epochs * per_epoch,
@@ -608,7 +626,7 @@ class _NullLogger:
   def log(self, *args, **kwargs) -> None:
     pass
 
-  def started(self) -> None:
+  def started(self, **kwargs) -> None:
     pass
 
   def evaluating(self) -> None:
@@ -646,22 +664,25 @@ class _RunLogger:
     except ImportError:  # TensorBoard is optional: metrics.jsonl has everything
       self._tb = None
 
-  def started(self) -> None:
+  def started(self, evaluation_beside: bool = False) -> None:
     if not self._started and self._progress:
       self._bar.write(
-        f"[tars3d train] compiled and evaluated the starting policy in {time.time() - self._t0:.0f} s; training"
+        f"[tars3d train] compiled in {time.time() - self._t0:.0f} s; training, the starting policy's evaluation beside"
+        if evaluation_beside
+        else f"[tars3d train] compiled and evaluated the starting policy in {time.time() - self._t0:.0f} s; training"
       )
     self._started = True
 
   def evaluating(self) -> None:
     self._bar.set_postfix_str("evaluating")
 
-  def log(self, step: int, metrics: dict[str, Any], extra: dict) -> None:
+  def log(self, step: int, metrics: dict[str, Any], extra: dict, at: float | None = None) -> None:
+    """One metrics row; `at`: when its values were measured (time.time()), if not now."""
     scalars = {k: float(np.asarray(v)) for k, v in metrics.items() if np.size(v) == 1}
     speed = mean_eval_speed(scalars)
     if speed is not None:
       scalars["eval/mean_forward_speed_m_s"] = speed
-    record = {"step": step, "wall_s": time.time() - self._t0, **scalars, **extra}
+    record = {"step": step, "wall_s": (time.time() if at is None else at) - self._t0, **scalars, **extra}
     line = json.dumps(record) + "\n"
     if rundir.fault_pause_at("metrics", step):
       self._jsonl.write(line[: len(line) // 2])

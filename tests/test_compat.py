@@ -7,6 +7,7 @@ import sys
 
 import jax
 import numpy as np
+import pytest
 
 from tars3d_mjx import compat
 
@@ -111,8 +112,9 @@ def test_fast_cpu_compile_sets_its_flag_only_where_jaxlib_has_it(monkeypatch):
 
 def test_the_evaluator_compiles_no_reset_and_its_unroll_once():
   """Brax's `Evaluator` under the training hooks: building it compiles nothing (Brax's own
-  compiles and runs an env reset only to have buffers to donate), two evaluations compile the
-  unroll once, and they score as Brax's own Evaluator does with the same key."""
+  compiles and runs an env reset only to have buffers to donate), three evaluations compile the
+  unroll once, and they score as Brax's own Evaluator does with the same key; the same with the
+  first evaluation in a thread of its own (`first_evaluation_beside`)."""
   from brax.envs import base as envs_base
   from brax.envs import training as env_training
   from brax.training import acting
@@ -152,23 +154,40 @@ def test_the_evaluator_compiles_no_reset_and_its_unroll_once():
   key, params = jax.random.PRNGKey(3), jnp.float32(0.7)
   jax.random.split(key, 5)  # the key split's own small program, compiled before counting
   results = {}
-  for hooked in (True, False):
+  for hooked in ("hooked", "first beside", "brax"):
     before = compiles[0]
-    if hooked:
-      with compat.evaluations_compiled_once():
-        evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
-    else:
+    if hooked == "brax":
       evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
+    else:
+      with compat.evaluations_compiled_once(first_evaluation_beside=hooked == "first beside"):
+        evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
     built = compiles[0] - before
     runs = []
-    for _ in range(2):
+    for i in range(3):
       before = compiles[0]
       metrics = evaluator.run_evaluation(params, {})
+      # With the first beside, the first call returns at once and its result is waited for here.
+      assert (compat.PENDING_EVALUATION in metrics) == (hooked == "first beside" and i == 0), (hooked, i)
+      if i == 0 and hooked == "first beside":
+        assert len(metrics) == 1
+        metrics = metrics[compat.PENDING_EVALUATION].result()
       runs.append((compiles[0] - before, metrics["eval/episode_reward"], metrics["eval/episode_moved"]))
     results[hooked] = built, runs
-  built, runs = results[True]
-  assert built == 0, built
-  assert runs[0][0] >= 1 and runs[1][0] == 0, runs
-  assert results[False][0] >= 1  # Brax's own compiles a reset
-  for (_, *mine), (_, *brax) in zip(runs, results[False][1], strict=True):
-    np.testing.assert_allclose(mine, brax, rtol=1e-6)
+  for hooked in ("hooked", "first beside"):
+    built, runs = results[hooked]
+    assert built == 0, built
+    assert runs[0][0] >= 1 and runs[1][0] == runs[2][0] == 0, (hooked, runs)
+    for (_, *mine), (_, *brax) in zip(runs, results["brax"][1], strict=True):
+      np.testing.assert_allclose(mine, brax, rtol=1e-6)
+  assert results["brax"][0] >= 1  # Brax's own compiles a reset
+
+
+def test_a_failing_evaluation_beside_raises_where_its_result_is_asked_for():
+  def fails():
+    raise ValueError("no such policy")
+
+  pending = compat.PendingEvaluation(fails)
+  with pytest.raises(ValueError, match="no such policy"):
+    pending.result()
+  assert pending.done_at is not None
+  assert compat.PendingEvaluation(lambda: {"eval/x": 1.0}).result() == {"eval/x": 1.0}

@@ -43,8 +43,8 @@ def test_training_writes_its_timing_and_compiles_nothing_after_the_second_epoch(
   assert epochs == 3 == len(session["eval_s"]) == len(session["checkpoint_s"])
   assert session["startup_s"] > 0 and session["compiles"] > 0 and all(t > 0 for t in session["epoch_s"])
   # The first two epochs compile (the second again: the state the first returns differs in
-  # weak types); the evaluation before training and the first after it compile the evaluator
-  # for its two argument layouts. Nothing after that.
+  # weak types); the evaluation of the starting policy compiles the evaluator beside the first
+  # epoch (counted in it). Nothing after that.
   assert session["epoch_compiles"][2:] == [0] * (epochs - 2)
   assert session["eval_compiles"][1:] == [0] * (epochs - 1)
   rows = [json.loads(line) for line in (tiny_roll_run / rundir.METRICS_FILE).read_text().splitlines()]

@@ -1,0 +1,110 @@
+"""Training start-up with the evaluation of the starting policy before the first epoch and beside
+it (`training.train(first_evaluation_beside=...)`), each with an empty and then a warm
+compilation cache, every run in a fresh process.
+
+For each run, from its timing.json and metrics.jsonl: start-up (launch to the first epoch), the
+first epoch, launch to the end of the first evaluation after training (what a time to a rolling
+policy waits on), the XLA compilation seconds and programs.
+
+  python3 benchmarks/startup_cpu.py --json benchmarks/results/startup_cpu.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import platform
+import subprocess
+import sys
+import tempfile
+
+SETTINGS = {"evaluation before the first epoch": False, "evaluation beside the first epoch": True}
+CACHES = ("empty", "warm")
+
+
+def _child(run_dir: str, size: str, beside: bool, cache: str) -> dict:
+  from tars3d_mjx import training
+
+  training.train(
+    "roll",
+    pathlib.Path(run_dir),
+    env_overrides={"randomize.enabled": True},  # as the full config
+    size=size,
+    progress=False,
+    compile_cache=cache,
+    first_evaluation_beside=beside,
+  )
+  timing = json.loads((pathlib.Path(run_dir) / "timing.json").read_text())[-1]
+  rows = [json.loads(line) for line in (pathlib.Path(run_dir) / "metrics.jsonl").read_text().splitlines()]
+  trained = [r for r in rows if "eval/episode_reward" in r and r["step"] > 0]
+  return {
+    "startup_s": timing["startup_s"],
+    "first_epoch_s": timing["epoch_s"][0],
+    "to_first_trained_eval_s": trained[0]["wall_s"],
+    "total_s": timing["total_s"],
+    "compile_s": timing["compile_s"],
+    "compiles": timing["compiles"],
+  }
+
+
+def main(argv=None) -> int:
+  ap = argparse.ArgumentParser(
+    description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+  )
+  ap.add_argument("--size", default="tiny", choices=("tiny", "small"), help="the roll config (default tiny)")
+  ap.add_argument("--json", type=pathlib.Path, help="write the table here")
+  ap.add_argument("--child", nargs=4, metavar=("RUN_DIR", "SIZE", "BESIDE", "CACHE"), help=argparse.SUPPRESS)
+  args = ap.parse_args(argv)
+  if args.child:
+    run_dir, size, beside, cache = args.child
+    print(json.dumps(_child(run_dir, size, beside == "1", cache)))
+    return 0
+  import jax
+
+  rows = {}
+  with tempfile.TemporaryDirectory() as tmp:
+    for name, beside in SETTINGS.items():
+      cache_dir = str(pathlib.Path(tmp) / f"cache_{int(beside)}")
+      for cache in CACHES:
+        print(f"{name}, {cache} cache: training ...", file=sys.stderr, flush=True)
+        run_dir = str(pathlib.Path(tmp) / f"run_{int(beside)}_{cache}")
+        out = subprocess.run(
+          [sys.executable, __file__, "--child", run_dir, args.size, str(int(beside)), cache_dir],
+          capture_output=True,
+          text=True,
+        )
+        if out.returncode != 0:
+          sys.stderr.write(out.stderr[-4000:])
+          raise SystemExit(f"{name}, {cache} cache: the measuring process failed (exit {out.returncode})")
+        rows[f"{name}, {cache} cache"] = json.loads(out.stdout.strip().splitlines()[-1])
+  cols = [
+    ("startup_s", "start-up (s)", ".1f"),
+    ("first_epoch_s", "first epoch (s)", ".1f"),
+    ("to_first_trained_eval_s", "launch to the first trained evaluation (s)", ".1f"),
+    ("total_s", "whole run (s)", ".1f"),
+    ("compile_s", "compilation (s)", ".1f"),
+    ("compiles", "programs", "d"),
+  ]
+  print("| setting | " + " | ".join(c[1] for c in cols) + " |")
+  print("| --- |" + " ---: |" * len(cols))
+  for name, r in rows.items():
+    print(f"| {name} | " + " | ".join(format(r[k], f) for k, _, f in cols) + " |")
+  if args.json:
+    record = {
+      "card": f"{os.cpu_count()}-core CPU ({platform.machine()}), jax {jax.__version__}",
+      "date": datetime.date.today().isoformat(),
+      "command": "python3 benchmarks/startup_cpu.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+      "size": args.size,
+      "rows": rows,
+    }
+    tmp_path = args.json.with_suffix(".tmp")
+    tmp_path.write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(tmp_path, args.json)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
