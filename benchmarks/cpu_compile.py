@@ -91,6 +91,8 @@ def main(argv=None) -> int:
   import jax
   import jaxlib.version
 
+  from tars3d_mjx import bench
+
   rows = {}
   for name, fast in SETTINGS.items():
     env = dict(os.environ, TARS3D_FAST_CPU_COMPILE=fast, TARS3D_COMPILE_CACHE="off")
@@ -115,10 +117,7 @@ def main(argv=None) -> int:
     ("train_eval_s", "small: evaluation (s)", ".2f"),
     ("train_compile_s", "small: compile (s)", ".0f"),
   ]
-  print("| setting | " + " | ".join(c[1] for c in cols) + " |")
-  print("| --- |" + " ---: |" * len(cols))
-  for name, r in rows.items():
-    print(f"| {name} | " + " | ".join(format(r[k], f) for k, _, f in cols) + " |")
+  print(bench.settings_table(rows, cols))
   if args.json:
     record = {
       "card": f"{os.cpu_count()}-core CPU ({platform.machine()}), jax {jax.__version__}",

@@ -14,9 +14,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
 import pathlib
-import platform
 import subprocess
 import sys
 import tempfile
@@ -62,7 +60,7 @@ def main(argv=None) -> int:
     run_dir, size, beside, cache = args.child
     print(json.dumps(_child(run_dir, size, beside == "1", cache)))
     return 0
-  import jax
+  from tars3d_mjx import bench, io
 
   rows = {}
   with tempfile.TemporaryDirectory() as tmp:
@@ -88,21 +86,16 @@ def main(argv=None) -> int:
     ("compile_s", "compilation (s)", ".1f"),
     ("compiles", "programs", "d"),
   ]
-  print("| setting | " + " | ".join(c[1] for c in cols) + " |")
-  print("| --- |" + " ---: |" * len(cols))
-  for name, r in rows.items():
-    print(f"| {name} | " + " | ".join(format(r[k], f) for k, _, f in cols) + " |")
+  print(bench.settings_table(rows, cols))
   if args.json:
     record = {
-      "card": f"{os.cpu_count()}-core CPU ({platform.machine()}), jax {jax.__version__}",
+      "card": bench.card(),
       "date": datetime.date.today().isoformat(),
       "command": "python3 benchmarks/startup_cpu.py " + " ".join(argv if argv is not None else sys.argv[1:]),
       "size": args.size,
       "rows": rows,
     }
-    tmp_path = args.json.with_suffix(".tmp")
-    tmp_path.write_text(json.dumps(record, indent=1) + "\n")
-    os.replace(tmp_path, args.json)
+    io.atomic_write_text(args.json, json.dumps(record, indent=1) + "\n")
   return 0
 
 

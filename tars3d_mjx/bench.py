@@ -122,6 +122,14 @@ def format_table(rows) -> str:
   return "\n".join(lines)
 
 
+def settings_table(rows: dict[str, dict], cols) -> str:
+  """A markdown table of a benchmark's settings: one row per setting name in `rows`, one column
+  per (key, header, format spec) in `cols`."""
+  lines = ["| setting | " + " | ".join(c[1] for c in cols) + " |", "| --- |" + " ---: |" * len(cols)]
+  lines += [f"| {name} | " + " | ".join(format(r[k], f) for k, _, f in cols) + " |" for name, r in rows.items()]
+  return "\n".join(lines)
+
+
 def write_json(rows, path: str) -> None:
   from tars3d_mjx.io import atomic_write_text
 

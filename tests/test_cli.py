@@ -90,3 +90,16 @@ def test_summary_names_the_next_commands():
   )
   assert "0.410 m/s" in text and "tars3d eval runs/roll" in text and "tars3d export runs/roll" in text
   assert "tensorboard --logdir runs/roll/tb" in text
+
+
+def test_settings_table_has_a_row_per_setting_in_order_formatted_per_column():
+  from tars3d_mjx import bench
+
+  rows = {"before": {"s": 45.51, "n": 99}, "beside": {"s": 26.66, "n": 98}}
+  table = bench.settings_table(rows, [("s", "start-up (s)", ".1f"), ("n", "programs", "d")])
+  assert table.splitlines() == [
+    "| setting | start-up (s) | programs |",
+    "| --- | ---: | ---: |",
+    "| before | 45.5 | 99 |",
+    "| beside | 26.7 | 98 |",
+  ]
