@@ -10,8 +10,9 @@
 #   walk      the default `tars3d train --task walk`, seed 0, alone on the card
 #   startup   the default `tars3d train --task roll` for one epoch (STARTUP_STEPS, 5M env steps),
 #             twice: with an empty compilation cache, then with the cache the first run filled;
-#             each run's timing.json and metrics.jsonl (start-up = compilation and the first
-#             evaluation) as $OUT/startup_{cold,warm}_*; STARTUP_S (150) seconds per run
+#             each run's timing.json and metrics.jsonl (start-up = launch to the first epoch; the
+#             starting policy's evaluation runs beside that epoch) as $OUT/startup_{cold,warm}_*;
+#             STARTUP_S (150) seconds per run
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   robust_roll, robust_walk
 #             the default `tars3d train` (the full config: domain randomization) and the same with
