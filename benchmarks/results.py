@@ -49,6 +49,12 @@ def _table(header: list[str], rows: list[list[str]], align: str | None = None) -
   return "\n".join(lines)
 
 
+def _settings_table(rows: dict[str, dict], cols: list[tuple[str, str, str]]) -> str:
+  """A benchmark's settings as a table: one row per setting name, one column per (key, header, template)."""
+  cells = [[name] + [template.format(r[key]) for key, _, template in cols] for name, r in rows.items()]
+  return _table(["setting"] + [header for _, header, _ in cols], cells)
+
+
 def _source(card: str, date: str, command: str, *paths: pathlib.Path) -> str:
   files = ", ".join(f"`{_rel(p)}`" for p in paths)
   return f"Card: {card}. Date: {date}. JSON: {files}.\n\n```bash\n{command}\n```"
@@ -470,7 +476,6 @@ def cpu_compile_section() -> str:
     ("train_eval_s", "evaluation", "{:.2f} s"),
     ("train_compile_s", "compilation in all", "{:.0f} s"),
   ]
-  rows = [[name] + [f.format(r[k]) for k, _, f in cols] for name, r in data["rows"].items()]
   return (
     "## CPU compilation (`benchmarks/cpu_compile.py`)\n\n"
     f"XLA's CPU code generation with its MLIR fusion emitters (XLA's default) and with its older one, which "
@@ -478,7 +483,7 @@ def cpu_compile_section() -> str:
     "`TARS3D_FAST_CPU_COMPILE=0` keeps XLA's default). Each setting in a fresh process with the compilation "
     f"cache off: the default roll env's reset and step at {data['num_envs']} envs, then {data['epochs']} epochs "
     "of the small config (the later epochs and evaluations timed).\n\n"
-    + _table(["setting"] + [c[1] for c in cols], rows)
+    + _settings_table(data["rows"], cols)
     + "\n\n"
     + _source(data["card"], data["date"], data["command"], path)
   )
@@ -564,14 +569,13 @@ def startup_cpu_section() -> str:
     ("compile_s", "XLA compilation", "{:.1f} s"),
     ("compiles", "programs", "{}"),
   ]
-  rows = [[name] + [fmt.format(r[key]) for key, _, fmt in cols] for name, r in data["rows"].items()]
   return (
     f"## The starting policy's evaluation beside the first epoch on {data['card']} (`benchmarks/startup_cpu.py`)\n\n"
     f"The {data['size']} roll config with domain randomization (as the full config trains), each run in a fresh "
     "process: Brax evaluates the starting policy before the first epoch, or (the default, "
     "`compat.evaluations_compiled_once`) compiles and runs that evaluation in a thread beside the first epoch, "
     "its row written when the next evaluation comes. Start-up runs from launch to the first epoch (with the evaluation before it, that evaluation included).\n\n"
-    + _table(["setting"] + [c[1] for c in cols], rows)
+    + _settings_table(data["rows"], cols)
     + "\n\n"
     + _source(data["card"], data["date"], data["command"], path)
   )

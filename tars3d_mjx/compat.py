@@ -225,7 +225,7 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False):
     self._generate_eval_unroll = lambda state, params, key: unroll(one_layout(state, params), params, key)
     self._steps_per_unroll = episode_length * num_eval_envs
     if first_evaluation_beside:
-      self.run_evaluation = functools.partial(_first_beside, self, [])
+      self.run_evaluation = _FirstBeside(self)
 
   acting.Evaluator.__init__ = init
   try:
@@ -234,31 +234,39 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False):
     acting.Evaluator.__init__ = original
 
 
-def _first_beside(evaluator, pending: list, policy_params, training_metrics, aggregate_episodes=True):
-  """`Evaluator.run_evaluation` whose first call runs in a thread (`evaluations_compiled_once`).
-  `pending` holds the evaluator's running evaluation, if any."""
-  from brax.training import acting
+class _FirstBeside:
+  """`Evaluator.run_evaluation` whose first call runs in a thread (`evaluations_compiled_once`)."""
 
-  run = functools.partial(
-    acting.Evaluator.run_evaluation, evaluator, policy_params, training_metrics, aggregate_episodes
-  )
-  if not hasattr(evaluator, "_first_started"):
-    evaluator._first_started = True
-    # Traced here, compiled and run in the thread: Brax's randomization wrapper traces the env by
-    # setting the shared env's `sys` to a tracer, so two traces at once would mix their models.
-    state = one_layout(evaluator._eval_state_to_donate, policy_params)
-    lowered = evaluator._unroll.lower(state, policy_params, evaluator._key)
+  def __init__(self, evaluator):
+    self._evaluator = evaluator
+    self._started = False
+    self._pending: PendingEvaluation | None = None  # the evaluator's running evaluation
 
-    def compile_and_run():
-      compiled = lowered.compile()
-      evaluator._generate_eval_unroll = lambda state, params, key: compiled(one_layout(state, params), params, key)
-      return run()
+  def __call__(self, policy_params, training_metrics, aggregate_episodes=True):
+    from brax.training import acting
 
-    pending.append(PendingEvaluation(compile_and_run))
-    return {PENDING_EVALUATION: pending[-1]}
-  while pending:  # the evaluator's key and donated state are the running evaluation's until it ends
-    pending.pop().result()
-  return run()
+    evaluator = self._evaluator
+    run = functools.partial(
+      acting.Evaluator.run_evaluation, evaluator, policy_params, training_metrics, aggregate_episodes
+    )
+    if not self._started:
+      self._started = True
+      # Traced here, compiled and run in the thread: Brax's randomization wrapper traces the env by
+      # setting the shared env's `sys` to a tracer, so two traces at once would mix their models.
+      state = one_layout(evaluator._eval_state_to_donate, policy_params)
+      lowered = evaluator._unroll.lower(state, policy_params, evaluator._key)
+
+      def compile_and_run():
+        compiled = lowered.compile()
+        evaluator._generate_eval_unroll = lambda state, params, key: compiled(one_layout(state, params), params, key)
+        return run()
+
+      self._pending = PendingEvaluation(compile_and_run)
+      return {PENDING_EVALUATION: self._pending}
+    if self._pending is not None:  # the evaluator's key and donated state are the running evaluation's until it ends
+      self._pending, pending = None, self._pending
+      pending.result()
+    return run()
 
 
 @contextlib.contextmanager

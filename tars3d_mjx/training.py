@@ -522,7 +522,7 @@ def train(
         evaluation = "eval/episode_reward" in metrics
         if evaluation:
           timer.end("eval" if any(p["phase"] == "startup" for p in timer.phases) else "startup")
-        while evaluation and first_evaluation:
+        if evaluation and first_evaluation:
           first_step, first, fields = first_evaluation.pop()
           extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **fields}
           logger.log(first_step, first.result(), extra, at=first.done_at)
