@@ -13,6 +13,12 @@
 #             each run's timing.json and metrics.jsonl (start-up = launch to the first epoch; the
 #             starting policy's evaluation runs beside that epoch) as $OUT/startup_{cold,warm}_*;
 #             STARTUP_S (150) seconds per run
+#   compile_flags
+#             the default `tars3d train --task roll` for two epochs (FLAGS_STEPS, 10M env steps), each
+#             with its own empty compilation cache, once per line of COMPILE_FLAGS ("NAME|XLA_FLAGS";
+#             default: none, --xla_gpu_autotune_level=0, the fusion autotuner off): start-up and the
+#             first epoch (compiling) beside the second (running), timing.json and metrics.jsonl as
+#             $OUT/flags_NAME_*; FLAGS_S (120) seconds per run
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   robust_roll, robust_walk
 #             the default `tars3d train` (the full config: domain randomization) and the same with
@@ -53,9 +59,9 @@
 # Env: EXTRA (more `tars3d train` arguments of the robust stages, e.g. "--size tiny" for a smoke run;
 #      NOMINAL_S=0 skips their nominal twins),
 #      OUT (results folder), SEEDS (default "0 1 2"), ROLL_S / WALK_S / SMALL_S (time limits per run),
-#      EVALS (evaluations of the full-size runs, default 11: one every 5M steps of roll),
-#      ROLL_ARGS (more `tars3d train` arguments of the roll stage's runs, e.g. "--num-envs 8192
-#      --timesteps 40000000" with EVALS=9: one evaluation per epoch of 5.08M steps),
+#      EVALS (evaluations of the roll stage's runs; default the config's: 9, one per epoch of 5.08M steps),
+#      ROLL_ARGS (more `tars3d train` arguments of the roll stage's runs, e.g. "--num-envs 2048
+#      --timesteps 50000000" with EVALS=6: the full config at the paper's env count),
 #      WARM (default 1: the roll stage ends with a run on the warm cache),
 #      PARALLEL (1: the stages run at once, sharing the card, each with MEM_FRACTION (default
 #      0.3) of its memory; at 2048 envs one training leaves the card idle between its kernels),
@@ -65,7 +71,7 @@
 #      $OUT/runs.tgz and every other result into $OUT/results.tgz, either split into PART_MB
 #      (default 15) MiB parts when larger: `cat results.tgz.part-* | tar xz`).
 set -u
-OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-11}
+OUT=${OUT:-out}; SEEDS=${SEEDS:-0 1 2}; EVALS=${EVALS:-}
 ROLL_S=${ROLL_S:-200}; WALK_S=${WALK_S:-300}; SMALL_S=${SMALL_S:-300}
 ROBUST_S=${ROBUST_S:-300}; NOMINAL_S=${NOMINAL_S:-240}; TRANSFORM_S=${TRANSFORM_S:-480}
 mkdir -p "$OUT" runs
@@ -181,12 +187,12 @@ stage() {  # NAME: one stage
     roll)
       runs=()
       for seed in $SEEDS; do
-        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s$seed train "roll_s$seed" "$ROLL_S" --task roll --seed "$seed" --ppo num_evals=$EVALS ${ROLL_ARGS:-}
+        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s$seed train "roll_s$seed" "$ROLL_S" --task roll --seed "$seed" ${EVALS:+--ppo num_evals=$EVALS} ${ROLL_ARGS:-}
         runs+=("runs/roll_s$seed")
         summarise roll "${runs[@]}"
       done
       if [ "${WARM:-1}" = 1 ]; then
-        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s0 train roll_s0_warm "$ROLL_S" --task roll --seed 0 --ppo num_evals=$EVALS ${ROLL_ARGS:-}
+        TARS3D_COMPILE_CACHE=/tmp/cache_roll_s0 train roll_s0_warm "$ROLL_S" --task roll --seed 0 ${EVALS:+--ppo num_evals=$EVALS} ${ROLL_ARGS:-}
         runs+=(runs/roll_s0_warm)
         summarise roll "${runs[@]}"
       fi ;;
@@ -201,6 +207,18 @@ stage() {  # NAME: one stage
         cp "runs/startup_$cache/timing.json" "$OUT/startup_${cache}_timing.json" 2> /dev/null
         cp "runs/startup_$cache/metrics.jsonl" "$OUT/startup_${cache}_metrics.jsonl" 2> /dev/null
       done ;;
+    compile_flags)
+      local name flags
+      while IFS='|' read -r name flags; do
+        [ -n "$name" ] || continue
+        rm -rf "/tmp/cache_flags_$name"
+        XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
+          --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}
+        cp "runs/flags_$name/timing.json" "$OUT/flags_${name}_timing.json" 2> /dev/null
+        cp "runs/flags_$name/metrics.jsonl" "$OUT/flags_${name}_metrics.jsonl" 2> /dev/null
+      done <<< "${COMPILE_FLAGS:-base|
+autotune0|--xla_gpu_autotune_level=0
+nofusionautotune|--xla_gpu_experimental_enable_fusion_autotuner=false}" ;;
     ppo)
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
@@ -289,7 +307,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk startup ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk startup compile_flags ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

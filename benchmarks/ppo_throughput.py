@@ -29,7 +29,7 @@ def run_one(env, num_envs: int, epochs: int, updates: int, size: str = "full", d
 
   cfg = ppo_config.ppo_config("roll", size)
   cfg.num_envs = num_envs
-  ppo_config.fit_batch_to_envs(cfg)
+  ppo_config.fit_batch_to_envs(cfg, ppo_config.ppo_config("roll", size))
   cfg.max_devices_per_host = devices or jax.local_device_count()
   ppo_config.check_batch(cfg, cfg.max_devices_per_host)
   per_step = cfg.batch_size * cfg.unroll_length * cfg.num_minibatches

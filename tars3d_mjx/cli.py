@@ -522,7 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument(
     "--size",
     choices=("auto", "full", "small", "tiny"),
-    help="auto (default): full on a GPU (2048 envs, the paper's network), small on a CPU (256 envs, "
+    help="auto (default): full on a GPU (the paper's network; roll 8192 envs, the other tasks 2048), small on a CPU (256 envs, "
     "rolls in about 20 min on 2 cores); tiny: a smoke test that does not learn",
   )
   p.add_argument("--out", help="run directory (default runs/TASK)")

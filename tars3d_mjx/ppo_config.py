@@ -2,7 +2,8 @@
 mapping from a config onto Brax's `ppo.train` arguments (training and the benchmarks share it).
 
 Sizes:
-  full   the paper's setup for a GPU: 2048 envs, MLP [400, 200, 100], 50M steps (roll)
+  full   the paper's setup for a GPU: MLP [400, 200, 100]; roll 8192 envs and 40M steps, the other
+         tasks 2048 envs
   small  the CPU default: 256 envs and a half-width network, rolls in about 20 minutes on 2 cores
   tiny   a smoke config (8 envs, a few hundred steps) for tests: it compiles and runs, it does not learn
 """
@@ -58,6 +59,12 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
       "critic_warmup_steps": 2_000_000,
     }
   )
+  if task == "roll" and size == "full":
+    # 8192 envs in minibatches of 1024, 8 epochs of 5.08M env steps: on one H100 an epoch takes
+    # 4.8 s against 22 s for 10M steps at 2048 envs, and three seeds roll at >= 0.5 m/s after
+    # 30-36M steps, 92-98 s from launch with an empty compilation cache (benchmarks/RESULTS.md,
+    # "Time to a rolling policy").
+    cfg.update({"num_envs": 8192, "batch_size": 1024, "num_timesteps": 40_000_000, "num_evals": 9})
   if task == "walk":
     # A longer horizon: with 0.97 walk policies learn to move but fall (the shipped walk policy,
     # policies/walk.md, trained with 0.99 from the start).
@@ -160,11 +167,14 @@ def check_batch(cfg, num_devices: int = 1) -> None:
     raise ValueError(f"PPO config: num_envs = {cfg.num_envs} does not split over {num_devices} devices")
 
 
-def fit_batch_to_envs(cfg) -> None:
-  """With `num_envs` changed and `batch_size` left to its default, keep the default's shape: each
-  update one unroll of every env, in `num_minibatches` minibatches (e.g. 8192 envs: 1024 x 8)."""
-  if (cfg.batch_size * cfg.num_minibatches) % cfg.num_envs and cfg.num_envs % cfg.num_minibatches == 0:
-    cfg.batch_size = cfg.num_envs // cfg.num_minibatches
+def fit_batch_to_envs(cfg, default) -> None:
+  """With `num_envs` changed from the config `default`'s and `batch_size` left to its default,
+  keep the default's shape: each update as many unrolls of every env, in `num_minibatches`
+  minibatches (the full roll config, one unroll of 8192 envs in 1024 x 8: 2048 envs give 256 x 8).
+  An env count that does not divide into that shape keeps the batch (check_batch names a fit)."""
+  samples = default.batch_size * default.num_minibatches * cfg.num_envs
+  if samples % (default.num_envs * cfg.num_minibatches) == 0:
+    cfg.batch_size = samples // (default.num_envs * cfg.num_minibatches)
 
 
 def steps_per_epoch(cfg) -> int:

@@ -428,9 +428,10 @@ def train(
         env_cfg = tars3d_mjx.default_config(task)
         env_cfg.randomize.enabled = size in ppo_lib.ROBUST_SIZES  # `--set randomize.enabled=...` decides
         env_cfg = apply_overrides(env_cfg, env_overrides, what=f"{task} env config")
+        default_ppo = ppo_lib.ppo_config(task, size)
         ppo_cfg = apply_overrides(ppo_lib.ppo_config(task, size), ppo_overrides, what="PPO config")
         if "batch_size" not in (ppo_overrides or {}):
-          ppo_lib.fit_batch_to_envs(ppo_cfg)
+          ppo_lib.fit_batch_to_envs(ppo_cfg, default_ppo)
         env_cfg.episode_length = ppo_cfg.episode_length
         env = tars3d_mjx.make_env(task, config=env_cfg)
         if rundir.checkpoint_steps(run_dir):

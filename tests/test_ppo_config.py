@@ -9,7 +9,9 @@ from tars3d_mjx import ppo_config
 
 def test_sizes_and_a_bad_size():
   full, small, tiny = (ppo_config.ppo_config("roll", s) for s in ("full", "small", "tiny"))
-  assert (full.num_envs, full.policy_layers) == (2048, (400, 200, 100))
+  assert (full.num_envs, full.batch_size, full.policy_layers) == (8192, 1024, (400, 200, 100))
+  walk = ppo_config.ppo_config("walk", "full")
+  assert (walk.num_envs, walk.batch_size) == (2048, 256)
   assert (small.num_envs, small.policy_layers) == (256, (200, 100, 50))
   # small: one 20-step unroll of every env per update, in 4 minibatches of 64 envs.
   assert small.batch_size * small.num_minibatches == small.num_envs

@@ -34,16 +34,29 @@ def test_bad_overrides_fail_before_compiling(tmp_path):
 
 def test_full_config_batch_follows_num_envs():
   """The full config's update is one 20-step unroll of every env in 8 minibatches (32 gradient
-  steps per 41k samples at 2048 envs); another env count keeps that shape unless batch_size is set."""
+  steps per 164k samples for roll's 8192 envs, per 41k for walk's 2048); another env count keeps
+  that shape unless batch_size is set."""
+  for task, envs in (("roll", 8192), ("walk", 2048)):
+    cfg = ppo_config.ppo_config(task, "full")
+    assert (cfg.num_envs, cfg.batch_size * cfg.num_minibatches) == (envs, envs)
+    ppo_config.check_batch(cfg)
+    for num_envs, batch in ((8192, 1024), (4096, 512), (2048, 256), (1024, 128), (3000, 375)):
+      cfg = ppo_config.ppo_config(task, "full")
+      cfg.num_envs = num_envs
+      ppo_config.fit_batch_to_envs(cfg, ppo_config.ppo_config(task, "full"))
+      assert cfg.batch_size == batch
+      ppo_config.check_batch(cfg)
+  tiny = ppo_config.ppo_config("roll", "tiny")  # two unrolls of every env per update
+  tiny.num_envs = 16
+  ppo_config.fit_batch_to_envs(tiny, ppo_config.ppo_config("roll", "tiny"))
+  assert tiny.batch_size * tiny.num_minibatches == 2 * 16
   cfg = ppo_config.ppo_config("roll", "full")
-  assert (cfg.num_envs, cfg.batch_size * cfg.num_minibatches) == (2048, 2048)
-  ppo_config.check_batch(cfg)
-  for num_envs, batch in ((8192, 1024), (4096, 512), (2048, 256), (1024, 256)):  # 1024: two unrolls
-    cfg = ppo_config.ppo_config("roll", "full")
-    cfg.num_envs = num_envs
-    ppo_config.fit_batch_to_envs(cfg)
-    assert cfg.batch_size == batch
-    ppo_config.check_batch(cfg, num_devices=2)
+  cfg.num_envs = 1001  # 1001 envs in 8 minibatches of whole envs: none; the batch stays and check_batch fails
+  ppo_config.fit_batch_to_envs(cfg, ppo_config.ppo_config("roll", "full"))
+  assert cfg.batch_size == 1024
+  with pytest.raises(ValueError, match=r"1024 x 8 = 8192 is not a multiple of num_envs = 1001"):
+    ppo_config.check_batch(cfg)
+  cfg.num_envs, cfg.batch_size = 1024, 128
   with pytest.raises(ValueError, match=r"num_envs = 1024 does not split over 3 devices"):
     ppo_config.check_batch(cfg, num_devices=3)
 
