@@ -489,74 +489,6 @@ def cpu_compile_section() -> str:
   )
 
 
-def startup_section() -> str:
-  """A training run's start-up with an empty and with a warm compilation cache
-  (`startup_h100.json` names the two runs' metrics.jsonl and timing.json in results/)."""
-  path = RESULTS_DIR / "startup_h100.json"
-  meta = _load(path)
-  rows, paths, timings, steps = [], [path], {}, 0.0
-  for cache, stem in meta["runs"].items():
-    metrics_path = RESULTS_DIR / f"{stem}_metrics.jsonl"
-    timing_path = RESULTS_DIR / f"{stem}_timing.json"
-    paths.append(metrics_path)
-    evals = [r for r in _load(metrics_path) if "eval/episode_reward" in r]
-    first = evals[0]
-    if timing_path.is_file():
-      paths.append(timing_path)
-      t = timings[cache] = _load(timing_path)[-1]
-      steps = max(steps, evals[-1]["step"] / 1e6)
-      epoch = f"{t['epoch_s'][0]:.1f} s ({(evals[1]['step'] - first['step']) / t['epoch_s'][0] / 1e3:.0f}k env steps/s)"
-      after = f"{_eval_speed(evals[1]):.3f} m/s, {evals[1]['wall_s']:.1f} s from launch"
-    else:
-      epoch, after = f"not measured: a {meta['limit_s']} s limit stopped the run inside it", "not measured"
-    rows.append(
-      [
-        cache,
-        f"{first['timing/startup_s']:.1f} s",
-        f"{first['eval/walltime']:.1f} s",
-        str(first["timing/startup_compiles"]),
-        epoch,
-        after,
-      ]
-    )
-  warm = timings["warm"]
-  return (
-    "## Training start-up with an empty and a warm compilation cache (`STAGES=startup`)\n\n"
-    f"The default `tars3d train --task roll` (the full config: 2048 envs, domain randomization) for one epoch of "
-    f"{steps:.2f}M env steps, twice, each in a fresh process: first with an empty JAX compilation cache, then "
-    "with the cache the first run filled. "
-    + meta.get(
-      "startup",
-      "Start-up runs from launch to the end of the evaluation of the starting policy (building the env, "
-      "compiling or loading the training and evaluation programs, that first evaluation); the first "
-      "evaluation's own time includes compiling or loading its unroll.",
-    )
-    + "\n\n"
-    + _table(
-      [
-        "cache",
-        "start-up",
-        "first evaluation",
-        "programs in start-up",
-        f"first epoch ({steps:.2f}M steps)",
-        "Brax's evaluation after it",
-      ],
-      rows,
-    )
-    + f"\n\nThe first epoch compiles (empty cache) or loads (warm cache) the {timings['warm']['epoch_compiles'][0]} "
-    f"programs of the training step. In all, the empty-cache run spent {timings['empty']['compile_s']:.1f} s "
-    f"compiling, the warm one {warm['compile_s']:.1f} s compiling or loading its {warm['compiles']} programs (cache "
-    "loads count"
-    + (
-      f"; programs that compile in under {meta['cache_min_compile_s']:g} s are not cached). "
-      if meta.get("cache_min_compile_s")
-      else "). "
-    )
-    + f"Commit `{meta['commit']}`.\n\n"
-    + _source(meta["card"], meta["date"], meta["command"], *paths)
-  )
-
-
 def startup_cpu_section() -> str:
   """The evaluation of the starting policy before and beside the first epoch (`benchmarks/startup_cpu.py`)."""
   path = RESULTS_DIR / "startup_cpu.json"
@@ -582,78 +514,92 @@ def startup_cpu_section() -> str:
 
 
 def time_to_roll_section() -> str:
-  """Wall time from launch to a rolling policy with 8192 envs, empty and warm compilation cache
-  (`roll8192_h100.json` names the two runs' files in results/)."""
-  path = RESULTS_DIR / "roll8192_h100.json"
-  meta = _load(path)
-  bar = meta["bar"]
-  paths, rows, curves = [path], [], {}
-  for cache, stem in meta["runs"].items():
-    paths += [RESULTS_DIR / f"{stem}_metrics.jsonl", RESULTS_DIR / f"{stem}_config.json"]
-    limit = _load(RESULTS_DIR / f"{stem}_config.json")["ppo_config"]["episode_length"]
-    evals = _evaluations(stem)
-    curves[cache] = {r["step"]: r for r in evals}
-    hit = next(
-      (
-        r
-        for r in evals
-        if _eval_speed(r) >= bar["speed_m_s"] and _episode_length(r) >= bar["min_episode_fraction"] * limit
-      ),
-      None,
-    )
-    last = evals[-1]
+  """Wall time from launch to a rolling policy for the default `tars3d train --task roll`, three
+  seeds on an empty compilation cache and one on the warm cache (`roll_default_h100.json`: the
+  roll stage's summary, benchmarks/campaign_summary.py)."""
+  path = RESULTS_DIR / "roll_default_h100.json"
+  config_path = RESULTS_DIR / "roll_default_h100_config.json"
+  data = _load(path)
+  ppo = _load(config_path)["ppo_config"]
+  bar = data["runs"][0]["bar"]
+  rows, cold_hits = [], []
+  for r in data["runs"]:
+    t = r["timing"][-1]
+    warm = r["run"].endswith("_warm")
+    hit = r["first_at_bar"]
+    if hit and not warm:
+      cold_hits.append(hit["wall_s"])
+    last = r["evals"][-1]
+    later = t["epoch_s"][1:]
     rows.append(
       [
-        cache,
-        f"{evals[0]['timing/startup_s']:.1f} s",
-        f"**{hit['wall_s']:.1f} s** ({hit['step'] / 1e6:.1f}M steps, {_eval_speed(hit):.3f} m/s)"
+        str(r["seed"]),
+        "warm" if warm else "empty",
+        f"{t['startup_s']:.1f} s",
+        f"{t['epoch_s'][0]:.1f} s",
+        f"{min(later):.1f}-{max(later):.1f} s",
+        f"{t['compile_s']:.1f} s",
+        f"**{hit['wall_s']:.1f} s** ({hit['step'] / 1e6:.1f}M steps, {hit['speed_m_s']:.3f} m/s)"
         if hit
-        else f"not reached: its {meta['limit_s'][cache]} s limit stopped it at {last['step'] / 1e6:.1f}M steps",
-        f"{_eval_speed(last):.3f} m/s at {last['step'] / 1e6:.1f}M steps, {last['wall_s']:.1f} s",
+        else f"not reached in {data['limit_s']} s",
+        f"{last['speed_m_s']:.3f} m/s at {last['step'] / 1e6:.1f}M steps, {last['wall_s']:.1f} s",
       ]
     )
-  timing_note = ""
-  timing_path = RESULTS_DIR / f"{meta['runs']['warm']}_timing.json"
-  if timing_path.is_file():
-    paths.append(timing_path)
-    t = _load(timing_path)[-1]
-    later = t["epoch_s"][1:]
-    warm_steps = sorted(curves["warm"])
-    per_epoch = warm_steps[1] - warm_steps[0]
-    recompiles = sum(t["epoch_compiles"][1:]) + sum(t["eval_compiles"])
-    timing_note = (
-      f"\n\nThe warm run's time by phase: start-up {t['startup_s']:.1f} s, first epoch {t['epoch_s'][0]:.1f} s "
-      f"(it loads the training step), later epochs {min(later):.1f}-{max(later):.1f} s "
-      f"({per_epoch / (sum(later) / len(later)) / 1e6:.2f}M env steps/s), evaluations "
-      f"{min(t['eval_s']):.1f}-{max(t['eval_s']):.1f} s; "
-      + (
-        "no later epoch and no evaluation compiled."
-        if not recompiles
-        else f"{recompiles} compilations after the first epoch."
-      )
-    )
-  steps = sorted(set().union(*curves.values()))
+  steps = sorted({e["step"] for r in data["runs"] for e in r["evals"]})
+  by_run = [{e["step"]: e for e in r["evals"]} for r in data["runs"]]
   curve_rows = [
     [f"{k / 1e6:.1f}M"]
     + [
-      f"{_eval_speed(c[k]):.3f} m/s, {_episode_length(c[k]):.0f} steps, {c[k]['wall_s']:.1f} s" if k in c else "—"
-      for c in curves.values()
+      f"{c[k]['speed_m_s']:.3f} m/s, {c[k]['episode_length']:.0f} steps, {c[k]['wall_s']:.1f} s" if k in c else "—"
+      for c in by_run
     ]
     for k in steps
   ]
+  names = [f"seed {r['seed']}, {'warm' if r['run'].endswith('_warm') else 'empty'} cache" for r in data["runs"]]
+  later_epochs = [x for r in data["runs"] for x in r["timing"][-1]["epoch_s"][1:]]
+  evals_s = [x for r in data["runs"] for x in r["timing"][-1]["eval_s"][1:]]
+  recompiles = sum(
+    sum(r["timing"][-1]["epoch_compiles"][1:]) + sum(r["timing"][-1]["eval_compiles"]) for r in data["runs"]
+  )
+  verdict = (
+    f"With an empty cache the three seeds reach the bar {min(cold_hits):.0f}-{max(cold_hits):.0f} s from launch: "
+    + ("within the 90 s aimed for. " if max(cold_hits) <= 90 else "over the 90 s aimed for. ")
+    if len(cold_hits) == 3
+    else "Not every seed reached the bar with an empty cache. "
+  )
   return (
-    "## Time to a rolling policy with 8192 envs (`--num-envs 8192`)\n\n"
-    "The full roll config (domain randomization) with 8192 envs instead of the default 2048 (minibatches of 1024 "
-    "envs), one epoch per 5.08M env steps, twice in fresh processes: with an empty compilation cache, then with "
-    f"the cache the first run filled. The bar: Brax's evaluation (64 episodes) at >= {bar['speed_m_s']} m/s with "
-    f"episodes lasting >= {bar['min_episode_fraction']:.0%} of their 1000 steps on average (falls end episodes). "
-    "Seed 0 only; the default stays 2048 envs until three seeds agree.\n\n"
-    + _table(["cache", "start-up", "first evaluation at the bar, from launch", "last evaluation"], rows)
-    + "\n\nEvery evaluation (speed, mean episode steps, seconds from launch):\n\n"
-    + _table(["env steps"] + [f"{c} cache" for c in curves], curve_rows)
-    + timing_note
-    + f"\n\nCommit `{meta['commit']}`.\n\n"
-    + _source(meta["card"], meta["date"], meta["command"], *paths)
+    "## Time to a rolling policy: the default `tars3d train --task roll` (`STAGES=roll`)\n\n"
+    f"The full roll config: {ppo['num_envs']} envs in {ppo['num_minibatches']} minibatches of {ppo['batch_size']}, "
+    f"{ppo['num_timesteps'] / 1e6:.0f}M env steps in {ppo['num_evals'] - 1} epochs, domain randomization, Brax's "
+    f"evaluation of {ppo['num_eval_envs']} episodes after each epoch (the starting policy's beside the first). Each "
+    "run in a fresh process, alone on the card: three seeds each with an empty compilation cache, then seed 0 again "
+    f"with the cache its first run filled. The bar: Brax's evaluation at >= {bar['speed_m_s']} m/s with episodes "
+    f"lasting >= {bar['min_episode_fraction']:.0%} of their {ppo['episode_length']} steps on average (falls end "
+    "episodes). Start-up runs from launch to the first epoch.\n\n"
+    + _table(
+      [
+        "seed",
+        "cache",
+        "start-up",
+        "first epoch",
+        "later epochs",
+        "XLA compilation",
+        "first evaluation at the bar, from launch",
+        "last evaluation",
+      ],
+      rows,
+    )
+    + "\n\n"
+    + verdict
+    + f"The first epoch compiles (or loads) the training step; {'no' if not recompiles else recompiles} later "
+    f"epoch or evaluation compiled. An epoch of {(steps[1] - steps[0]) / 1e6:.2f}M env steps takes "
+    f"{min(later_epochs):.1f}-{max(later_epochs):.1f} s after the first ("
+    f"{(steps[1] - steps[0]) / (sum(later_epochs) / len(later_epochs)) / 1e6:.2f}M env steps/s with domain "
+    f"randomization), an evaluation {min(evals_s):.1f}-{max(evals_s):.1f} s.\n\n"
+    "Every evaluation (speed, mean episode steps, seconds from launch):\n\n"
+    + _table(["env steps"] + names, curve_rows)
+    + f"\n\nCommit `{data['commit']}`; {data['note']}.\n\n"
+    + _source(data["card"], data["date"], data["command"], path, config_path)
   )
 
 
@@ -746,6 +692,9 @@ def notebook_section() -> str:
     r = _load(path)
     parts += ["| section | wall time (s) |", "| --- | ---: |"]
     parts += [f"| {name} | {sec:.0f} |" for name, sec in r["seconds"].items()]
+    parts += [f"| whole notebook (kernel start included) | {r['total_s']:.0f} |"]
+    if r.get("note"):
+      parts += ["", r["note"] + "."]
     parts += ["", _source(r["card"], r["date"], r["command"], path), ""]
   if not found:
     parts.append(
@@ -1086,8 +1035,6 @@ def results_page() -> str:
     ppo_section(),
     "",
     physics_checks_section(),
-    "",
-    startup_section(),
     "",
     time_to_roll_section(),
     "",
