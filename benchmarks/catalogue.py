@@ -249,6 +249,9 @@ def _settings(env: dict) -> str:
 # Env steps per point of the GPU campaign (`STAGES=catalogue`): enough for the full config to roll
 # well past 0.5 m/s (20M) and to walk (30M) on one card shared by every point.
 CAMPAIGN_STEPS = {"walk": 30_000_000, "roll": 20_000_000}
+# Envs per point with the full config: every point of docs/gaits.md trained with 2048 (the walk's
+# default; the roll's full default is 8192, which learns less per env step than 20M steps need).
+CATALOGUE_ENVS = 2048
 
 
 def _sweep_command(task: str, folder: str, plan: dict | None) -> str:
@@ -511,6 +514,11 @@ def main(argv=None) -> int:
   p.add_argument("--out", required=True, help="the catalogue folder (the sweep goes to <out>/<task>)")
   p.add_argument("--parallel", type=int, default=1)
   p.add_argument("--timesteps", type=int, help="env steps per point (default: the config's)")
+  p.add_argument(
+    "--num-envs",
+    type=int,
+    help=f"envs per point (default: {CATALOGUE_ENVS} with the full config, the config's otherwise)",
+  )
   p.add_argument("--size", choices=("auto", "full", "small", "tiny"), default="auto")
   p.add_argument("--seeds", type=int, default=1)
   p.add_argument("--episodes", type=int, default=64)
@@ -543,9 +551,15 @@ def main(argv=None) -> int:
   if args.cmd == "run":
     import os
 
-    from tars3d_mjx import sweep
+    import jax
+
+    from tars3d_mjx import ppo_config, sweep
 
     ppo = {"num_timesteps": args.timesteps} if args.timesteps else {}
+    size = ppo_config.default_size(jax.default_backend()) if args.size == "auto" else args.size
+    num_envs = args.num_envs or (CATALOGUE_ENVS if size == "full" else None)
+    if num_envs:
+      ppo["num_envs"] = num_envs
     if args.parallel > 1:
       os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # as `tars3d sweep --parallel`
     try:

@@ -945,7 +945,7 @@ def results_page() -> str:
     "",
     curve_section(
       "roll_h200",
-      "Roll on one H200: the default `tars3d train --task roll` (the `policies/roll` run)",
+      "Roll on one H200: the full config at 2048 envs (the `policies/roll` run)",
       H200,
       "2026-12-16",
       next(p for p in cards if p["name"] == "roll")["command"],
@@ -973,7 +973,7 @@ def results_page() -> str:
     "",
     curve_section(
       "roll_robust_h100",
-      "Roll with domain randomization on one H100: the default `tars3d train --task roll` (the "
+      "Roll with domain randomization on one H100: the full config at 2048 envs (the "
       "`policies/roll_robust` run, sharing the card with the two runs below)",
       H100,
       "2026-12-21",
@@ -985,7 +985,7 @@ def results_page() -> str:
       "Roll on the nominal robot on one H100: the same with `--set randomize.enabled=false` (sharing the card)",
       H100,
       "2026-12-21",
-      "tars3d train --task roll --out runs/roll_nominal_s0 --set randomize.enabled=false   # stopped by a 300 s limit\n"
+      "tars3d train --task roll --num-envs 2048 --timesteps 50000000 --ppo num_evals=6 --out runs/roll_nominal_s0 --set randomize.enabled=false   # stopped by a 300 s limit\n"
       '# with the two runs beside it: PARALLEL=1 STAGES="randomized_roll nominal_roll transform" bash benchmarks/gpu_campaign.sh',
     ),
     "",
