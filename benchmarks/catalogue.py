@@ -555,13 +555,13 @@ def main(argv=None) -> int:
 
     from tars3d_mjx import ppo_config, sweep
 
+    if args.parallel > 1:  # before jax starts its backend below
+      os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # as `tars3d sweep --parallel`
     ppo = {"num_timesteps": args.timesteps} if args.timesteps else {}
     size = ppo_config.default_size(jax.default_backend()) if args.size == "auto" else args.size
     num_envs = args.num_envs or (CATALOGUE_ENVS if size == "full" else None)
     if num_envs:
       ppo["num_envs"] = num_envs
-    if args.parallel > 1:
-      os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # as `tars3d sweep --parallel`
     try:
       sweep.run_sweep(
         args.task,
