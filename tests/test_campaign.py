@@ -140,53 +140,35 @@ def test_a_detached_job_outlives_the_process_group_that_started_it(tmp_path):
   assert bad.returncode == 2 and "'soon'" in bad.stderr
 
 
-def test_the_roll_stage_passes_roll_args_to_every_run_seed_by_seed_then_warm(tmp_path):
-  bin_dir = tmp_path / "bin"
-  bin_dir.mkdir()
-  (bin_dir / "python3").write_text('#!/bin/sh\necho "$@" >> "$ARGS_FILE"\n')
+def _stage_trains(cwd: pathlib.Path, env: dict[str, str], echo: str = "$@") -> list[str]:
+  """The campaign's stages of `env["STAGES"]` with a `python3` that only records `echo` per call:
+  the lines of its `train` calls."""
+  bin_dir = cwd / "bin"
+  bin_dir.mkdir(exist_ok=True)
+  (bin_dir / "python3").write_text(f'#!/bin/sh\necho "{echo}" >> "$ARGS_FILE"\n')
   (bin_dir / "python3").chmod(0o755)
-  env = {
-    **os.environ,
-    "PATH": f"{bin_dir}:{os.environ['PATH']}",
-    "ARGS_FILE": str(tmp_path / "args"),
-    "OUT": str(tmp_path / "out"),
-    "STAGES": "roll",
-    "SEEDS": "0 1",
-    "EVALS": "6",
-    "ROLL_ARGS": "--num-envs 2048 --timesteps 50000000",
-  }
-  subprocess.run(["bash", str(SCRIPT)], cwd=tmp_path, env=env, check=True, capture_output=True)
-  trains = [line for line in (tmp_path / "args").read_text().splitlines() if " train " in f" {line} "]
-  assert trains == [
+  args = cwd / "args"
+  args.unlink(missing_ok=True)
+  full = {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "ARGS_FILE": str(args), "OUT": str(cwd / "out")}
+  full.pop("XLA_FLAGS", None)
+  subprocess.run(["bash", str(SCRIPT)], cwd=cwd, env={**full, **env}, check=True, capture_output=True)
+  return [line for line in args.read_text().splitlines() if " train " in f" {line} "]
+
+
+def test_the_roll_stage_passes_roll_args_to_every_run_seed_by_seed_then_warm(tmp_path):
+  env = {"STAGES": "roll", "SEEDS": "0 1", "EVALS": "6", "ROLL_ARGS": "--num-envs 2048 --timesteps 50000000"}
+  assert _stage_trains(tmp_path, env) == [
     f"-m tars3d_mjx.cli train --out runs/{run} --task roll --seed {seed} --ppo num_evals=6 --num-envs 2048 --timesteps 50000000"
     for run, seed in (("roll_s0", 0), ("roll_s1", 1), ("roll_s0_warm", 0))
   ]
-  (tmp_path / "args").unlink()
-  subprocess.run(
-    ["bash", str(SCRIPT)], cwd=tmp_path, env={**env, "EVALS": "", "ROLL_ARGS": ""}, check=True, capture_output=True
-  )
-  trains = [line for line in (tmp_path / "args").read_text().splitlines() if " train " in f" {line} "]
+  trains = _stage_trains(tmp_path, {**env, "EVALS": "", "ROLL_ARGS": ""})
   assert trains[0] == "-m tars3d_mjx.cli train --out runs/roll_s0 --task roll --seed 0"  # the default config
 
 
 def test_the_compile_flags_stage_trains_once_per_flag_set_each_on_its_own_cache(tmp_path):
-  bin_dir = tmp_path / "bin"
-  bin_dir.mkdir()
-  (bin_dir / "python3").write_text('#!/bin/sh\necho "[$XLA_FLAGS] [$TARS3D_COMPILE_CACHE] $@" >> "$ARGS_FILE"\n')
-  (bin_dir / "python3").chmod(0o755)
-  env = {
-    **os.environ,
-    "PATH": f"{bin_dir}:{os.environ['PATH']}",
-    "ARGS_FILE": str(tmp_path / "args"),
-    "OUT": str(tmp_path / "out"),
-    "STAGES": "compile_flags",
-    "COMPILE_FLAGS": "base|\nfast|--xla_a=1 --xla_b=0",
-  }
-  env.pop("XLA_FLAGS", None)
-  subprocess.run(["bash", str(SCRIPT)], cwd=tmp_path, env=env, check=True, capture_output=True)
-  trains = [line for line in (tmp_path / "args").read_text().splitlines() if " train " in f" {line} "]
+  env = {"STAGES": "compile_flags", "COMPILE_FLAGS": "base|\nfast|--xla_a=1 --xla_b=0"}
   tail = "--task roll --seed 0 --timesteps 10000000 --ppo num_evals=3"
-  assert trains == [
+  assert _stage_trains(tmp_path, env, echo="[$XLA_FLAGS] [$TARS3D_COMPILE_CACHE] $@") == [
     f"[] [/tmp/cache_flags_base] -m tars3d_mjx.cli train --out runs/flags_base {tail}",
     f"[--xla_a=1 --xla_b=0] [/tmp/cache_flags_fast] -m tars3d_mjx.cli train --out runs/flags_fast {tail}",
   ]
