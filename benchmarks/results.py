@@ -1021,7 +1021,7 @@ def results_page() -> str:
       H100,
       "2026-12-21",
       "tars3d train --task roll --num-envs 2048 --timesteps 50000000 --ppo num_evals=6 --out runs/roll_nominal_s0 --set randomize.enabled=false   # stopped by a 300 s limit\n"
-      '# with the two runs beside it: PARALLEL=1 STAGES="randomized_roll nominal_roll transform" bash benchmarks/gpu_campaign.sh',
+      '# with the two runs beside it, at commit fc4e6aa (the full roll config then 2048 envs): PARALLEL=1 STAGES="randomized_roll nominal_roll transform" bash benchmarks/gpu_campaign.sh',
     ),
     "",
     curve_section(
