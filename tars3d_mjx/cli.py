@@ -75,6 +75,7 @@ def _cmd_train(args) -> int:
     resume=resume,
     init_from=args.init_from,
     compile_cache=not args.no_compile_cache,
+    every_evaluation_beside=args.evaluate_beside,
   )
   print(summary_text(summary))
   return 0
@@ -531,6 +532,13 @@ def build_parser() -> argparse.ArgumentParser:
     action="store_true",
     help="compile everything afresh: no JAX persistent "
     "compilation cache (default: ~/.cache/tars3d/jax, or $TARS3D_COMPILE_CACHE; 'off' disables it too)",
+  )
+  p.add_argument(
+    "--evaluate-beside",
+    action="store_true",
+    help="run each of Brax's evaluations in a thread beside the next epoch instead of before it "
+    "(the starting policy's always runs beside the first); its row and checkpoint follow when the next "
+    "evaluation starts",
   )
   p.add_argument(
     "--resume",

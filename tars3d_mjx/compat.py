@@ -134,17 +134,17 @@ def check_brax_version(version: str | None = None) -> None:
 
 
 @contextlib.contextmanager
-def training_state_hook(tap, first_evaluation_beside: bool = False):
+def training_state_hook(tap, first_evaluation_beside: bool = False, every_evaluation_beside: bool = False):
   """Within the block, Brax PPO's epoch loop passes (training_state, env_state[, metrics])
   through `tap(original, tree)` before and after each epoch; `tap` returns the tree to use.
-  `first_evaluation_beside`: see `evaluations_compiled_once`."""
+  `first_evaluation_beside`, `every_evaluation_beside`: see `evaluations_compiled_once`."""
   check_brax_version()
   from brax.training.agents.ppo import train as ppo_train
 
   original = ppo_train._strip_weak_type
   ppo_train._strip_weak_type = lambda tree: tap(original, tree)
   try:
-    with evaluations_compiled_once(first_evaluation_beside), training_metrics_on_host():
+    with evaluations_compiled_once(first_evaluation_beside, every_evaluation_beside), training_metrics_on_host():
       yield
   finally:
     ppo_train._strip_weak_type = original
@@ -164,8 +164,9 @@ class PendingEvaluation:
 
   def __init__(self, run):
     self._metrics, self._error = None, None
+    self.started_at = time.time()
     self.done_at: float | None = None  # time.time() when it finished
-    self._thread = threading.Thread(target=self._run, args=(run,), name="tars3d-first-evaluation", daemon=True)
+    self._thread = threading.Thread(target=self._run, args=(run,), name="tars3d-evaluation", daemon=True)
     self._thread.start()
 
   def _run(self, run) -> None:
@@ -183,7 +184,7 @@ class PendingEvaluation:
 
 
 @contextlib.contextmanager
-def evaluations_compiled_once(first_evaluation_beside: bool = False):
+def evaluations_compiled_once(first_evaluation_beside: bool = False, every_evaluation_beside: bool = False):
   """Within the block, Brax's `Evaluator` compiles its evaluation once, and its env reset never.
 
   With `first_evaluation_beside`, an Evaluator's first `run_evaluation` (Brax's evaluation of
@@ -191,7 +192,9 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False):
   `{PENDING_EVALUATION: PendingEvaluation}`: compiling the 1000-step evaluation unroll no
   longer holds up compiling and running the first training epoch, which needs nothing from it.
   The next `run_evaluation` waits for it first, so the evaluations still run one after another,
-  with the same keys as without.
+  with the same keys as without. `every_evaluation_beside` (it implies the first) does the same
+  for every evaluation: each runs beside the next epoch instead of before it; the caller waits
+  for the last one.
 
   `Evaluator.run_evaluation` donates an env state to its jitted unroll: first the one its
   `__init__` made by `reset` (uncommitted arrays), then the one the previous evaluation returned
@@ -224,8 +227,8 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False):
     unroll = self._unroll = jax.jit(generate_eval_unroll, donate_argnums=(0,), keep_unused=True)
     self._generate_eval_unroll = lambda state, params, key: unroll(one_layout(state, params), params, key)
     self._steps_per_unroll = episode_length * num_eval_envs
-    if first_evaluation_beside:
-      self.run_evaluation = _FirstBeside(self)
+    if first_evaluation_beside or every_evaluation_beside:
+      self.run_evaluation = _Beside(self, every=every_evaluation_beside)
 
   acting.Evaluator.__init__ = init
   try:
@@ -234,11 +237,13 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False):
     acting.Evaluator.__init__ = original
 
 
-class _FirstBeside:
-  """`Evaluator.run_evaluation` whose first call runs in a thread (`evaluations_compiled_once`)."""
+class _Beside:
+  """`Evaluator.run_evaluation` whose first call (`every`: each call) runs in a thread
+  (`evaluations_compiled_once`)."""
 
-  def __init__(self, evaluator):
+  def __init__(self, evaluator, every: bool = False):
     self._evaluator = evaluator
+    self._every = every
     self._started = False
     self._pending: PendingEvaluation | None = None  # the evaluator's running evaluation
 
@@ -266,6 +271,9 @@ class _FirstBeside:
     if self._pending is not None:  # the evaluator's key and donated state are the running evaluation's until it ends
       self._pending, pending = None, self._pending
       pending.result()
+    if self._every:  # compiled by the first call: nothing is traced in the thread
+      self._pending = PendingEvaluation(run)
+      return {PENDING_EVALUATION: self._pending}
     return run()
 
 

@@ -361,6 +361,7 @@ def train(
   init_from=None,
   compile_cache: bool | str = True,
   first_evaluation_beside: bool = True,
+  every_evaluation_beside: bool = False,
 ) -> dict:
   """Train (or resume) a run; returns a summary with the final step and metrics.
 
@@ -371,7 +372,9 @@ def train(
   count start fresh. `progress`: the progress bar and the status lines on stderr. `compile_cache`:
   True for JAX's persistent compilation cache in `compat.default_cache_dir()`, a folder, or
   False. `first_evaluation_beside`: Brax's evaluation of the starting policy compiles and runs
-  beside the first epoch instead of before it (`compat.evaluations_compiled_once`)."""
+  beside the first epoch instead of before it (`compat.evaluations_compiled_once`).
+  `every_evaluation_beside`: each later evaluation too runs beside the epoch after it; its row
+  and its checkpoint are written when the next evaluation starts (the last one's at the end)."""
   import tars3d_mjx
 
   compat.import_mjx()
@@ -509,24 +512,54 @@ def train(
 
       # Brax's evaluation of the starting policy runs beside the first epoch
       # (`compat.evaluations_compiled_once`); its row is written when the next evaluation comes.
-      first_evaluation = []
+      # With `every_evaluation_beside` each evaluation after an epoch runs beside the next epoch:
+      # its row, and then the checkpoint of the state it evaluated, are written when the next
+      # evaluation starts, the last one's after training.
+      first_evaluation, beside, last = [], [], {}
+
+      def log_first_evaluation():
+        if first_evaluation:
+          first_step, first, fields = first_evaluation.pop()
+          extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **fields}
+          logger.log(first_step, first.result(), extra, at=first.done_at)
+
+      def finish_beside():
+        """The row and checkpoint of the evaluation running beside the epoch, once it is done."""
+        if beside:
+          step, pending, extra, state = beside.pop()
+          last["metrics"] = result = pending.result()
+          check_finite(step, result, state.params)
+          logger.log(
+            step, result, {**extra, "timing/eval_beside_s": pending.done_at - pending.started_at}, at=pending.done_at
+          )
+          if is_main:
+            rundir.save_checkpoint(run_dir, step, state)
+          timer.end("checkpoint")
 
       def progress_fn(step, metrics):
         starting = step <= resumed_step and (resume_tree is not None or init_tree is not None)
         pending = metrics.get(compat.PENDING_EVALUATION)
-        if pending is not None:
+        if pending is not None and not any(p["phase"] == "startup" for p in timer.phases):
           timer.end("startup")
           if not starting:  # a resumed (or --init-from) run's first evaluation sees the fresh initial policy
             first_evaluation.append((int(step), pending, timer.pop_fields()))
           logger.started(evaluation_beside=True)
           return
+        if pending is not None:  # an evaluation after an epoch, running beside the next epoch
+          timer.end("eval")
+          log_first_evaluation()
+          finish_beside()
+          extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **timer.pop_fields()}
+          if tap.resumed is not None:
+            extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
+          if tap.latest is not None and step > resumed_step:
+            beside.append((int(step), pending, extra, tap.unreplicated()))
+          return
         evaluation = "eval/episode_reward" in metrics
         if evaluation:
           timer.end("eval" if any(p["phase"] == "startup" for p in timer.phases) else "startup")
-        if evaluation and first_evaluation:
-          first_step, first, fields = first_evaluation.pop()
-          extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **fields}
-          logger.log(first_step, first.result(), extra, at=first.done_at)
+        if evaluation:
+          log_first_evaluation()
         if starting:
           logger.started()
           return
@@ -551,7 +584,7 @@ def train(
         logger.log(int(step), metrics, extra)
 
       try:
-        with compat.training_state_hook(tap, first_evaluation_beside):
+        with compat.training_state_hook(tap, first_evaluation_beside, every_evaluation_beside):
           _, params, metrics = ppo_train.train(
             environment=env,
             num_timesteps=remaining_epochs * per_epoch,
@@ -562,6 +595,10 @@ def train(
             policy_params_fn=policy_params_fn,
             log_training_metrics=live_metrics,
           )
+          log_first_evaluation()
+          finish_beside()
+          if compat.PENDING_EVALUATION in metrics:
+            metrics = last.get("metrics") or metrics[compat.PENDING_EVALUATION].result()
       finally:
         logger.close()
         timer.close()

@@ -114,7 +114,8 @@ def test_the_evaluator_compiles_no_reset_and_its_unroll_once():
   """Brax's `Evaluator` under the training hooks: building it compiles nothing (Brax's own
   compiles and runs an env reset only to have buffers to donate), three evaluations compile the
   unroll once, and they score as Brax's own Evaluator does with the same key; the same with the
-  first evaluation in a thread of its own (`first_evaluation_beside`)."""
+  first evaluation in a thread of its own (`first_evaluation_beside`), and with every one
+  (`every_evaluation_beside`)."""
   from brax.envs import base as envs_base
   from brax.envs import training as env_training
   from brax.training import acting
@@ -154,32 +155,44 @@ def test_the_evaluator_compiles_no_reset_and_its_unroll_once():
   key, params = jax.random.PRNGKey(3), jnp.float32(0.7)
   jax.random.split(key, 5)  # the key split's own small program, compiled before counting
   results = {}
-  for hooked in ("hooked", "first beside", "brax"):
+  for hooked in ("hooked", "first beside", "every beside", "brax"):
     before = compiles[0]
     if hooked == "brax":
       evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
     else:
-      with compat.evaluations_compiled_once(first_evaluation_beside=hooked == "first beside"):
+      with compat.evaluations_compiled_once(
+        first_evaluation_beside=hooked == "first beside", every_evaluation_beside=hooked == "every beside"
+      ):
         evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
     built = compiles[0] - before
     runs = []
     for i in range(3):
       before = compiles[0]
       metrics = evaluator.run_evaluation(params, {})
-      # With the first beside, the first call returns at once and its result is waited for here.
-      assert (compat.PENDING_EVALUATION in metrics) == (hooked == "first beside" and i == 0), (hooked, i)
-      if i == 0 and hooked == "first beside":
+      # An evaluation beside returns at once; its result is waited for here (the evaluations
+      # beside each other: the next call waits for the one before it).
+      beside = hooked == "every beside" or (hooked == "first beside" and i == 0)
+      assert (compat.PENDING_EVALUATION in metrics) == beside, (hooked, i)
+      if beside:
         assert len(metrics) == 1
         metrics = metrics[compat.PENDING_EVALUATION].result()
       runs.append((compiles[0] - before, metrics["eval/episode_reward"], metrics["eval/episode_moved"]))
     results[hooked] = built, runs
-  for hooked in ("hooked", "first beside"):
+  for hooked in ("hooked", "first beside", "every beside"):
     built, runs = results[hooked]
     assert built == 0, built
     assert runs[0][0] >= 1 and runs[1][0] == runs[2][0] == 0, (hooked, runs)
     for (_, *mine), (_, *brax) in zip(runs, results["brax"][1], strict=True):
       np.testing.assert_allclose(mine, brax, rtol=1e-6)
   assert results["brax"][0] >= 1  # Brax's own compiles a reset
+  # Every evaluation beside, called one after another without waiting (as between epochs): each
+  # call waits for the one before it, and the scores are Brax's.
+  with compat.evaluations_compiled_once(every_evaluation_beside=True):
+    evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=5, episode_length=6, action_repeat=1, key=key)
+  pending = [evaluator.run_evaluation(params, {})[compat.PENDING_EVALUATION] for _ in range(3)]
+  for p, (_, *brax) in zip(pending, results["brax"][1], strict=True):
+    m = p.result()
+    np.testing.assert_allclose([m["eval/episode_reward"], m["eval/episode_moved"]], brax, rtol=1e-6)
 
 
 def test_a_failing_evaluation_beside_raises_where_its_result_is_asked_for():

@@ -412,3 +412,32 @@ def test_a_nominal_run_starts_a_randomized_one_with_its_critic_blind_to_the_priv
   np.testing.assert_allclose(norm["summed_variance"]["privileged_state"][n:], float(count))
   assert (int(norm["count"]["hi"]), int(norm["count"]["lo"])) == (3, 7)
   assert source["params"]["value"]["params"]["hidden_0"]["kernel"].shape == (n, hidden)  # the source is left as it was
+
+
+def test_every_evaluation_beside_logs_and_checkpoints_what_the_default_does(tmp_path, tiny_roll_run):
+  """`every_evaluation_beside`: each evaluation runs beside the epoch after it. The run logs the
+  same evaluations (steps, scores) in the same order as the session's tiny run, which evaluated
+  before each epoch, and keeps the same checkpoints: each written after its evaluation's row, the
+  last one after training."""
+  import numpy as np
+
+  run_dir = tmp_path / "beside"
+  summary = training.train(
+    "roll", run_dir, ppo_overrides=TINY_RUN_PPO, size="tiny", progress=False, every_evaluation_beside=True
+  )
+
+  def evaluations(run):
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return [r for r in rows if "eval/episode_reward" in r]
+
+  mine, theirs = evaluations(run_dir), evaluations(tiny_roll_run)
+  assert [r["step"] for r in mine] == [r["step"] for r in theirs] == [0, 160, 320, 480]
+  for a, b in zip(mine, theirs, strict=True):
+    for key in ("eval/episode_reward", "eval/episode_forward_speed", "eval/avg_episode_length"):
+      np.testing.assert_allclose(a[key], b[key], rtol=1e-5, err_msg=f"{key} at step {a['step']}")
+  assert all(r["timing/eval_beside_s"] > 0 for r in mine[1:])  # every evaluation after an epoch ran beside
+  assert "timing/eval_beside_s" not in mine[0]
+  assert [r["wall_s"] for r in mine] == sorted(r["wall_s"] for r in mine)
+  assert rundir.checkpoint_steps(run_dir) == rundir.checkpoint_steps(tiny_roll_run) == [160, 320, 480]
+  assert summary["step"] == 480
+  assert summary["metrics"]["eval/episode_reward"] == pytest.approx(theirs[-1]["eval/episode_reward"], rel=1e-5)
