@@ -19,7 +19,6 @@ import json
 import os
 import pathlib
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -98,16 +97,9 @@ def main(argv=None) -> int:
     env = dict(os.environ, TARS3D_FAST_CPU_COMPILE=fast, TARS3D_COMPILE_CACHE="off")
     env.pop("XLA_FLAGS", None)
     print(f"{name}: compiling and training ...", file=sys.stderr, flush=True)
-    out = subprocess.run(
-      [sys.executable, __file__, "--child", "--num-envs", str(args.num_envs), "--epochs", str(args.epochs)],
-      env=env,
-      capture_output=True,
-      text=True,
+    rows[name] = bench.child_json(
+      [sys.executable, __file__, "--child", "--num-envs", str(args.num_envs), "--epochs", str(args.epochs)], name, env
     )
-    if out.returncode != 0:
-      sys.stderr.write(out.stderr[-4000:])
-      raise SystemExit(f"{name}: the measuring process failed (exit {out.returncode})")
-    rows[name] = json.loads(out.stdout.strip().splitlines()[-1])
   cols = [
     ("reset_compile_s", "reset compile (s)", ".1f"),
     ("step_compile_s", "step compile (s)", ".1f"),

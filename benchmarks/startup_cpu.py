@@ -15,7 +15,6 @@ import argparse
 import datetime
 import json
 import pathlib
-import subprocess
 import sys
 import tempfile
 
@@ -69,15 +68,10 @@ def main(argv=None) -> int:
       for cache in CACHES:
         print(f"{name}, {cache} cache: training ...", file=sys.stderr, flush=True)
         run_dir = str(pathlib.Path(tmp) / f"run_{int(beside)}_{cache}")
-        out = subprocess.run(
+        rows[f"{name}, {cache} cache"] = bench.child_json(
           [sys.executable, __file__, "--child", run_dir, args.size, str(int(beside)), cache_dir],
-          capture_output=True,
-          text=True,
+          f"{name}, {cache} cache",
         )
-        if out.returncode != 0:
-          sys.stderr.write(out.stderr[-4000:])
-          raise SystemExit(f"{name}, {cache} cache: the measuring process failed (exit {out.returncode})")
-        rows[f"{name}, {cache} cache"] = json.loads(out.stdout.strip().splitlines()[-1])
   cols = [
     ("startup_s", "start-up (s)", ".1f"),
     ("first_epoch_s", "first epoch (s)", ".1f"),

@@ -122,6 +122,20 @@ def format_table(rows) -> str:
   return "\n".join(lines)
 
 
+def child_json(cmd: list[str], what: str, env: dict | None = None) -> dict:
+  """Run a benchmark's measuring process `cmd` and return the JSON object on its last stdout
+  line; SystemExit naming `what`, after the tail of its stderr, if it fails."""
+  import json
+  import subprocess
+  import sys
+
+  out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+  if out.returncode != 0:
+    sys.stderr.write(out.stderr[-4000:])
+    raise SystemExit(f"{what}: the measuring process failed (exit {out.returncode})")
+  return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def settings_table(rows: dict[str, dict], cols) -> str:
   """A markdown table of a benchmark's settings: one row per setting name in `rows`, one column
   per (key, header, format spec) in `cols`."""

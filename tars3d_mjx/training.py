@@ -517,29 +517,41 @@ def train(
       # evaluation starts, the last one's after training.
       first_evaluation, beside, last = [], [], {}
 
+      def row_fields(fields: dict) -> dict:
+        """The fields every row carries beside its metrics: devices, processes, resume."""
+        extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **fields}
+        if tap.resumed is not None:
+          extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
+        return extra
+
+      def log_evaluation(step: int, metrics: dict, extra: dict, state, at: float | None = None) -> None:
+        """An evaluation's row, then the checkpoint of the state it evaluated: a run killed between
+        the two resumes from the previous checkpoint, and the rows after that are dropped and logged
+        again."""
+        check_finite(step, metrics, state.params)
+        logger.log(step, metrics, extra, at=at)
+        if is_main:
+          rundir.save_checkpoint(run_dir, step, state)
+        timer.end("checkpoint")
+
       def log_first_evaluation():
         if first_evaluation:
           first_step, first, fields = first_evaluation.pop()
-          extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **fields}
-          logger.log(first_step, first.result(), extra, at=first.done_at)
+          logger.log(first_step, first.result(), row_fields(fields), at=first.done_at)
 
       def finish_beside():
         """The row and checkpoint of the evaluation running beside the epoch, once it is done."""
         if beside:
           step, pending, extra, state = beside.pop()
           last["metrics"] = result = pending.result()
-          check_finite(step, result, state.params)
-          logger.log(
-            step, result, {**extra, "timing/eval_beside_s": pending.done_at - pending.started_at}, at=pending.done_at
-          )
-          if is_main:
-            rundir.save_checkpoint(run_dir, step, state)
-          timer.end("checkpoint")
+          extra["timing/eval_beside_s"] = pending.done_at - pending.started_at
+          log_evaluation(step, result, extra, state, at=pending.done_at)
 
       def progress_fn(step, metrics):
         starting = step <= resumed_step and (resume_tree is not None or init_tree is not None)
+        started = any(p["phase"] == "startup" for p in timer.phases)
         pending = metrics.get(compat.PENDING_EVALUATION)
-        if pending is not None and not any(p["phase"] == "startup" for p in timer.phases):
+        if pending is not None and not started:
           timer.end("startup")
           if not starting:  # a resumed (or --init-from) run's first evaluation sees the fresh initial policy
             first_evaluation.append((int(step), pending, timer.pop_fields()))
@@ -549,16 +561,12 @@ def train(
           timer.end("eval")
           log_first_evaluation()
           finish_beside()
-          extra = {"num_devices": num_devices, "num_processes": jax.process_count(), **timer.pop_fields()}
-          if tap.resumed is not None:
-            extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
           if tap.latest is not None and step > resumed_step:
-            beside.append((int(step), pending, extra, tap.unreplicated()))
+            beside.append((int(step), pending, row_fields(timer.pop_fields()), tap.unreplicated()))
           return
         evaluation = "eval/episode_reward" in metrics
         if evaluation:
-          timer.end("eval" if any(p["phase"] == "startup" for p in timer.phases) else "startup")
-        if evaluation:
+          timer.end("eval" if started else "startup")
           log_first_evaluation()
         if starting:
           logger.started()
@@ -566,20 +574,9 @@ def train(
         if not evaluation:
           # Brax counts the steps of its training-metrics rows from 0 at each ppo.train call.
           step = int(step) + resumed_step
-        extra = {"num_devices": num_devices, "num_processes": jax.process_count()}
-        if evaluation:
-          extra.update(timer.pop_fields())
-        if tap.resumed is not None:
-          extra.update(resumed_from_step=tap.resumed[0], resumed_learning_rate=tap.resumed[1])
+        extra = row_fields(timer.pop_fields() if evaluation else {})
         if evaluation and tap.latest is not None and step > resumed_step:
-          state = tap.unreplicated()
-          check_finite(int(step), metrics, state.params)
-          logger.log(int(step), metrics, extra)
-          # The checkpoint comes after its evaluation row: a run killed between the two resumes
-          # from the previous checkpoint, and the rows after that are dropped and logged again.
-          if is_main:
-            rundir.save_checkpoint(run_dir, int(step), state)
-          timer.end("checkpoint")
+          log_evaluation(int(step), metrics, extra, tap.unreplicated())
           return
         logger.log(int(step), metrics, extra)
 

@@ -92,6 +92,19 @@ def test_summary_names_the_next_commands():
   assert "tensorboard --logdir runs/roll/tb" in text
 
 
+def test_a_measuring_process_gives_its_last_json_line_or_fails_naming_what(capsys):
+  import sys
+
+  from tars3d_mjx import bench
+
+  ok = [sys.executable, "-c", "print('compiling ...'); print('{\"s\": 1.5}')"]
+  assert bench.child_json(ok, "fast") == {"s": 1.5}
+  bad = [sys.executable, "-c", "import sys; sys.stderr.write('no such env'); sys.exit(3)"]
+  with pytest.raises(SystemExit, match=r"slow: the measuring process failed \(exit 3\)"):
+    bench.child_json(bad, "slow")
+  assert "no such env" in capsys.readouterr().err
+
+
 def test_settings_table_has_a_row_per_setting_in_order_formatted_per_column():
   from tars3d_mjx import bench
 
