@@ -26,6 +26,12 @@
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
 #   randomized_roll, nominal_roll (likewise walk)
 #             one of those two runs each, for sharing the card (PARALLEL=1)
+#   robustness_roll, robustness_walk
+#             `tars3d robustness` of runs/TASK_robust_s0 beside runs/TASK_nominal_s0 (each where it
+#             exists) into $OUT/robustness_TASK.{json,png,txt}; beside the training stages
+#             (PARALLEL=1) it first waits, up to ROBUSTNESS_WAIT_S (500) seconds, until those
+#             stages have kept their runs; ROBUSTNESS_S (300) seconds for the report itself,
+#             ROBUSTNESS_ARGS more arguments (e.g. "--episodes 8 --starts 1 --seconds 2")
 #   finetune_roll, finetune_walk
 #             the default (randomized) run started from the nominal run runs/TASK_nominal_s0
 #             (`--init-from`: its policy, value and normaliser; FINETUNE_INIT=RUN|POLICY.npz
@@ -295,6 +301,20 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       bash benchmarks/gpu_detached.sh wait notebook "${NOTEBOOK_WAIT_S:-540}" > "$OUT/notebook.log.txt" 2>&1
       echo "notebook: exit $? (124: still running, STAGES=notebook waits on)" >&2
       cp runs/notebook_times.json runs/notebook_executed.ipynb "$OUT/" 2> /dev/null ;;
+    robustness_roll | robustness_walk)
+      local task=${stage#robustness_} waited=0 run
+      # The robust stages keep a run (its exported policy) once its training has ended.
+      while [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
+        case " $STAGES " in *" randomized_$task "* | *" robust_$task "*) [ -f "$OUT/runs/${task}_robust_s0/policy.npz" ] || { sleep 5; waited=$((waited + 5)); continue; } ;; esac
+        case " $STAGES " in *" nominal_$task "* | *" robust_$task "*) [ -f "$OUT/runs/${task}_nominal_s0/policy.npz" ] || { sleep 5; waited=$((waited + 5)); continue; } ;; esac
+        break
+      done
+      runs=()
+      for run in "runs/${task}_robust_s0" "runs/${task}_nominal_s0"; do [ -f "$run/config.json" ] && runs+=("$run"); done
+      [ ${#runs[@]} -gt 0 ] || { echo "$stage: no run of $task to report" >&2; return 1; }
+      timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "${runs[@]}" ${ROBUSTNESS_ARGS:-} \
+        --json "$OUT/robustness_$task.json" --plot "$OUT/robustness_$task.png" > "$OUT/robustness_$task.txt" 2>&1
+      echo "$stage: exit $?" >&2 ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
@@ -307,7 +327,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk startup compile_flags ppo terrain_bench terrain catalogue notebook robust_roll robust_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk startup compile_flags ppo terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done
