@@ -27,8 +27,9 @@
 #   randomized_roll, nominal_roll (likewise walk)
 #             one of those two runs each, for sharing the card (PARALLEL=1)
 #   robustness_roll, robustness_walk
-#             `tars3d robustness` of runs/TASK_robust_s0 beside runs/TASK_nominal_s0 (each where it
-#             exists) into $OUT/robustness_TASK.{json,png,txt}; beside the training stages
+#             `tars3d robustness` of each of runs/TASK_{robust,finetune,nominal}_s0 that exists, at
+#             once, into $OUT/robustness_TASK_{robust,finetune,nominal}.{json,txt}
+#             (benchmarks/robustness_merge.py puts them side by side); beside the training stages
 #             (PARALLEL=1) it first waits, up to ROBUSTNESS_WAIT_S (500) seconds, until those
 #             stages have kept their runs; ROBUSTNESS_S (300) seconds for the report itself,
 #             ROBUSTNESS_ARGS more arguments (e.g. "--episodes 8 --starts 1 --seconds 2")
@@ -302,19 +303,25 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       echo "notebook: exit $? (124: still running, STAGES=notebook waits on)" >&2
       cp runs/notebook_times.json runs/notebook_executed.ipynb "$OUT/" 2> /dev/null ;;
     robustness_roll | robustness_walk)
-      local task=${stage#robustness_} waited=0 run
-      # The robust stages keep a run (its exported policy) once its training has ended.
-      while [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
-        case " $STAGES " in *" randomized_$task "* | *" robust_$task "*) [ -f "$OUT/runs/${task}_robust_s0/policy.npz" ] || { sleep 5; waited=$((waited + 5)); continue; } ;; esac
-        case " $STAGES " in *" nominal_$task "* | *" robust_$task "*) [ -f "$OUT/runs/${task}_nominal_s0/policy.npz" ] || { sleep 5; waited=$((waited + 5)); continue; } ;; esac
-        break
+      local task=${stage#robustness_} kind
+      # One report per run, all at once (the runtime half of each runs on one CPU core), into
+      # $OUT/robustness_TASK_KIND.{json,txt}; a run that a stage of this campaign trains is
+      # reported once that stage has kept it (its exported policy).
+      for kind in robust finetune nominal; do
+        (
+          local stage_name=${kind/robust/randomized}_$task waited=0
+          if [[ " $STAGES " == *" $stage_name "* || ( $kind != finetune && " $STAGES " == *" robust_$task "* ) ]]; then
+            while [ ! -f "$OUT/runs/${task}_${kind}_s0/policy.npz" ] && [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
+              sleep 5; waited=$((waited + 5))
+            done
+          fi
+          [ -f "runs/${task}_${kind}_s0/config.json" ] || exit 0
+          timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "runs/${task}_${kind}_s0" ${ROBUSTNESS_ARGS:-} \
+            --json "$OUT/robustness_${task}_$kind.json" > "$OUT/robustness_${task}_$kind.txt" 2>&1
+          echo "$stage ${task}_${kind}_s0: exit $?" >&2
+        ) &
       done
-      runs=()
-      for run in "runs/${task}_robust_s0" "runs/${task}_nominal_s0"; do [ -f "$run/config.json" ] && runs+=("$run"); done
-      [ ${#runs[@]} -gt 0 ] || { echo "$stage: no run of $task to report" >&2; return 1; }
-      timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "${runs[@]}" ${ROBUSTNESS_ARGS:-} \
-        --json "$OUT/robustness_$task.json" --plot "$OUT/robustness_$task.png" > "$OUT/robustness_$task.txt" 2>&1
-      echo "$stage: exit $?" >&2 ;;
+      wait ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
