@@ -58,7 +58,10 @@ RANGES = {
   # Observation noise (uniform +-, per step), per field, in the field's own units before scaling:
   "noise_gyro_rad_s": 0.1,  # the IMU gyro's noise density at 100 Hz
   "noise_orientation_rad": 0.02,  # the IMU's orientation filter (yaw, roll, pitch)
-  "noise_joint_pos": 0.005,  # encoder quantisation and backlash (rad or m, 0.29 deg)
+  "noise_joint_pos": 0.005,  # hips: encoder quantisation (0.088 deg) and gear backlash (rad, 0.29 deg)
+  # Shank slides (m): the same encoder turns a ~13 mm pinion (78 mm/s at the servo's ~6 rad/s),
+  # so a count is 0.02 mm; the rack's backlash dominates.
+  "noise_slide_pos_m": 0.001,
   "noise_joint_vel": 0.1,  # the servos' velocity estimate is a finite difference
   "noise_lin_vel_m_s": 0.05,  # the estimator's base velocity, from legs and IMU
   "noise_height_m": 0.005,  # the estimator's axle height
@@ -282,7 +285,7 @@ class EnvDraws(NamedTuple):
 
   latency_min: object  # [] int control periods
   latency_max: object  # [] int
-  noise: object  # [8] half-widths: height, lin_vel, gyro, yaw, roll, pitch, joint pos, joint vel
+  noise: object  # [9] half-widths: height, lin_vel, gyro, yaw, roll, pitch, hip pos, joint vel, slide pos
   gyro_bias: object  # [] rad/s, per episode
   tilt_bias: object  # [] rad, per episode (roll and pitch)
   push_m_s: object  # [] largest kick
@@ -305,6 +308,7 @@ def env_draws(cfg, control_dt_s: float) -> EnvDraws:
         cfg.noise_orientation_rad,
         cfg.noise_joint_pos,
         cfg.noise_joint_vel,
+        cfg.noise_slide_pos_m,
       ]
     ),
     gyro_bias=f(cfg.imu_gyro_bias_rad_s),
@@ -320,10 +324,12 @@ def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng):
   derived from the orientation (up, heading, bearing) get the orientation noise added directly.
   `dof_range`: [7] joint range widths (the scaled joint positions span 2 over each)."""
   keys = iter(jax.random.split(rng, 11))
-  h_height, h_vel, h_gyro, h_yaw, h_roll, h_pitch, h_pos, h_dvel = draws.noise
+  h_height, h_vel, h_gyro, h_yaw, h_roll, h_pitch, h_pos, h_dvel, h_slide = draws.noise
   u = lambda shape, half: half * jax.random.uniform(next(keys), shape, minval=-1.0, maxval=1.0)
   yaw_noise = u((), h_yaw)
   n = inputs.dof_vel.shape[-1]
+  n_hips = len(c.HIP_JOINTS)
+  pos_half = jnp.concatenate([jnp.full((n_hips,), h_pos), jnp.full((n - n_hips,), h_slide)])
   return type(inputs)(
     base_height=inputs.base_height + u((), h_height),
     lin_vel=inputs.lin_vel + u((3,), h_vel),
@@ -334,7 +340,7 @@ def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng):
     up_proj=inputs.up_proj + u((), h_roll),
     heading_proj=inputs.heading_proj + u((), h_yaw),
     base_pitch=inputs.base_pitch + u((), h_pitch) + imu_bias[4],
-    dof_pos_scaled=inputs.dof_pos_scaled + u((n,), h_pos) * 2.0 / dof_range,
+    dof_pos_scaled=inputs.dof_pos_scaled + u((n,), 1.0) * pos_half * 2.0 / dof_range,
     dof_vel=inputs.dof_vel + u((n,), h_dvel),
     last_action=inputs.last_action,
   )

@@ -131,6 +131,7 @@ def case_mismatch(case: dict, seed: int):
     noise_gyro_rad_s=cfg.noise_gyro_rad_s,
     noise_orientation_rad=cfg.noise_orientation_rad,
     noise_joint_pos=cfg.noise_joint_pos,
+    noise_slide_pos_m=cfg.noise_slide_pos_m,
     noise_joint_vel=cfg.noise_joint_vel,
     imu_bias=tuple(bias),
     push_m_s=cfg.push_m_s,

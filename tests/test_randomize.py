@@ -166,7 +166,7 @@ def test_latency_delays_the_action_by_whole_control_periods():
 def test_observation_noise_and_imu_bias_touch_only_what_the_policy_sees():
   env, run = _randomized()
   actions = _actions()
-  noise = jnp.asarray([0.005, 0.05, 0.1, 0.02, 0.02, 0.02, 0.005, 0.1])
+  noise = jnp.asarray([0.005, 0.05, 0.1, 0.02, 0.02, 0.02, 0.005, 0.1, 0.001])
   noisy = _draws(latency_max=0, noise=noise, gyro_bias=0.03, tilt_bias=0.02)
   _, (qpos, _, obs, reward, _) = run(noisy, jax.random.PRNGKey(11), actions)
   _, (qpos0, _, obs0, reward0, _) = run(_draws(latency_max=0), jax.random.PRNGKey(11), actions)
@@ -180,6 +180,11 @@ def test_observation_noise_and_imu_bias_touch_only_what_the_policy_sees():
   gyro = (0.1 + 0.03) * env.config.obs.angular_velocity_scale
   assert np.all(diff[..., s["ang_vel"]] <= gyro + 1e-6) and diff[..., s["ang_vel"]].max() > 0
   assert np.all(diff[..., s["last_action"]] == 0)
+  # The hips' and the slides' encoder noise, each of its own half-width (over the joint's range).
+  n_hips = len(c.HIP_JOINTS)
+  pos = diff[..., s["dof_pos"]] * np.asarray(env._upper - env._lower) / 2
+  assert pos[..., :n_hips].max() > 0.001 and np.all(pos[..., :n_hips] <= 0.005 + 1e-5)
+  assert pos[..., n_hips:].max() > 0 and np.all(pos[..., n_hips:] <= 0.001 + 1e-5)
   # The critic's copy of the observation stays clean.
   np.testing.assert_array_equal(
     np.asarray(obs["privileged_state"][..., : obs_lib.OBS_SIZE]),
@@ -229,6 +234,13 @@ def test_the_full_config_trains_randomized_and_old_runs_keep_the_nominal_robot(t
   del cfg["randomize"]  # a run saved before the key existed
   env = rundir.env_from_run({"task": "roll", "env_config": cfg})
   assert env.config.randomize.enabled is False and not env.privileged_critic
+  # A randomized run saved before the slides had their own encoder noise drew the hips' for them.
+  cfg = tars3d_mjx.default_config("roll").to_dict()
+  cfg["randomize"].update(enabled=True, noise_joint_pos=0.004)
+  del cfg["randomize"]["noise_slide_pos_m"]
+  env = rundir.env_from_run({"task": "roll", "env_config": cfg})
+  assert env.config.randomize.noise_slide_pos_m == 0.004
+  assert tars3d_mjx.default_config("roll").randomize.noise_slide_pos_m == randomize.RANGES["noise_slide_pos_m"]
 
 
 def test_the_sim_backend_steps_the_training_physics_and_the_case_mismatch():
@@ -260,10 +272,14 @@ def test_the_sim_backend_steps_the_training_physics_and_the_case_mismatch():
   np.testing.assert_allclose(applied[3], written[1])
   # Noise and IMU bias reach the measurement, not the state.
   noisy = SimBackend(
-    initial_joints=env.init_joints, mismatch=Mismatch(noise_joint_pos=0.01, imu_bias=(0.05, 0, 0, 0, 0))
+    initial_joints=env.init_joints,
+    mismatch=Mismatch(noise_joint_pos=0.01, noise_slide_pos_m=0.001, imu_bias=(0.05, 0, 0, 0, 0)),
   )
   m = noisy.read()
-  assert 0 < np.abs(m.joint_pos - noisy.data.qpos[nominal._qpos]).max() <= 0.01
+  error = np.abs(m.joint_pos - noisy.data.qpos[nominal._qpos])
+  n_hips = len(c.HIP_JOINTS)
+  assert 0.001 < error[:n_hips].max() <= 0.01  # the hips' half-width
+  assert 0 < error[n_hips:].max() <= 0.001  # the slides' own
   np.testing.assert_allclose(m.imu_gyro[0] - noisy.data.qvel[3], 0.05)
 
 

@@ -33,14 +33,16 @@ class Measurement:
 class Mismatch:
   """How the simulated robot differs from the nominal model, as in a robustness case: physics
   factors (`randomize.Factors`, applied to the model), command latency in control periods,
-  sensor noise half-widths (gyro rad/s, orientation rad, joint position, joint velocity), an IMU
+  sensor noise half-widths (gyro rad/s, orientation rad, hip position rad, slide position m, joint
+  velocity), an IMU
   bias (gyro [3] rad/s, tilt [2] rad) and velocity pushes (largest kick m/s, chance per period)."""
 
   factors: object = None
   latency_steps: int = 0
   noise_gyro_rad_s: float = 0.0
   noise_orientation_rad: float = 0.0
-  noise_joint_pos: float = 0.0
+  noise_joint_pos: float = 0.0  # hips (rad)
+  noise_slide_pos_m: float = 0.0
   noise_joint_vel: float = 0.0
   imu_bias: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
   push_m_s: float = 0.0
@@ -83,6 +85,10 @@ class SimBackend:
       self.model.opt.integrator = INTEGRATORS[physics["integrator"]]
       robot_model.set_solver(self.model, physics["solver_iterations"], physics["max_contact_points"])
     self.mismatch = mismatch or Mismatch()
+    n_hips = len(c.HIP_JOINTS)
+    self._pos_half = np.array(
+      [self.mismatch.noise_joint_pos] * n_hips + [self.mismatch.noise_slide_pos_m] * (len(c.ACTUATED_JOINTS) - n_hips)
+    )
     if self.mismatch.factors is not None:
       from tars3d_mjx import randomize
 
@@ -125,7 +131,7 @@ class SimBackend:
     quat = d.xquat[self._root].copy()
     return Measurement(
       t_s=float(d.time),
-      joint_pos=d.qpos[self._qpos] + u(mm.noise_joint_pos, n),
+      joint_pos=d.qpos[self._qpos] + self._pos_half * u(1.0, n),
       joint_vel=d.qvel[self._qvel] + u(mm.noise_joint_vel, n),
       imu_quat=_rotate_small(quat, tilt) if np.any(tilt) else quat,
       imu_gyro=d.qvel[3:6] + bias[:3] + u(mm.noise_gyro_rad_s, 3),  # free joint: body frame
