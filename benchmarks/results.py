@@ -548,6 +548,54 @@ def startup_cpu_section() -> str:
   )
 
 
+def evaluate_beside_section() -> str:
+  """`tars3d train --evaluate-beside` (every evaluation in a thread beside the next epoch) against
+  the default's time to a rolling policy (`roll_evaluate_beside_h100.json`)."""
+  path = RESULTS_DIR / "roll_evaluate_beside_h100.json"
+  data = _load(path)
+  base = _load(RESULTS_DIR / data["baseline"])
+  base_runs = {r["run"]: r for r in base["runs"]}
+  rows = []
+  cold = data["runs"][0]
+  cold_delay = cold["evals"][0]["wall_s"] - base_runs[cold["run"]]["evals"][0]["wall_s"]
+  for r in data["runs"]:
+    warm = r["run"].endswith("_warm")
+    ref = base_runs[r["run"]]
+    hit, ref_hit = r["first_at_bar"], ref["first_at_bar"]
+    t, ref_t = (r["timing"] or [None])[-1], ref["timing"][-1]
+    first = r["evals"][0]
+    last = r["evals"][-1]
+    rows.append(
+      [
+        f"seed {r['seed']}, {'warm' if warm else 'empty'} cache",
+        f"{first['wall_s']:.1f} s (default {ref['evals'][0]['wall_s']:.1f} s)",
+        f"{min(t['epoch_s'][1:]):.1f}-{max(t['epoch_s'][1:]):.1f} s (default "
+        f"{min(ref_t['epoch_s'][1:]):.1f}-{max(ref_t['epoch_s'][1:]):.1f} s)"
+        if t
+        else "stopped by the time limit",
+        (
+          f"{hit['wall_s']:.1f} s"
+          if hit
+          else f"not reached in {data['limit_s']} s (at {last['step'] / 1e6:.1f}M "
+          f"steps, {last['wall_s']:.1f} s: {last['speed_m_s']:.3f} m/s)"
+        )
+        + (f" (default {ref_hit['wall_s']:.1f} s)" if ref_hit else ""),
+      ]
+    )
+  return (
+    "### Evaluations beside the epochs (`tars3d train --evaluate-beside`)\n\n"
+    "The same default roll run with every evaluation in a thread beside the epoch after it, against the "
+    f"runs above (`{data['baseline']}`, another H100 of the same kind, the same day). On the H100 the "
+    "two programs do not overlap for free: an epoch with an evaluation beside it takes about 2.4 s longer, "
+    "more than the 2.1 s the evaluation takes alone, and with an empty cache the starting policy's "
+    f"evaluation, beside the first (compiling) epoch, is done {cold_delay:.0f} s later. The flag stays off by "
+    "default.\n\n"
+    + _table(["run", "starting policy's evaluation done", "later epochs", "first evaluation at the bar"], rows)
+    + "\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
+  )
+
+
 def time_to_roll_section() -> str:
   """Wall time from launch to a rolling policy for the default `tars3d train --task roll`, three
   seeds on an empty compilation cache and one on the warm cache (`roll_default_h100.json`: the
@@ -1072,6 +1120,8 @@ def results_page() -> str:
     physics_checks_section(),
     "",
     time_to_roll_section(),
+    "",
+    evaluate_beside_section(),
     "",
     compile_flags_section(),
     "",
