@@ -356,6 +356,32 @@ def test_the_robustness_report_of_a_tiny_policy(tiny_roll_run, tmp_path):
   assert next(line for line in table if line.startswith("| combined |")).endswith("| not run |")
 
 
+def test_the_traction_a_gait_asks_for_and_reports_side_by_side(tiny_roll_run, tmp_path):
+  """benchmarks/traction.py reads each contact's force on floors of the friction asked for;
+  benchmarks/robustness_merge.py puts single-run reports side by side, the same cases only."""
+  import sys
+
+  from tars3d_mjx import export, robustness
+
+  sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
+  import robustness_merge
+  import traction
+
+  policy = export.export(tiny_roll_run, tmp_path / "policy.npz")
+  rows = traction.traction(tiny_roll_run, [1.0, 0.5], starts=1, seconds=0.3, policy_path=policy)
+  assert [r["mu"] for r in rows] == pytest.approx([c.GROUND_FRICTION, 0.5 * c.GROUND_FRICTION])
+  for r in rows:
+    assert 0 < r["mean_traction_ratio"] <= r["mu"] + 1e-6
+    assert 0 <= r["load_share_at_cone_edge"] <= 1 and 0 <= r["load_share_above_0.5"] <= 1
+  assert rows[1]["load_share_above_0.5"] < 0.01  # a 0.5 floor gives no contact more than 0.5
+  rep = robustness.report(tiny_roll_run, cases=["latency"], episodes=2, starts=1, seconds=0.2, progress=False)
+  other = {**rep, "run": "runs/other"}
+  merged = robustness_merge.merge([rep, other])
+  assert list(merged["reports"]) == [f"{tiny_roll_run} (nominal)", "runs/other (nominal)"]
+  with pytest.raises(ValueError, match="cases"):
+    robustness_merge.merge([rep, {**other, "mjx": {"nominal": rep["mjx"]["nominal"]}}])
+
+
 def test_a_runtime_episode_falls_by_the_env_rules_and_says_when():
   from tars3d_mjx import robustness
   from tars3d_mjx.runtime import Policy
