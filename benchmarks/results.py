@@ -742,7 +742,9 @@ def robustness_section() -> str:
       parts += [_source(r["card"], r["date"], r["command"], path), ""]
       continue
     table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")
-    parts += [table, _source(r["card"], r["date"], r["command"], path), ""]
+    if r.get("title"):
+      parts += [f"### {r['title']}", "", r["note"], ""]
+    parts += [table, "", _source(r["card"], r["date"], r["command"], path), ""]
   todo = [task for task in ("roll", "walk") if not any(RESULTS_DIR.glob(f"robustness_{task}_h[12]00.json"))]
   if todo:
     stages = " ".join(f"randomized_{t} nominal_{t}" for t in todo)
@@ -756,7 +758,39 @@ def robustness_section() -> str:
       )
       + ".",
     ]
+  parts += ["", traction_section()]
   return "\n".join(parts)
+
+
+def traction_section() -> str:
+  """How much of the friction cone each shipped robust policy's contacts use, per floor friction
+  (`traction_cpu.json`, benchmarks/traction.py)."""
+  path = RESULTS_DIR / "traction_cpu.json"
+  data = _load(path)
+  rows = [
+    [
+      name,
+      f"x{r['friction_factor']:g} (mu {r['mu']:.2f})",
+      f"{r['forward_speed_m_s']:.3f}",
+      f"{r['mean_traction_ratio']:.3f}",
+      f"{r['load_share_above_0.5']:.0%}",
+      f"{r['load_share_at_cone_edge']:.0%}",
+    ]
+    for name, run_rows in data["runs"].items()
+    for r in run_rows
+  ]
+  return (
+    "### Traction: how much of the friction cone the gaits use (`benchmarks/traction.py`)\n\n"
+    "Every ground contact of every physics step through the runtime `sim` backend (2 starts of 10 s per floor, "
+    "the nominal robot otherwise): the mean f_t / f_n (tangential over normal force) weighted by the normal force, the share of the normal load "
+    "whose contact asks for more than 0.5 (what the `friction_low` floor gives), and the share at the cone's "
+    "edge (f_t >= 0.95 mu f_n: sliding or about to).\n\n"
+    + _table(
+      ["policy", "floor friction", "speed (m/s)", "mean f_t / f_n", "load asking > 0.5", "load at the edge"], rows
+    )
+    + "\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
+  )
 
 
 def notebook_section() -> str:
@@ -1055,39 +1089,54 @@ def results_page() -> str:
     "another seed of the randomness: it walks more slowly and falls more; the shipped walk policy stays the H100 one.",
     "",
     curve_section(
-      "roll_robust_h100",
-      "Roll with domain randomization on one H100: the full config at 2048 envs (the "
-      "`policies/roll_robust` run, sharing the card with the two runs below)",
+      "roll_robust_h200",
+      "Roll with domain randomization on one H200: the default `tars3d train --task roll` (the first half of the "
+      "`policies/roll_robust` training, sharing the card with the nominal run below and two walk runs)",
+      H200,
+      "2026-12-22",
+      "tars3d train --task roll --out runs/roll_robust_s0\n"
+      '# as run: PARALLEL=1 MEM_FRACTION=0.19 STAGES="randomized_roll nominal_roll randomized_walk nominal_walk" '
+      "ROBUST_S=400 NOMINAL_S=400 bash benchmarks/gpu_campaign.sh",
+    ),
+    "",
+    curve_section(
+      "roll_finetune_h100",
+      "Roll with domain randomization on one H100: 40M more steps from the run above (`--init-from`; the "
+      "`policies/roll_robust` run, sharing the card with two walk runs)",
       H100,
-      "2026-12-21",
+      "2026-12-22",
       next(p for p in cards if p["name"] == "roll_robust")["command"],
     ),
     "",
     curve_section(
-      "roll_nominal_h100",
-      "Roll on the nominal robot on one H100: the same with `--set randomize.enabled=false` (sharing the card)",
-      H100,
-      "2026-12-21",
-      "tars3d train --task roll --num-envs 2048 --timesteps 50000000 --ppo num_evals=6 --out runs/roll_nominal_s0 --set randomize.enabled=false   # stopped by a 300 s limit\n"
-      '# with the two runs beside it, at commit fc4e6aa (the full roll config then 2048 envs): PARALLEL=1 STAGES="randomized_roll nominal_roll transform" bash benchmarks/gpu_campaign.sh',
+      "roll_nominal_h200",
+      "Roll on the nominal robot on one H200: the default with `--set randomize.enabled=false` (sharing the card)",
+      H200,
+      "2026-12-22",
+      "tars3d train --task roll --out runs/roll_nominal_s0 --set randomize.enabled=false\n"
+      '# beside the randomized run: PARALLEL=1 MEM_FRACTION=0.19 STAGES="randomized_roll nominal_roll randomized_walk '
+      'nominal_walk" ROBUST_S=400 NOMINAL_S=400 bash benchmarks/gpu_campaign.sh',
     ),
     "",
     curve_section(
-      "walk_robust_h200",
-      "Walk with domain randomization on one H200: the default `tars3d train --task walk` (the "
-      "`policies/walk_robust` run, sharing the card with the run below)",
-      H200,
-      "2026-12-21",
+      "walk_robust_h100",
+      "Walk with domain randomization: the default `tars3d train --task walk` (the `policies/walk_robust` run), "
+      "to 40M steps on one H200 (seconds from that launch), then resumed to 70M on one H100 (seconds from the "
+      "resume), each time sharing the card",
+      "NVIDIA H200, then NVIDIA H100 80GB HBM3",
+      "2026-12-22",
       next(p for p in cards if p["name"] == "walk_robust")["command"],
     ),
     "",
     curve_section(
-      "walk_nominal_h200",
-      "Walk on the nominal robot on one H200: the same with `--set randomize.enabled=false` (sharing the card)",
-      H200,
-      "2026-12-21",
-      "tars3d train --task walk --out runs/walk_nominal_s0 --set randomize.enabled=false   # stopped by a 300 s limit\n"
-      '# with the run beside it: PARALLEL=1 STAGES="randomized_walk nominal_walk" ROBUST_S=300 NOMINAL_S=300 bash benchmarks/gpu_campaign.sh',
+      "walk_nominal_h100",
+      "Walk on the nominal robot: the same with `--set randomize.enabled=false`, to 50M steps on one H200, then "
+      "resumed to 70M on one H100 (sharing the card)",
+      "NVIDIA H200, then NVIDIA H100 80GB HBM3",
+      "2026-12-22",
+      "tars3d train --task walk --out runs/walk_nominal_s0 --set randomize.enabled=false   # a 400 s limit stopped it at 50M steps\n"
+      "tars3d train --resume runs/walk_nominal_s0   # to its 70M\n"
+      "# as run, beside the randomized walk: the two campaigns of the `policies/walk_robust` card",
     ),
     "",
     curve_section(
