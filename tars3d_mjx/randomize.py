@@ -78,9 +78,29 @@ RANGES = {
 FACTOR_KEYS = ("friction", "mass", "hip_kp", "slide_kp", "armature", "damping", "hip_torque_sag", "slide_force_sag")
 
 
+# How the IMU's mounting tilt reaches the policy: "rotation" turns the measured orientation by it
+# (about the board's x and z; y is the axle) before every quantity derived from it (heading,
+# angles, up and heading projections, the body rates' frame), as the runtime's `sim` backend and a
+# real tilted board do; "fields" adds it to the roll and pitch observations alone.
+IMU_TILT_MODELS = ("rotation", "fields")
+
+
 def default_config(enabled: bool = False) -> ml_collections.ConfigDict:
   """The `randomize` group of an env config: the robust profile's ranges, on or off."""
-  return ml_collections.ConfigDict({"enabled": enabled, "privileged_critic": True, **RANGES})
+  return ml_collections.ConfigDict(
+    {"enabled": enabled, "privileged_critic": True, "imu_tilt_model": "rotation", **RANGES}
+  )
+
+
+def tilt_rotation(xp, tilt):
+  """[3, 3]: the body-frame rotation of a mounting tilt [2] (rad about the board's x, then z axis
+  values of one rotation vector (x, 0, z)); exactly the identity for a zero tilt."""
+  v = xp.stack([tilt[0], xp.zeros_like(tilt[0]), tilt[1]])
+  angle = xp.sqrt(v @ v + 1e-30)
+  k = v / angle
+  zero = xp.zeros_like(k[0])
+  skew = xp.array([[zero, -k[2], k[1]], [k[2], zero, -k[0]], [-k[1], k[0], zero]])
+  return xp.eye(3) + xp.sin(angle) * skew + (1 - xp.cos(angle)) * (skew @ skew)
 
 
 def zero_ranges() -> dict:
@@ -102,6 +122,8 @@ def check_config(cfg) -> None:
   for key in FACTOR_KEYS:
     if cfg[key] >= 1.0:
       raise ValueError(f"randomize.{key} = {cfg[key]} must be below 1 (a factor 1 - {cfg[key]} would be <= 0)")
+  if cfg.imu_tilt_model not in IMU_TILT_MODELS:
+    raise ValueError(f"randomize.imu_tilt_model = {cfg.imu_tilt_model!r}; valid: {', '.join(IMU_TILT_MODELS)}")
   if cfg.push_interval_s <= 0:
     raise ValueError(f"randomize.push_interval_s = {cfg.push_interval_s} must be > 0 (mean seconds between pushes)")
   for key in ("latency_min_steps", "latency_steps"):
@@ -318,10 +340,12 @@ def env_draws(cfg, control_dt_s: float) -> EnvDraws:
   )
 
 
-def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng):
+def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng, tilt_in_fields: bool = True):
   """Observation inputs as the robot measures them: each field with uniform noise of its
-  half-width and the episode's IMU bias [5] (gyro [3], then roll and pitch tilt). Projections
-  derived from the orientation (up, heading, bearing) get the orientation noise added directly.
+  half-width and the episode's IMU bias [5] (gyro [3], then the board's tilt [2]; with
+  `tilt_in_fields` the tilt is added to roll and pitch, otherwise the inputs were derived from the
+  tilted orientation already). Projections derived from the orientation (up, heading, bearing)
+  get the orientation noise added directly.
   `dof_range`: [7] joint range widths (the scaled joint positions span 2 over each)."""
   keys = iter(jax.random.split(rng, 11))
   h_height, h_vel, h_gyro, h_yaw, h_roll, h_pitch, h_pos, h_dvel, h_slide = draws.noise
@@ -335,11 +359,11 @@ def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng):
     lin_vel=inputs.lin_vel + u((3,), h_vel),
     ang_vel=inputs.ang_vel + u((3,), h_gyro) + imu_bias[:3],
     yaw=inputs.yaw + yaw_noise,
-    roll=inputs.roll + u((), h_roll) + imu_bias[3],
+    roll=inputs.roll + u((), h_roll) + (imu_bias[3] if tilt_in_fields else 0.0),
     angle_to_target=inputs.angle_to_target - yaw_noise,
     up_proj=inputs.up_proj + u((), h_roll),
     heading_proj=inputs.heading_proj + u((), h_yaw),
-    base_pitch=inputs.base_pitch + u((), h_pitch) + imu_bias[4],
+    base_pitch=inputs.base_pitch + u((), h_pitch) + (imu_bias[4] if tilt_in_fields else 0.0),
     dof_pos_scaled=inputs.dof_pos_scaled + u((n,), 1.0) * pos_half * 2.0 / dof_range,
     dof_vel=inputs.dof_vel + u((n,), h_dvel),
     last_action=inputs.last_action,

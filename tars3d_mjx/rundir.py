@@ -310,6 +310,8 @@ ADDED_ENV_KEYS = {
   "randomize": lambda cfg: _randomize_off(),
   # Runs before the slides had their own encoder noise drew the hips' half-width for them too.
   "randomize.noise_slide_pos_m": lambda cfg: cfg.randomize.noise_joint_pos,
+  # Runs before the tilt turned the measured orientation added it to the roll and pitch inputs.
+  "randomize.imu_tilt_model": "fields",
   # Transform runs before the cost of staying in the other mode had none (None: not a transform run).
   "reward.scales.wrong_mode": lambda cfg: 0.0 if "command" in cfg else None,
 }

@@ -2,6 +2,7 @@
 
 import functools
 import pathlib
+import types
 
 from conftest import NUM_ENVS
 import jax
@@ -176,9 +177,11 @@ def test_observation_noise_and_imu_bias_touch_only_what_the_policy_sees():
   diff = np.abs(np.asarray(obs["state"]) - clean)
   s = obs_lib.OBS_SLICES
   assert np.all(diff[..., s["base_height"]] <= 0.005 + 1e-6) and diff[..., s["base_height"]].max() > 0
-  assert np.all(diff[..., s["lin_vel"]] <= 0.05 + 1e-6)
+  # Vectors read in the tilted board's frame turn by up to the tilt's angle (sqrt 2 x 0.02 rad).
+  turn = lambda key: np.sqrt(2) * 0.02 * np.linalg.norm(clean[..., s[key]], axis=-1, keepdims=True)
+  assert np.all(diff[..., s["lin_vel"]] <= 0.05 + turn("lin_vel") + 1e-6)
   gyro = (0.1 + 0.03) * env.config.obs.angular_velocity_scale
-  assert np.all(diff[..., s["ang_vel"]] <= gyro + 1e-6) and diff[..., s["ang_vel"]].max() > 0
+  assert np.all(diff[..., s["ang_vel"]] <= gyro + turn("ang_vel") + 1e-6) and diff[..., s["ang_vel"]].max() > 0
   assert np.all(diff[..., s["last_action"]] == 0)
   # The hips' and the slides' encoder noise, each of its own half-width (over the joint's range).
   n_hips = len(c.HIP_JOINTS)
@@ -237,9 +240,10 @@ def test_the_full_config_trains_randomized_and_old_runs_keep_the_nominal_robot(t
   # A randomized run saved before the slides had their own encoder noise drew the hips' for them.
   cfg = tars3d_mjx.default_config("roll").to_dict()
   cfg["randomize"].update(enabled=True, noise_joint_pos=0.004)
-  del cfg["randomize"]["noise_slide_pos_m"]
+  del cfg["randomize"]["noise_slide_pos_m"], cfg["randomize"]["imu_tilt_model"]
   env = rundir.env_from_run({"task": "roll", "env_config": cfg})
   assert env.config.randomize.noise_slide_pos_m == 0.004
+  assert env.config.randomize.imu_tilt_model == "fields"  # the tilt added to roll and pitch, as it trained
   assert tars3d_mjx.default_config("roll").randomize.noise_slide_pos_m == randomize.RANGES["noise_slide_pos_m"]
 
 
@@ -397,3 +401,49 @@ def test_a_runtime_episode_falls_by_the_env_rules_and_says_when():
   low = history[:-1] + [(np.array([0.09, 0.0, 0.01]), axle, legs, 1.0)]
   fell = robustness.episode_outcome(low, up, spec, env.config, 1.0)
   assert fell["fell"] and fell["fall_s"] == pytest.approx(10 * c.CONTROL_DT_S)
+
+
+def test_a_tilted_imu_board_reads_in_the_env_as_in_the_runtime():
+  """randomize.imu_tilt_model "rotation": the policy's orientation-derived inputs (heading,
+  angles, up and heading projections, body rates) are those the runtime derives from the tilted
+  quaternion the `sim` backend reports; zero tilt reads the clean state exactly."""
+  from tars3d_mjx.runtime import loop
+  from tars3d_mjx.runtime.estimator import Estimate, quat_to_mat
+  from tars3d_mjx.runtime.sim import _rotate_small
+
+  env = tars3d_mjx.make_env("walk", overrides={"randomize.enabled": True, **randomize.zero_ranges()})
+  assert env.config.randomize.imu_tilt_model == "rotation"
+  with pytest.raises(ValueError, match="imu_tilt_model = 'tilted'; valid: rotation, fields"):
+    tars3d_mjx.make_env("walk", overrides={"randomize.imu_tilt_model": "tilted"})
+
+  def observe(data, info):
+    kin = env._kinematics(data)
+    return env._observation(data, kin, info, env._projections(data, kin, info))
+
+  state = jax.jit(env.reset)(jax.random.PRNGKey(5))
+  data = state.pipeline_state
+  observe = jax.jit(observe)
+  tilt = np.array([0.05, -0.04])
+  info = {**state.info, "imu_bias": jnp.asarray(np.concatenate([np.zeros(3), tilt]), jnp.float32)}
+  clean = observe(data, {**state.info, "imu_bias": jnp.zeros(5)})
+  np.testing.assert_array_equal(np.asarray(clean["state"]), np.asarray(clean["privileged_state"][: obs_lib.OBS_SIZE]))
+  measured = np.asarray(observe(data, info)["state"])
+  # The runtime's view of the same state through the tilted board.
+  root = int(env._leg_ids[0])
+  rot = quat_to_mat(_rotate_small(np.asarray(data.xquat[root], float), np.array([tilt[0], 0.0, tilt[1]])))
+  omega = rot @ np.asarray(data.qvel[3:6])
+  centre = np.asarray(data.site_xpos[env._axle_site])
+  lever = np.cross(omega, centre - np.asarray(data.xpos[root]))
+  est = Estimate(rot=rot, omega=omega, lin_vel=np.asarray(data.qvel[0:3]) + lever, position=centre)
+  meas = types.SimpleNamespace(
+    joint_pos=np.asarray(data.qpos[env._qpos_idx]), joint_vel=np.asarray(data.qvel[env._qvel_idx])
+  )
+  runtime = loop.observe(env.task_spec, est, meas, np.asarray(info["target_xy"]), np.zeros(7))
+  np.testing.assert_allclose(measured, runtime, atol=2e-5)
+  s = obs_lib.OBS_SLICES
+  moved = [
+    k
+    for k in ("yaw", "roll", "up_proj", "base_pitch_sin")
+    if np.abs(measured[s[k]] - clean["state"][s[k]]).max() > 1e-3
+  ]
+  assert {"roll", "up_proj"} <= set(moved), moved  # the tilt shows where the runtime shows it

@@ -414,9 +414,16 @@ class Tars3dEnv(Env):
     )
 
   # ------------------------------------------------------------------ kinematics
-  def _kinematics(self, data):
-    """Heading-frame quantities of the axle from one `mjx.Data` (unbatched)."""
+  def _kinematics(self, data, tilt=None):
+    """Heading-frame quantities of the axle from one `mjx.Data` (unbatched); with `tilt` [2], as
+    an IMU board mounted with that tilt (`randomize.tilt_rotation`) measures them: every leg's
+    orientation turned with the board's."""
     rot = data.xmat[self._leg_ids[0]]  # IMU leg
+    legs = data.xmat[self._leg_ids]
+    if tilt is not None:
+      measured = rot @ randomize.tilt_rotation(jnp, tilt)
+      legs = jnp.einsum("ij,ljk->lik", measured @ rot.T, legs)
+      rot = measured
     frame, axle, forward = obs_lib.heading_frame(jnp, rot)
     yaw, roll, pitch = obs_lib.frame_angles(jnp, rot, frame)
     centre = data.site_xpos[self._axle_site]
@@ -432,7 +439,7 @@ class Tars3dEnv(Env):
       yaw=yaw,
       roll=roll,
       pitch=pitch,
-      legs_z=data.xmat[self._leg_ids][:, :, 2],
+      legs_z=legs[:, :, 2],
     )
 
   def _up_projection(self, kin):
@@ -614,9 +621,9 @@ class Tars3dEnv(Env):
       "dof_pos_scaled": self._dof_pos_scaled(data),
     }
 
-  def _observation(self, data, kin, info, proj):
+  def _inputs(self, data, kin, info, proj):
     to_target = info["target_xy"] - kin.centre[:2]
-    inputs = obs_lib.ObservationInputs(
+    return obs_lib.ObservationInputs(
       base_height=kin.centre[2],
       lin_vel=kin.lin_vel_b,
       ang_vel=kin.ang_vel_b,
@@ -630,6 +637,9 @@ class Tars3dEnv(Env):
       dof_vel=data.qvel[self._qvel_idx],
       last_action=info["last_action"],
     )
+
+  def _observation(self, data, kin, info, proj):
+    inputs = self._inputs(data, kin, info, proj)
     cfg = self._config
     command = self._command_obs(info)
 
@@ -639,7 +649,15 @@ class Tars3dEnv(Env):
 
     if not self._randomized:
       return build(inputs)
-    noisy = randomize.noisy_inputs(inputs, self.draws, info["imu_bias"], self._upper - self._lower, info["obs_rng"])
+    tilt_in_fields = cfg.randomize.imu_tilt_model == "fields"
+    if not tilt_in_fields:  # what a tilted board measures: the orientation-derived inputs again
+      tilted = self._kinematics(data, tilt=info["imu_bias"][3:5])
+      inputs_measured = self._inputs(data, tilted, info, self._projections(data, tilted, info))
+    else:
+      inputs_measured = inputs
+    noisy = randomize.noisy_inputs(
+      inputs_measured, self.draws, info["imu_bias"], self._upper - self._lower, info["obs_rng"], tilt_in_fields
+    )
     measured = build(noisy)
     if not cfg.randomize.privileged_critic:
       return measured
