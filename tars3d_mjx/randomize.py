@@ -78,10 +78,11 @@ RANGES = {
 FACTOR_KEYS = ("friction", "mass", "hip_kp", "slide_kp", "armature", "damping", "hip_torque_sag", "slide_force_sag")
 
 
-# How the IMU's mounting tilt reaches the policy: "rotation" turns the measured orientation by it
-# (about the board's x and z; y is the axle) before every quantity derived from it (heading,
-# angles, up and heading projections, the body rates' frame), as the runtime's `sim` backend and a
-# real tilted board do; "fields" adds it to the roll and pitch observations alone.
+# How the IMU's bias reaches the policy: "rotation" turns the measured orientation by the mounting
+# tilt (about the board's x and z; y is the axle) before every quantity derived from it (heading,
+# angles, up and heading projections, the body rates' frame) and offsets the gyro in the board's
+# frame, as the runtime's `sim` backend and a real board do; "fields" adds the tilt to the roll
+# and pitch observations and the gyro offset to the heading-frame rates.
 IMU_TILT_MODELS = ("rotation", "fields")
 
 
@@ -343,8 +344,8 @@ def env_draws(cfg, control_dt_s: float) -> EnvDraws:
 def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng, tilt_in_fields: bool = True):
   """Observation inputs as the robot measures them: each field with uniform noise of its
   half-width and the episode's IMU bias [5] (gyro [3], then the board's tilt [2]; with
-  `tilt_in_fields` the tilt is added to roll and pitch, otherwise the inputs were derived from the
-  tilted orientation already). Projections derived from the orientation (up, heading, bearing)
+  `tilt_in_fields` the gyro offset is added to the body rates and the tilt to roll and pitch,
+  otherwise the inputs were derived from the biased IMU already). Projections derived from the orientation (up, heading, bearing)
   get the orientation noise added directly.
   `dof_range`: [7] joint range widths (the scaled joint positions span 2 over each)."""
   keys = iter(jax.random.split(rng, 11))
@@ -357,7 +358,7 @@ def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng, tilt_in_fiel
   return type(inputs)(
     base_height=inputs.base_height + u((), h_height),
     lin_vel=inputs.lin_vel + u((3,), h_vel),
-    ang_vel=inputs.ang_vel + u((3,), h_gyro) + imu_bias[:3],
+    ang_vel=inputs.ang_vel + u((3,), h_gyro) + (imu_bias[:3] if tilt_in_fields else 0.0),
     yaw=inputs.yaw + yaw_noise,
     roll=inputs.roll + u((), h_roll) + (imu_bias[3] if tilt_in_fields else 0.0),
     angle_to_target=inputs.angle_to_target - yaw_noise,

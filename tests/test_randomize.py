@@ -180,7 +180,7 @@ def test_observation_noise_and_imu_bias_touch_only_what_the_policy_sees():
   # Vectors read in the tilted board's frame turn by up to the tilt's angle (sqrt 2 x 0.02 rad).
   turn = lambda key: np.sqrt(2) * 0.02 * np.linalg.norm(clean[..., s[key]], axis=-1, keepdims=True)
   assert np.all(diff[..., s["lin_vel"]] <= 0.05 + turn("lin_vel") + 1e-6)
-  gyro = (0.1 + 0.03) * env.config.obs.angular_velocity_scale
+  gyro = (0.1 + np.sqrt(3) * 0.03) * env.config.obs.angular_velocity_scale  # the offset is in the board's frame
   assert np.all(diff[..., s["ang_vel"]] <= gyro + turn("ang_vel") + 1e-6) and diff[..., s["ang_vel"]].max() > 0
   assert np.all(diff[..., s["last_action"]] == 0)
   # The hips' and the slides' encoder noise, each of its own half-width (over the joint's range).
@@ -406,7 +406,7 @@ def test_a_runtime_episode_falls_by_the_env_rules_and_says_when():
 def test_a_tilted_imu_board_reads_in_the_env_as_in_the_runtime():
   """randomize.imu_tilt_model "rotation": the policy's orientation-derived inputs (heading,
   angles, up and heading projections, body rates) are those the runtime derives from the tilted
-  quaternion the `sim` backend reports; zero tilt reads the clean state exactly."""
+  quaternion and offset gyro the `sim` backend reports; zero bias reads the clean state exactly."""
   from tars3d_mjx.runtime import loop
   from tars3d_mjx.runtime.estimator import Estimate, quat_to_mat
   from tars3d_mjx.runtime.sim import _rotate_small
@@ -423,15 +423,15 @@ def test_a_tilted_imu_board_reads_in_the_env_as_in_the_runtime():
   state = jax.jit(env.reset)(jax.random.PRNGKey(5))
   data = state.pipeline_state
   observe = jax.jit(observe)
-  tilt = np.array([0.05, -0.04])
-  info = {**state.info, "imu_bias": jnp.asarray(np.concatenate([np.zeros(3), tilt]), jnp.float32)}
+  tilt, gyro = np.array([0.05, -0.04]), np.array([0.03, -0.02, 0.01])
+  info = {**state.info, "imu_bias": jnp.asarray(np.concatenate([gyro, tilt]), jnp.float32)}
   clean = observe(data, {**state.info, "imu_bias": jnp.zeros(5)})
   np.testing.assert_array_equal(np.asarray(clean["state"]), np.asarray(clean["privileged_state"][: obs_lib.OBS_SIZE]))
   measured = np.asarray(observe(data, info)["state"])
   # The runtime's view of the same state through the tilted board.
   root = int(env._leg_ids[0])
   rot = quat_to_mat(_rotate_small(np.asarray(data.xquat[root], float), np.array([tilt[0], 0.0, tilt[1]])))
-  omega = rot @ np.asarray(data.qvel[3:6])
+  omega = rot @ (np.asarray(data.qvel[3:6]) + gyro)
   centre = np.asarray(data.site_xpos[env._axle_site])
   lever = np.cross(omega, centre - np.asarray(data.xpos[root]))
   est = Estimate(rot=rot, omega=omega, lin_vel=np.asarray(data.qvel[0:3]) + lever, position=centre)

@@ -414,20 +414,21 @@ class Tars3dEnv(Env):
     )
 
   # ------------------------------------------------------------------ kinematics
-  def _kinematics(self, data, tilt=None):
-    """Heading-frame quantities of the axle from one `mjx.Data` (unbatched); with `tilt` [2], as
-    an IMU board mounted with that tilt (`randomize.tilt_rotation`) measures them: every leg's
-    orientation turned with the board's."""
+  def _kinematics(self, data, imu_bias=None):
+    """Heading-frame quantities of the axle from one `mjx.Data` (unbatched); with `imu_bias` [5]
+    (gyro offset [3], mounting tilt [2]), as that IMU measures them: every leg's orientation
+    turned with the tilted board's (`randomize.tilt_rotation`), the body rates offset."""
     rot = data.xmat[self._leg_ids[0]]  # IMU leg
     legs = data.xmat[self._leg_ids]
-    if tilt is not None:
-      measured = rot @ randomize.tilt_rotation(jnp, tilt)
+    body_rate = data.qvel[3:6]  # a free joint's angular velocity is in its body frame
+    if imu_bias is not None:
+      measured = rot @ randomize.tilt_rotation(jnp, imu_bias[3:5])
       legs = jnp.einsum("ij,ljk->lik", measured @ rot.T, legs)
-      rot = measured
+      rot, body_rate = measured, body_rate + imu_bias[:3]
     frame, axle, forward = obs_lib.heading_frame(jnp, rot)
     yaw, roll, pitch = obs_lib.frame_angles(jnp, rot, frame)
     centre = data.site_xpos[self._axle_site]
-    omega = rot @ data.qvel[3:6]  # a free joint's angular velocity is in its body frame
+    omega = rot @ body_rate
     lin_vel = data.qvel[0:3] + jnp.cross(omega, centre - data.xpos[self._leg_ids[0]])
     return Kinematics(
       centre=centre,
@@ -651,7 +652,7 @@ class Tars3dEnv(Env):
       return build(inputs)
     tilt_in_fields = cfg.randomize.imu_tilt_model == "fields"
     if not tilt_in_fields:  # what a tilted board measures: the orientation-derived inputs again
-      tilted = self._kinematics(data, tilt=info["imu_bias"][3:5])
+      tilted = self._kinematics(data, imu_bias=info["imu_bias"])
       inputs_measured = self._inputs(data, tilted, info, self._projections(data, tilted, info))
     else:
       inputs_measured = inputs
