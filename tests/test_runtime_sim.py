@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+import tars3d_mjx
 from tars3d_mjx import actions, controllers
 from tars3d_mjx.runtime import loop
 from tars3d_mjx.runtime.estimator import ComplementaryEstimator
@@ -27,6 +28,44 @@ def test_scripted_roll_sim_to_sim(roll_env):
   summary = loop.run(lambda o: controllers.wheel_roll_action(np, o), backend, spec, 10.0)
   assert summary["faults"] == []
   assert summary["forward_speed_m_s"] == pytest.approx(0.276, rel=0.15)
+
+
+def test_the_estimator_keeps_the_walks_speed_under_sensor_noise():
+  """Under the sensor_noise robustness case the leg odometry takes the foot whose velocity agrees
+  with the IMU's prediction, among the lowest within a few millimetres. Walking (the shipped
+  robust walk through the runtime), a swinging foot is often the lowest by the noisy kinematics:
+  the lowest foot alone reads the speed markedly worse."""
+  import pathlib
+
+  from tars3d_mjx import robustness
+  from tars3d_mjx.runtime.policy import Policy
+
+  policy = Policy.load(pathlib.Path(__file__).resolve().parents[1] / "policies" / "walk_robust.npz")
+  spec = policy.spec
+  env = tars3d_mjx.make_env("walk")
+  backend = SimBackend(
+    initial_joints=np.asarray(env.init_joints), mismatch=robustness.case_mismatch(robustness.CASES["sensor_noise"], 0)
+  )
+  chosen, lowest = ComplementaryEstimator(), ComplementaryEstimator(contact_window_m=0.0)
+  targets = backend.read().joint_pos.copy()
+  last = np.zeros(7)
+  errors = {"chosen": [], "lowest": []}
+  for k in range(400):
+    meas = backend.read()
+    e, e_low = chosen.update(meas), lowest.update(meas)
+    truth = backend.ground_truth()["lin_vel"][0]
+    action = np.asarray(policy.action(loop.observe(spec, e, meas, np.array([1000.0, 0.0]), last)), float)
+    targets = actions.action_to_target(
+      np, action, targets, spec.ctrl_low, spec.ctrl_high, spec.locked_mask, spec.locked_value, spec.max_step
+    )
+    last = np.clip(action, -1, 1)
+    backend.write(targets)
+    backend.advance()
+    if k > 100:
+      errors["chosen"].append(e.lin_vel[0] - truth)
+      errors["lowest"].append(e_low.lin_vel[0] - truth)
+  rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errors.items()}
+  assert rms["chosen"] < 0.05 and rms["chosen"] < 0.7 * rms["lowest"], rms
 
 
 def test_estimator_against_ground_truth(roll_env):

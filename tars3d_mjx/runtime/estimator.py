@@ -1,9 +1,13 @@
 """State estimation on the robot: orientation from the IMU; axle velocity from the IMU's
 acceleration fused with leg odometry by a complementary filter; axle height from the kinematics.
 
-Leg odometry assumes the lowest foot-arc point is a rolling, non-slipping contact: the axle
-then moves at omega_leg x (axle - contact), with omega_leg the angular velocity of the leg that
-carries that contact, less the rate at which that leg's slide moves the foot along the leg. The
+Leg odometry assumes a foot-arc point is a rolling, non-slipping contact: the axle then moves
+at omega_leg x (axle - contact), with omega_leg the angular velocity of the leg that carries
+that contact, less the rate at which that leg's slide moves the foot along the leg. The contact
+is the leg, among those whose lowest point lies within `contact_window_m` of the lowest of all,
+whose odometry agrees best with the velocity the IMU predicts for this period: a swinging foot a
+few millimetres up cannot be told from the stance foot by kinematics alone once the encoders and
+the orientation are noisy (choosing the lowest then reads a walk's speed 20 % low), but it moves. The
 IMU sits on L1; each hip adds its rate about the axle to the legs past it (using the IMU leg's
 own rate for every contact is right only while L1 stands). The integrated acceleration is that
 of the IMU's point, on the axle at L1, which moves at the centre's velocity plus omega x its
@@ -46,20 +50,28 @@ def leg_rotations(imu_rot, hips) -> list[np.ndarray]:
   return out
 
 
-def lowest_contact(imu_rot, joint_pos) -> tuple[np.ndarray, int]:
-  """(world vector from the axle centre to the lowest foot-arc point [3], index of its leg)."""
+def foot_points(imu_rot, joint_pos) -> np.ndarray:
+  """[legs, 3]: the world vector from the axle centre to each leg's lowest foot-arc point."""
   hips, slides = joint_pos[: len(c.HIP_JOINTS)], joint_pos[len(c.HIP_JOINTS) :]
   half = c.ARC_SPAN_RAD / 2
-  best, leg = None, 0
-  for i, (rot, y, d) in enumerate(zip(leg_rotations(imu_rot, hips), LEG_Y_M, slides)):
+  out = []
+  for rot, y, d in zip(leg_rotations(imu_rot, hips), LEG_Y_M, slides):
     down = rot.T @ np.array([0.0, 0.0, -1.0])  # world down in the leg frame
+    best = None
     for sign in (-1.0, 1.0):  # bottom arc about -z, top arc about +z
       ang = np.clip(np.arctan2(down[0], sign * down[2]), -half, half)
-      p_leg = np.array([c.ARC_RADIUS_M * np.sin(ang), y, sign * c.ARC_RADIUS_M * np.cos(ang) + d])
-      p = rot @ p_leg
+      p = rot @ np.array([c.ARC_RADIUS_M * np.sin(ang), y, sign * c.ARC_RADIUS_M * np.cos(ang) + d])
       if best is None or p[2] < best[2]:
-        best, leg = p, i
-  return best, leg
+        best = p
+    out.append(best)
+  return np.array(out)
+
+
+def lowest_contact(imu_rot, joint_pos) -> tuple[np.ndarray, int]:
+  """(world vector from the axle centre to the lowest foot-arc point [3], index of its leg)."""
+  points = foot_points(imu_rot, joint_pos)
+  leg = int(np.argmin(points[:, 2]))
+  return points[leg], leg
 
 
 def leg_angular_velocity(imu_rot, imu_omega_world, hip_vel, leg: int) -> np.ndarray:
@@ -81,6 +93,7 @@ class ComplementaryEstimator:
   dt_s: float = c.CONTROL_DT_S
   blend: float = 0.9
   start_xy: tuple = (0.0, 0.0)
+  contact_window_m: float = 0.005  # 0: always the lowest foot
   _vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
   _xy: np.ndarray = None
 
@@ -88,20 +101,30 @@ class ComplementaryEstimator:
     rot = quat_to_mat(np.asarray(meas.imu_quat, float))
     omega = rot @ np.asarray(meas.imu_gyro, float)
     joint_pos, joint_vel = np.asarray(meas.joint_pos, float), np.asarray(meas.joint_vel, float)
-    r_contact, leg = lowest_contact(rot, joint_pos)
+    points = foot_points(rot, joint_pos)
+    lowest = int(np.argmin(points[:, 2]))
     hip_vel, slide_vel = joint_vel[: len(c.HIP_JOINTS)], joint_vel[len(c.HIP_JOINTS) :]
-    v_odom = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -r_contact)
-    # The contact foot's slide moves the foot along its leg's z: the axle moves the other way.
-    leg_z = leg_rotations(rot, joint_pos[: len(c.HIP_JOINTS)])[leg][:, 2]
-    v_odom = v_odom - leg_z * slide_vel[leg]
+    legs = leg_rotations(rot, joint_pos[: len(c.HIP_JOINTS)])
     acc_world = rot @ np.asarray(meas.imu_acc, float) - np.array([0.0, 0.0, c.GRAVITY_M_S2])
     # The IMU sits on the axle at L1, off its centre: the accelerometer integrates to the velocity
     # of that point, which differs from the centre's by omega x (IMU - centre). The filter keeps
     # the IMU point's velocity and reports the centre's.
     lever = np.cross(omega, rot @ np.array([0.0, LEG_Y_M[0], 0.0]))
+    predicted = self._vel + acc_world * self.dt_s - lever  # the centre's, from the IMU alone
+    best = None
+    for leg in range(len(points)):
+      if points[leg, 2] - points[lowest, 2] > self.contact_window_m and leg != lowest:
+        continue
+      v = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -points[leg])
+      # The contact foot's slide moves the foot along its leg's z: the axle moves the other way.
+      v = v - legs[leg][:, 2] * slide_vel[leg]
+      miss = float(np.linalg.norm(v - predicted))
+      if best is None or miss < best[0]:
+        best = (miss, v)
+    v_odom = best[1]
     self._vel = self.blend * (self._vel + acc_world * self.dt_s) + (1 - self.blend) * (v_odom + lever)
     vel = self._vel - lever
     if self._xy is None:
       self._xy = np.array(self.start_xy, float)
     self._xy = self._xy + vel[:2] * self.dt_s
-    return Estimate(rot, omega, vel, np.array([*self._xy, -r_contact[2]]))
+    return Estimate(rot, omega, vel, np.array([*self._xy, -points[lowest, 2]]))
