@@ -719,6 +719,11 @@ def fault_matrix_section() -> str:
   )
 
 
+def _estimator_note(report: dict) -> str:
+  """Which contact choice the runtime's leg odometry made when the report was measured."""
+  return f" Runtime estimator: {report['estimator']}." if report.get("estimator") else ""
+
+
 def robustness_section() -> str:
   """Each `robustness_*.json` report (`tars3d robustness --json`), and what is still to measure."""
   from tars3d_mjx import robustness
@@ -736,14 +741,14 @@ def robustness_section() -> str:
   for path in sorted(RESULTS_DIR.glob("robustness_*.json")):
     r = _load(path)
     if "reports" in r:  # runs side by side (`tars3d robustness RUN RUN ...`)
-      parts += [f"### {r['title']}", "", r["note"], "", robustness.side_by_side(r["reports"])]
+      parts += [f"### {r['title']}", "", r["note"] + _estimator_note(r), "", robustness.side_by_side(r["reports"])]
       figure = _figure("speed relative to nominal and falls per case", path.with_suffix(".png"))
       parts += [figure, ""] if figure else []
       parts += [_source(r["card"], r["date"], r["command"], path), ""]
       continue
     table = robustness.markdown(r).replace(f"`{r['run']}`", f"`{path.stem.removeprefix('robustness_')}`")
     if r.get("title"):
-      parts += [f"### {r['title']}", "", r["note"], ""]
+      parts += [f"### {r['title']}", "", r["note"] + _estimator_note(r), ""]
     parts += [table, "", _source(r["card"], r["date"], r["command"], path), ""]
   todo = [task for task in ("roll", "walk") if not any(RESULTS_DIR.glob(f"robustness_{task}_h[12]00.json"))]
   if todo:
