@@ -50,12 +50,12 @@ def leg_rotations(imu_rot, hips) -> list[np.ndarray]:
   return out
 
 
-def foot_points(imu_rot, joint_pos) -> np.ndarray:
-  """[legs, 3]: the world vector from the axle centre to each leg's lowest foot-arc point."""
-  hips, slides = joint_pos[: len(c.HIP_JOINTS)], joint_pos[len(c.HIP_JOINTS) :]
+def foot_points(legs, slides) -> np.ndarray:
+  """[legs, 3]: the world vector from the axle centre to each leg's lowest foot-arc point, from
+  the legs' world rotations (`leg_rotations`) and the slides' positions."""
   half = c.ARC_SPAN_RAD / 2
   out = []
-  for rot, y, d in zip(leg_rotations(imu_rot, hips), LEG_Y_M, slides):
+  for rot, y, d in zip(legs, LEG_Y_M, slides):
     down = rot.T @ np.array([0.0, 0.0, -1.0])  # world down in the leg frame
     best = None
     for sign in (-1.0, 1.0):  # bottom arc about -z, top arc about +z
@@ -65,13 +65,6 @@ def foot_points(imu_rot, joint_pos) -> np.ndarray:
         best = p
     out.append(best)
   return np.array(out)
-
-
-def lowest_contact(imu_rot, joint_pos) -> tuple[np.ndarray, int]:
-  """(world vector from the axle centre to the lowest foot-arc point [3], index of its leg)."""
-  points = foot_points(imu_rot, joint_pos)
-  leg = int(np.argmin(points[:, 2]))
-  return points[leg], leg
 
 
 def leg_angular_velocity(imu_rot, imu_omega_world, hip_vel, leg: int) -> np.ndarray:
@@ -101,10 +94,11 @@ class ComplementaryEstimator:
     rot = quat_to_mat(np.asarray(meas.imu_quat, float))
     omega = rot @ np.asarray(meas.imu_gyro, float)
     joint_pos, joint_vel = np.asarray(meas.joint_pos, float), np.asarray(meas.joint_vel, float)
-    points = foot_points(rot, joint_pos)
+    n_hips = len(c.HIP_JOINTS)
+    legs = leg_rotations(rot, joint_pos[:n_hips])
+    points = foot_points(legs, joint_pos[n_hips:])
     lowest = int(np.argmin(points[:, 2]))
-    hip_vel, slide_vel = joint_vel[: len(c.HIP_JOINTS)], joint_vel[len(c.HIP_JOINTS) :]
-    legs = leg_rotations(rot, joint_pos[: len(c.HIP_JOINTS)])
+    hip_vel, slide_vel = joint_vel[:n_hips], joint_vel[n_hips:]
     acc_world = rot @ np.asarray(meas.imu_acc, float) - np.array([0.0, 0.0, c.GRAVITY_M_S2])
     # The IMU sits on the axle at L1, off its centre: the accelerometer integrates to the velocity
     # of that point, which differs from the centre's by omega x (IMU - centre). The filter keeps
@@ -113,7 +107,7 @@ class ComplementaryEstimator:
     predicted = self._vel + acc_world * self.dt_s - lever  # the centre's, from the IMU alone
     best = None
     for leg in range(len(points)):
-      if points[leg, 2] - points[lowest, 2] > self.contact_window_m and leg != lowest:
+      if points[leg, 2] - points[lowest, 2] > self.contact_window_m:  # never the lowest itself
         continue
       v = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -points[leg])
       # The contact foot's slide moves the foot along its leg's z: the axle moves the other way.
