@@ -7,7 +7,8 @@
 #             one, seeds 0-2, side by side on the card: evaluation speed per env step
 #   roll      the default `tars3d train --task roll`, seeds $SEEDS one after another, each alone on
 #             the card, each with an empty compilation cache; then seed 0 again with the cache warm
-#   walk      the default `tars3d train --task walk`, seed 0, alone on the card
+#   walk      the default `tars3d train --task walk`, seed 0, alone on the card, kept like the
+#             robust stages' runs (runs/walk_s0)
 #   startup   the default `tars3d train --task roll` for one epoch (STARTUP_STEPS, 5M env steps),
 #             twice: with an empty compilation cache, then with the cache the first run filled;
 #             each run's timing.json and metrics.jsonl (start-up = launch to the first epoch; the
@@ -25,13 +26,15 @@
 #             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
 #   randomized_roll, nominal_roll (likewise walk)
-#             one of those two runs each, for sharing the card (PARALLEL=1)
+#             one of those two runs each, for sharing the card (PARALLEL=1); ROBUST_ARGS_roll
+#             (ROBUST_ARGS_walk) more arguments of the randomized roll (walk), e.g. "--timesteps 80000000"
 #   robustness_roll, robustness_walk
 #             `tars3d robustness` of each of runs/TASK_{robust,finetune,nominal}_s0 that exists, at
 #             once, into $OUT/robustness_TASK_{robust,finetune,nominal}.{json,txt}
 #             (benchmarks/robustness_merge.py puts them side by side); beside the training stages
 #             (PARALLEL=1) it first waits, up to ROBUSTNESS_WAIT_S (500) seconds, until those
-#             stages have kept their runs; ROBUSTNESS_S (300) seconds for the report itself,
+#             stages have kept their runs; ROBUSTNESS_S (300) seconds for the report itself, its
+#             runtime episodes in ROBUSTNESS_WORKERS (4) processes per report,
 #             ROBUSTNESS_ARGS more arguments (e.g. "--episodes 8 --starts 1 --seconds 2")
 #   finetune_roll, finetune_walk
 #             the default (randomized) run started from the nominal run runs/TASK_nominal_s0
@@ -134,9 +137,9 @@ keep() {  # RUN...: config, metrics, timing, the last checkpoint and the exporte
     python3 -m tars3d_mjx.cli export "$run" -o "$OUT/runs/$name/policy.npz" > /dev/null 2>&1 || echo "$name: no checkpoint to export" >&2
   done
 }
-randomized() {  # TASK: the default (randomized) run of TASK, seed 0
-  local task=$1
-  TARS3D_COMPILE_CACHE=/tmp/cache_robust_$task train "${task}_robust_s0" "$ROBUST_S" --task "$task" --seed 0 ${EXTRA:-}
+randomized() {  # TASK: the default (randomized) run of TASK, seed 0, with ROBUST_ARGS_TASK more arguments
+  local task=$1 more="ROBUST_ARGS_$1"
+  TARS3D_COMPILE_CACHE=/tmp/cache_robust_$task train "${task}_robust_s0" "$ROBUST_S" --task "$task" --seed 0 ${EXTRA:-} ${!more:-}
   keep "runs/${task}_robust_s0"
 }
 nominal() {  # TASK: the same with the nominal env
@@ -205,7 +208,8 @@ stage() {  # NAME: one stage
       fi ;;
     walk)
       TARS3D_COMPILE_CACHE=/tmp/cache_walk train walk_s0 "$WALK_S" --task walk --seed 0 --ppo num_evals=15
-      summarise walk runs/walk_s0 ;;
+      keep runs/walk_s0
+      summarise walk --speed 0.3 runs/walk_s0 ;;
     startup)
       rm -rf /tmp/cache_startup
       for cache in cold warm; do
@@ -316,7 +320,8 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
             done
           fi
           [ -f "runs/${task}_${kind}_s0/config.json" ] || exit 0
-          timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "runs/${task}_${kind}_s0" ${ROBUSTNESS_ARGS:-} \
+          timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "runs/${task}_${kind}_s0" \
+            --workers "${ROBUSTNESS_WORKERS:-4}" ${ROBUSTNESS_ARGS:-} \
             --json "$OUT/robustness_${task}_$kind.json" > "$OUT/robustness_${task}_$kind.txt" 2>&1
           echo "$stage ${task}_${kind}_s0: exit $?" >&2
         ) &

@@ -162,6 +162,7 @@ def _cmd_robustness(args) -> int:
         seconds=args.seconds,
         seed=args.seed,
         runtime=not args.no_runtime,
+        workers=args.workers,
       )
       rep["command"] = "tars3d " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["robustness"] else "tars3d robustness"
       reports[f"{run_dir} ({rep['trained_with']})"] = rep
@@ -588,6 +589,9 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--seconds", type=float, default=10.0)
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--no-runtime", action="store_true", help="MJX only")
+  p.add_argument(
+    "--workers", type=int, default=1, help="processes for the runtime episodes (one core each; same results)"
+  )
   p.add_argument("--json", help="write the report(s) here")
   p.add_argument("--markdown", help="write the tables here")
   p.add_argument("--plot", metavar="OUT.png", help="bars per case: speed relative to nominal, and falls")

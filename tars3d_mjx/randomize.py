@@ -32,6 +32,10 @@ RANGES = {
   # ---------------------------------------------------------------- physics (model_fn)
   # Floor and pad friction x (1 +- spread): tiles to carpet, worn or dusty PLA pads.
   "friction": 0.5,
+  # The friction draws lean toward the slippery edge, where a gait must change (a grippy floor
+  # only helps): factor = 1 - spread + 2 spread u^power, u uniform on [0, 1]. 1: uniform; 2: a
+  # third of the envs below x0.6 (at spread 0.5) against a tenth, the median x0.75.
+  "friction_power": 2.0,
   # Leg shell and foot-frame masses x (1 +- spread): wiring, screws and print infill vary.
   "mass": 0.1,
   # Each leg's centre of mass shifted by +- this (m) on each axis: battery and board placement.
@@ -108,7 +112,7 @@ def zero_ranges() -> dict:
   """Overrides that set every range to 0 (randomize.* keys): the nominal env, randomized."""
   out = {}
   for key, value in RANGES.items():
-    if key in ("push_interval_s", "latency_min_steps"):
+    if key in ("push_interval_s", "latency_min_steps", "friction_power"):
       continue
     out[f"randomize.{key}"] = 0 if isinstance(value, int) else 0.0
   return out
@@ -120,6 +124,8 @@ def check_config(cfg) -> None:
     value = cfg[key]
     if value < 0:
       raise ValueError(f"randomize.{key} = {value} must be >= 0 (a spread about the nominal value)")
+  if cfg.friction_power <= 0:
+    raise ValueError(f"randomize.friction_power = {cfg.friction_power} must be > 0 (1: uniform draws)")
   for key in FACTOR_KEYS:
     if cfg[key] >= 1.0:
       raise ValueError(f"randomize.{key} = {cfg[key]} must be below 1 (a factor 1 - {cfg[key]} would be <= 0)")
@@ -189,8 +195,9 @@ def draw_factors(cfg, rng) -> Factors:
 
   sag = lambda shape, amount: 1.0 - jax.random.uniform(next(keys), shape, minval=0.0, maxval=amount)
   n = n_hips + n_slides
+  lean = jax.random.uniform(next(keys), ()) ** cfg.friction_power
   return Factors(
-    friction=spread((), cfg.friction),
+    friction=1.0 - cfg.friction + 2.0 * cfg.friction * lean,
     mass=spread((len(c.LEG_BODIES) * 2,), cfg.mass),
     com_offset=jax.random.uniform(
       next(keys), (len(c.LEG_BODIES), 3), minval=-cfg.com_offset_m, maxval=cfg.com_offset_m

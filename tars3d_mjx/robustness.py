@@ -255,21 +255,44 @@ def episode_outcome(history, start, spec, env_cfg, mass_kg: float, up_rule: bool
   }
 
 
-def runtime_cases(policy, spec, env_cfg, initial, names, starts: int, seconds: float, seed=0, progress=None) -> dict:
+def runtime_cases(
+  policy, spec, env_cfg, initial, names, starts: int, seconds: float, seed=0, progress=None, workers: int = 1
+) -> dict:
+  """Each case's `starts` runtime episodes (start i drawn from seed + i), summarised. `workers` > 1
+  runs the episodes in that many processes (each episode is one C MuJoCo loop on one core); the
+  episodes and so the results are the same for any number of workers."""
+  if workers < 1:
+    raise ValueError(f"workers = {workers} must be >= 1")
+  args = lambda name, i: (policy, spec, env_cfg, initial, CASES[name], seconds, seed + i)
+  if workers == 1:
+    episodes = lambda name: [runtime_episode(*args(name, i)) for i in range(starts)]
+    pool = None
+  else:
+    import concurrent.futures
+    import multiprocessing
+
+    # spawn, not fork: the parent has JAX's threads running, which a forked child would inherit locked.
+    pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    pending = {name: [pool.submit(runtime_episode, *args(name, i)) for i in range(starts)] for name in names}
+    episodes = lambda name: [f.result() for f in pending[name]]
   out = {}
-  for name in names:
-    runs = [runtime_episode(policy, spec, env_cfg, initial, CASES[name], seconds, seed + i) for i in range(starts)]
-    out[name] = {
-      "episodes": starts,
-      "seconds": seconds,
-      "forward_speed_m_s": float(np.mean([r["speed"] for r in runs])),
-      "forward_speed_std": float(np.std([r["speed"] for r in runs])),
-      "fall_rate": float(np.mean([r["fell"] for r in runs])),
-      "heading_drift_deg": float(np.mean([r["drift_deg"] for r in runs])),
-      "cost_of_transport": float(np.median([r["cot"] for r in runs])),
-    }
-    if progress:
-      progress(name)
+  try:
+    for name in names:
+      runs = episodes(name)
+      out[name] = {
+        "episodes": starts,
+        "seconds": seconds,
+        "forward_speed_m_s": float(np.mean([r["speed"] for r in runs])),
+        "forward_speed_std": float(np.std([r["speed"] for r in runs])),
+        "fall_rate": float(np.mean([r["fell"] for r in runs])),
+        "heading_drift_deg": float(np.mean([r["drift_deg"] for r in runs])),
+        "cost_of_transport": float(np.median([r["cot"] for r in runs])),
+      }
+      if progress:
+        progress(name)
+  finally:
+    if pool is not None:
+      pool.shutdown(cancel_futures=True)
   return out
 
 
@@ -291,6 +314,7 @@ def report(
   seed: int = 0,
   runtime: bool = True,
   progress: bool = True,
+  workers: int = 1,
 ) -> dict:
   """The robustness report of a run's latest checkpoint (MJX) and of its exported policy
   (`policy_path`, or exported here) through the runtime `sim` backend."""
@@ -331,7 +355,7 @@ def report(
       path = policy_path or export.export(run_dir, f"{tmp}/policy.npz")
       numpy_policy = Policy.load(path)
       out["runtime"] = runtime_cases(
-        numpy_policy, numpy_policy.spec, env.config, env.init_joints, names, starts, seconds, seed, tick
+        numpy_policy, numpy_policy.spec, env.config, env.init_joints, names, starts, seconds, seed, tick, workers
       )
     relative(out["runtime"])
   bar.close()

@@ -312,6 +312,8 @@ ADDED_ENV_KEYS = {
   "randomize.noise_slide_pos_m": lambda cfg: cfg.randomize.noise_joint_pos,
   # Runs before the tilt turned the measured orientation added it to the roll and pitch inputs.
   "randomize.imu_tilt_model": "fields",
+  # Runs before the friction draws leaned toward the slippery edge drew it uniformly.
+  "randomize.friction_power": 1.0,
   # Transform runs before the cost of staying in the other mode had none (None: not a transform run).
   "reward.scales.wrong_mode": lambda cfg: 0.0 if "command" in cfg else None,
 }

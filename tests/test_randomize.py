@@ -38,6 +38,20 @@ def test_draws_stay_inside_their_ranges_and_differ_between_envs():
   assert f.friction.max() - f.friction.min() > cfg.friction  # 256 draws cover most of +- spread
 
 
+def test_friction_draws_lean_toward_the_slippery_edge_as_configured():
+  """factor = 1 - s + 2 s u^p: below x(1 - 0.8 s) with probability 0.1^(1/p)."""
+  keys = jax.random.split(jax.random.PRNGKey(1), 4096)
+  for power, share in ((1.0, 0.1), (2.0, 0.1**0.5), (3.0, 0.1 ** (1 / 3))):
+    cfg = randomize.default_config(enabled=True)
+    cfg.friction_power = power
+    f = np.asarray(jax.vmap(lambda k: randomize.draw_factors(cfg, k).friction)(keys))
+    assert f.min() >= 1 - cfg.friction - 1e-6 and f.max() <= 1 + cfg.friction + 1e-6
+    low = np.mean(f < 1 - 0.8 * cfg.friction)
+    assert abs(low - share) < 0.03, (power, low, share)
+  with pytest.raises(ValueError, match="randomize.friction_power = 0"):
+    tars3d_mjx.make_env("roll", overrides={"randomize.friction_power": 0.0})
+
+
 def test_model_fn_batches_only_the_drawn_fields():
   env = tars3d_mjx.make_env("roll", overrides={"randomize.enabled": True})
   sys_v, in_axes = env.randomization_fn()(env.sys, jax.random.split(jax.random.PRNGKey(1), 5))
@@ -240,10 +254,11 @@ def test_the_full_config_trains_randomized_and_old_runs_keep_the_nominal_robot(t
   # A randomized run saved before the slides had their own encoder noise drew the hips' for them.
   cfg = tars3d_mjx.default_config("roll").to_dict()
   cfg["randomize"].update(enabled=True, noise_joint_pos=0.004)
-  del cfg["randomize"]["noise_slide_pos_m"], cfg["randomize"]["imu_tilt_model"]
+  del cfg["randomize"]["noise_slide_pos_m"], cfg["randomize"]["imu_tilt_model"], cfg["randomize"]["friction_power"]
   env = rundir.env_from_run({"task": "roll", "env_config": cfg})
   assert env.config.randomize.noise_slide_pos_m == 0.004
   assert env.config.randomize.imu_tilt_model == "fields"  # the tilt added to roll and pitch, as it trained
+  assert env.config.randomize.friction_power == 1.0  # uniform friction draws, as it trained
   assert tars3d_mjx.default_config("roll").randomize.noise_slide_pos_m == randomize.RANGES["noise_slide_pos_m"]
 
 
@@ -358,6 +373,20 @@ def test_the_robustness_report_of_a_tiny_policy(tiny_roll_run, tmp_path):
   row = next(line for line in table if line.startswith("| latency |"))
   assert row.count(f"{latency['speed_vs_nominal']:.2f} ({latency['forward_speed_m_s']:.3f} m/s)") == 2
   assert next(line for line in table if line.startswith("| combined |")).endswith("| not run |")
+
+
+def test_runtime_episodes_in_worker_processes_give_the_same_report(tiny_roll_run, tmp_path):
+  from tars3d_mjx import export, robustness, rundir
+  from tars3d_mjx.runtime.policy import Policy
+
+  policy = Policy.load(export.export(tiny_roll_run, tmp_path / "p.npz"))
+  env = rundir.env_from_run(rundir.read_run_config(tiny_roll_run))
+  run = lambda workers: robustness.runtime_cases(
+    policy, policy.spec, env.config, env.init_joints, ["nominal", "latency"], 2, 0.2, seed=3, workers=workers
+  )
+  assert run(2) == run(1)
+  with pytest.raises(ValueError, match="workers = 0"):
+    run(0)
 
 
 def test_the_traction_a_gait_asks_for_and_reports_side_by_side(tiny_roll_run, tmp_path):
