@@ -44,7 +44,7 @@ def test_friction_draws_lean_toward_the_slippery_edge_as_configured():
   for power, share in ((1.0, 0.1), (2.0, 0.1**0.5), (3.0, 0.1 ** (1 / 3))):
     cfg = randomize.default_config(enabled=True)
     cfg.friction_power = power
-    f = np.asarray(jax.vmap(lambda k: randomize.draw_factors(cfg, k).friction)(keys))
+    f = np.asarray(jax.vmap(lambda k, cfg=cfg: randomize.draw_factors(cfg, k).friction)(keys))
     assert f.min() >= 1 - cfg.friction - 1e-6 and f.max() <= 1 + cfg.friction + 1e-6
     low = np.mean(f < 1 - 0.8 * cfg.friction)
     assert abs(low - share) < 0.03, (power, low, share)
