@@ -27,7 +27,8 @@
 #             and its exported policy under $OUT/runs (for `tars3d robustness`)
 #   randomized_roll, nominal_roll (likewise walk)
 #             one of those two runs each, for sharing the card (PARALLEL=1); ROBUST_ARGS_roll
-#             (ROBUST_ARGS_walk) more arguments of the randomized roll (walk), e.g. "--timesteps 80000000"
+#             (ROBUST_ARGS_walk) more arguments of the randomized roll (walk) and of its finetune
+#             stage, e.g. "--timesteps 80000000"
 #   robustness_roll, robustness_walk
 #             `tars3d robustness` of each of runs/TASK_{robust,finetune,nominal}_s0 that exists, at
 #             once, into $OUT/robustness_TASK_{robust,finetune,nominal}.{json,txt}
@@ -151,8 +152,9 @@ nominal() {  # TASK: the same with the nominal env
 finetune() {  # TASK: the randomized run of TASK from a trained policy instead of from scratch
   local task=$1 init=${FINETUNE_INIT:-runs/${1}_nominal_s0}
   [ -e "$init" ] || { echo "finetune_$task: no $init to start from" >&2; return 1; }
+  local more="ROBUST_ARGS_$1"
   TARS3D_COMPILE_CACHE=/tmp/cache_robust_$task train "${task}_finetune_s0" "${FINETUNE_S:-$ROBUST_S}" --task "$task" --seed 0 \
-    --init-from "$init" ${EXTRA:-}
+    --init-from "$init" ${EXTRA:-} ${!more:-}
   keep "runs/${task}_finetune_s0"
 }
 robust() {  # TASK: the randomized and (unless NOMINAL_S=0) the nominal run of TASK, one after the other

@@ -255,6 +255,12 @@ def episode_outcome(history, start, spec, env_cfg, mass_kg: float, up_rule: bool
   }
 
 
+def _cpu_only_worker() -> None:
+  import jax
+
+  jax.config.update("jax_platforms", "cpu")
+
+
 def runtime_cases(
   policy, spec, env_cfg, initial, names, starts: int, seconds: float, seed=0, progress=None, workers: int = 1
 ) -> dict:
@@ -271,8 +277,12 @@ def runtime_cases(
     import concurrent.futures
     import multiprocessing
 
-    # spawn, not fork: the parent has JAX's threads running, which a forked child would inherit locked.
-    pool = concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+    # spawn, not fork: the parent has JAX's threads running, which a forked child would inherit
+    # locked. The workers run C MuJoCo and numpy only; JAX, imported with the package, is kept off
+    # the accelerator there, where each would otherwise reserve its share of the card's memory.
+    pool = concurrent.futures.ProcessPoolExecutor(
+      workers, mp_context=multiprocessing.get_context("spawn"), initializer=_cpu_only_worker
+    )
     pending = {name: [pool.submit(runtime_episode, *args(name, i)) for i in range(starts)] for name in names}
     episodes = lambda name: [f.result() for f in pending[name]]
   out = {}
