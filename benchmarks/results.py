@@ -686,6 +686,58 @@ def time_to_roll_section() -> str:
   )
 
 
+def time_to_walk_section() -> str:
+  """Wall time from launch to a walking policy for the default `tars3d train --task walk`, alone
+  on the card (`walk_default_<card>.json`: the walk stage's summary, benchmarks/campaign_summary.py)."""
+  parts = []
+  for path in sorted(RESULTS_DIR.glob("walk_default_*.json")):
+    if path.stem.endswith("_config"):
+      continue
+    data = _load(path)
+    config_path = path.with_name(path.stem + "_config.json")
+    ppo = _load(config_path)["ppo_config"]
+    r = data["runs"][0]
+    t, hit, bar = r["timing"][-1], r["first_at_bar"], r["bar"]
+    limit = ppo["episode_length"]
+    full = next((e for e in r["evals"] if e["speed_m_s"] >= bar["speed_m_s"] and e["episode_length"] >= limit), None)
+    rows = [
+      [f"{e['step'] / 1e6:.1f}M", f"{e['wall_s']:.1f} s", f"{e['speed_m_s']:.3f} m/s", f"{e['episode_length']:.1f}"]
+      for e in r["evals"]
+    ]
+    later = t["epoch_s"][1:]
+    recompiles = sum(t["epoch_compiles"][1:]) + sum(t["eval_compiles"])
+    since = [e["episode_length"] for e in r["evals"] if e["step"] >= (hit or r["evals"][-1])["step"]]
+    parts.append(
+      "## Time to a walking policy: the default `tars3d train --task walk` (`STAGES=walk`)\n\n"
+      f"The full walk config: {ppo['num_envs']} envs, {ppo['num_timesteps'] / 1e6:.0f}M env steps, domain "
+      f"randomization, Brax's evaluation of {ppo['num_eval_envs']} episodes (randomized, pushes included) after "
+      f"each of {ppo['num_evals'] - 1} epochs; alone on the card, an empty compilation cache. The run took "
+      f"{t['total_s']:.0f} s in all: {t['startup_s']:.0f} s of start-up (compilation and the starting policy's "
+      f"evaluation), a first epoch of {t['epoch_s'][0]:.1f} s, later ones {min(later):.1f}-{max(later):.1f} s; "
+      f"{'no' if not recompiles else recompiles} later epoch or evaluation compiled.\n\n"
+      + (
+        f"The bar of >= {bar['speed_m_s']} m/s with episodes lasting >= {bar['min_episode_fraction']:.0%} of "
+        f"their {limit} steps on average came at **{hit['wall_s']:.1f} s** from launch ({hit['step'] / 1e6:.1f}M "
+        f"steps, {hit['speed_m_s']:.3f} m/s, {hit['episode_length']:.1f} steps). "
+        if hit
+        else "The bar was not reached. "
+      )
+      + (
+        f"With no episode ending early: at {full['wall_s']:.1f} s ({full['step'] / 1e6:.1f}M steps). "
+        if full
+        else "No evaluation had every episode last its full length: under the randomized dynamics and the "
+        "pushes a few still end early (from the bar on, the mean episode lasts "
+        f"{min(since):.0f}-{max(since):.0f} steps; the nominal "
+        "robot's falls are in the robustness report below). "
+      )
+      + "\n\n"
+      + _table(["env steps", "from launch", "speed", "mean episode steps"], rows)
+      + f"\n\nCommit `{data['commit']}`. "
+      + _source(data["card"], data["date"], data["command"], path, config_path)
+    )
+  return "\n\n".join(parts)
+
+
 def dynamixel_section() -> str:
   path = RESULTS_DIR / "dynamixel_loop.json"
   r = _load(path)["rows"]
@@ -735,7 +787,8 @@ def robustness_section() -> str:
     "(`combined`: floor friction x0.5, masses x1.1, hip torque x0.8, 20 ms latency, sensor noise and IMU bias); "
     "`tars3d_mjx/robustness.py` defines them. MJX: 64 episodes per case from the reset noise; runtime: the "
     "exported policy through the runtime loop, its estimator and the `sim` backend stepping the physics the run "
-    "trained with, 8 starts per case. Speeds are relative to the same policy's nominal case.",
+    "trained with, 32 starts per case in the reports below (the command's default is 8). Speeds are relative to "
+    "the same policy's nominal case.",
     "",
   ]
   for path in sorted(RESULTS_DIR.glob("robustness_*.json")):
@@ -1095,22 +1148,23 @@ def results_page() -> str:
     "",
     curve_section(
       "roll_robust_h200",
-      "Roll with domain randomization on one H200: the default `tars3d train --task roll` (the first half of the "
-      "`policies/roll_robust` training, sharing the card with the nominal run below and two walk runs)",
+      "Roll with domain randomization on one H200: the default `tars3d train --task roll` with 80M steps, from "
+      "scratch (the `policies/roll_robust` run, sharing the card with a transform training)",
       H200,
       "2026-12-22",
-      "tars3d train --task roll --out runs/roll_robust_s0\n"
-      '# as run: PARALLEL=1 MEM_FRACTION=0.19 STAGES="randomized_roll nominal_roll randomized_walk nominal_walk" '
-      "ROBUST_S=400 NOMINAL_S=400 bash benchmarks/gpu_campaign.sh",
+      next(p for p in cards if p["name"] == "roll_robust")["command"],
     ),
     "",
     curve_section(
       "roll_finetune_h100",
-      "Roll with domain randomization on one H100: 40M more steps from the run above (`--init-from`; the "
-      "`policies/roll_robust` run, sharing the card with two walk runs)",
+      "Roll with domain randomization on one H100: 40M more steps from the run above (`--init-from`), with the "
+      "friction draws leaning further to the slippery edge (`--set randomize.friction_power=3.0`; sharing the "
+      "card with a transform training)",
       H100,
       "2026-12-22",
-      next(p for p in cards if p["name"] == "roll_robust")["command"],
+      "tars3d train --task roll --init-from runs/roll_robust_s0 --out runs/roll_finetune_s0 --set randomize.friction_power=3.0\n"
+      '# as run: PARALLEL=1 MEM_FRACTION=0.4 RESUME=1 STAGES="transform finetune_roll" FINETUNE_INIT=runs/roll_robust_s0 '
+      'FINETUNE_S=330 ROBUST_ARGS_roll="--set randomize.friction_power=3.0" TRANSFORM_S=330 bash benchmarks/gpu_campaign.sh',
     ),
     "",
     curve_section(
@@ -1124,32 +1178,26 @@ def results_page() -> str:
     ),
     "",
     curve_section(
-      "walk_robust_h100",
-      "Walk with domain randomization: the default `tars3d train --task walk` (the `policies/walk_robust` run), "
-      "to 40M steps on one H200 (seconds from that launch), then resumed to 70M on one H100 (seconds from the "
-      "resume), each time sharing the card",
-      "NVIDIA H200, then NVIDIA H100 80GB HBM3",
-      "2026-12-22",
-      next(p for p in cards if p["name"] == "walk_robust")["command"],
-    ),
-    "",
-    curve_section(
       "walk_nominal_h100",
-      "Walk on the nominal robot: the same with `--set randomize.enabled=false`, to 50M steps on one H200, then "
-      "resumed to 70M on one H100 (sharing the card)",
+      "Walk on the nominal robot: the default with `--set randomize.enabled=false`, to 50M steps on one H200, then "
+      "resumed to 70M on one H100 (sharing the card; the randomized walk's curve is in \"Time to a walking "
+      "policy\" below)",
       "NVIDIA H200, then NVIDIA H100 80GB HBM3",
       "2026-12-22",
       "tars3d train --task walk --out runs/walk_nominal_s0 --set randomize.enabled=false   # a 400 s limit stopped it at 50M steps\n"
       "tars3d train --resume runs/walk_nominal_s0   # to its 70M\n"
-      "# as run, beside the randomized walk: the two campaigns of the `policies/walk_robust` card",
+      '# as run, beside other trainings: PARALLEL=1 MEM_FRACTION=0.19 STAGES="randomized_roll nominal_roll randomized_walk '
+      'nominal_walk" ROBUST_S=400 NOMINAL_S=400 (an H200), then RESUME=1 PARALLEL=1 STAGES="randomized_walk nominal_walk '
+      'finetune_roll" (an H100) bash benchmarks/gpu_campaign.sh',
     ),
     "",
     curve_section(
       "transform_h100",
-      "Transform from the DAgger student on one H100 (the `policies/transform` run, sharing the card; "
-      "its first evaluation follows the critic warm-up)",
-      H100,
-      "2026-12-21",
+      "Transform on one H200, then one H100 (the `policies/transform` run, each time sharing the card): from the "
+      "30M-step PPO policy that the DAgger student started, to 75M steps on the H200 (seconds from that launch; "
+      "its first evaluation follows the critic warm-up), then resumed to 120M on the H100 (seconds from the resume)",
+      "NVIDIA H200, then NVIDIA H100 80GB HBM3",
+      "2026-12-22",
       next(p for p in cards if p["name"] == "transform")["command"],
     ),
     "",
@@ -1174,6 +1222,8 @@ def results_page() -> str:
     physics_checks_section(),
     "",
     time_to_roll_section(),
+    "",
+    time_to_walk_section(),
     "",
     evaluate_beside_section(),
     "",
