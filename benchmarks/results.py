@@ -830,6 +830,7 @@ def traction_section() -> str:
       name,
       f"x{r['friction_factor']:g} (mu {r['mu']:.2f})",
       f"{r['forward_speed_m_s']:.3f}",
+      f"{r['falls']:.0%}",
       f"{r['mean_traction_ratio']:.3f}",
       f"{r['load_share_above_0.5']:.0%}",
       f"{r['load_share_at_cone_edge']:.0%}",
@@ -839,12 +840,14 @@ def traction_section() -> str:
   ]
   return (
     "### Traction: how much of the friction cone the gaits use (`benchmarks/traction.py`)\n\n"
-    "Every ground contact of every physics step through the runtime `sim` backend (2 starts of 10 s per floor, "
+    f"Every ground contact of every physics step through the runtime `sim` backend ({data['starts']} starts of "
+    "10 s per floor, "
     "the nominal robot otherwise): the mean f_t / f_n (tangential over normal force) weighted by the normal force, the share of the normal load "
     "whose contact asks for more than 0.5 (what the `friction_low` floor gives), and the share at the cone's "
     "edge (f_t >= 0.95 mu f_n: sliding or about to).\n\n"
     + _table(
-      ["policy", "floor friction", "speed (m/s)", "mean f_t / f_n", "load asking > 0.5", "load at the edge"], rows
+      ["policy", "floor friction", "speed (m/s)", "falls", "mean f_t / f_n", "load asking > 0.5", "load at the edge"],
+      rows,
     )
     + "\n\n"
     + _source(data["card"], data["date"], data["command"], path)
@@ -1149,7 +1152,7 @@ def results_page() -> str:
     curve_section(
       "roll_robust_h200",
       "Roll with domain randomization on one H200: the default `tars3d train --task roll` with 80M steps, from "
-      "scratch (the `policies/roll_robust` run, sharing the card with a transform training)",
+      "scratch (the first part of the `policies/roll_robust` training, sharing the card with a transform training)",
       H200,
       "2026-12-22",
       next(p for p in cards if p["name"] == "roll_robust")["command"],
@@ -1158,8 +1161,8 @@ def results_page() -> str:
     curve_section(
       "roll_finetune_h100",
       "Roll with domain randomization on one H100: 40M more steps from the run above (`--init-from`), with the "
-      "friction draws leaning further to the slippery edge (`--set randomize.friction_power=3.0`; sharing the "
-      "card with a transform training)",
+      "friction draws leaning further to the slippery edge (`--set randomize.friction_power=3.0`; the "
+      "`policies/roll_robust` run, sharing the card with a transform training)",
       H100,
       "2026-12-22",
       "tars3d train --task roll --init-from runs/roll_robust_s0 --out runs/roll_finetune_s0 --set randomize.friction_power=3.0\n"
