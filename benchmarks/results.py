@@ -1184,7 +1184,7 @@ def results_page() -> str:
       "walk_nominal_h100",
       "Walk on the nominal robot: the default with `--set randomize.enabled=false`, to 50M steps on one H200, then "
       "resumed to 70M on one H100 (sharing the card; the randomized walk's curve is in \"Time to a walking "
-      "policy\" below)",
+      'policy" below)',
       "NVIDIA H200, then NVIDIA H100 80GB HBM3",
       "2026-12-22",
       "tars3d train --task walk --out runs/walk_nominal_s0 --set randomize.enabled=false   # a 400 s limit stopped it at 50M steps\n"
