@@ -310,7 +310,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       cp runs/notebook_times.json runs/notebook_executed.ipynb "$OUT/" 2> /dev/null ;;
     robustness_roll | robustness_walk)
       local task=${stage#robustness_} kind
-      # One report per run, all at once (the runtime half of each runs on one CPU core), into
+      # One report per run, all at once (the runtime half of each in ROBUSTNESS_WORKERS processes), into
       # $OUT/robustness_TASK_KIND.{json,txt}; a run that a stage of this campaign trains is
       # reported once that stage has kept it (its exported policy).
       for kind in robust finetune nominal; do

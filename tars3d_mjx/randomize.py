@@ -352,8 +352,8 @@ def noisy_inputs(inputs, draws: EnvDraws, imu_bias, dof_range, rng, tilt_in_fiel
   """Observation inputs as the robot measures them: each field with uniform noise of its
   half-width and the episode's IMU bias [5] (gyro [3], then the board's tilt [2]; with
   `tilt_in_fields` the gyro offset is added to the body rates and the tilt to roll and pitch,
-  otherwise the inputs were derived from the biased IMU already). Projections derived from the orientation (up, heading, bearing)
-  get the orientation noise added directly.
+  otherwise the inputs were derived from the biased IMU already). Projections derived from the
+  orientation (up, heading, bearing) get the orientation noise added directly.
   `dof_range`: [7] joint range widths (the scaled joint positions span 2 over each)."""
   keys = iter(jax.random.split(rng, 11))
   h_height, h_vel, h_gyro, h_yaw, h_roll, h_pitch, h_pos, h_dvel, h_slide = draws.noise

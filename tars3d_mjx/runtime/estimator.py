@@ -107,7 +107,7 @@ class ComplementaryEstimator:
     predicted = self._vel + acc_world * self.dt_s - lever  # the centre's, from the IMU alone
     best = None
     for leg in range(len(points)):
-      if points[leg, 2] - points[lowest, 2] > self.contact_window_m:  # never the lowest itself
+      if points[leg, 2] - points[lowest, 2] > self.contact_window_m:  # (the lowest always qualifies)
         continue
       v = np.cross(leg_angular_velocity(rot, omega, hip_vel, leg), -points[leg])
       # The contact foot's slide moves the foot along its leg's z: the axle moves the other way.
