@@ -32,6 +32,7 @@
 #   robustness_roll, robustness_walk
 #             `tars3d robustness` of each of runs/TASK_{robust,finetune,nominal}_s0 that exists, at
 #             once, into $OUT/robustness_TASK_{robust,finetune,nominal}.{json,txt}
+#             (ROBUSTNESS_KINDS: other runs, e.g. "cruise055 cruise062" for runs/TASK_cruise055_s0, ...)
 #             (benchmarks/robustness_merge.py puts them side by side); beside the training stages
 #             (PARALLEL=1) it first waits, up to ROBUSTNESS_WAIT_S (500) seconds, until those
 #             stages have kept their runs; ROBUSTNESS_S (300) seconds for the report itself, its
@@ -42,6 +43,13 @@
 #             (`--init-from`: its policy, value and normaliser; FINETUNE_INIT=RUN|POLICY.npz
 #             starts from another), seed 0 ($FINETUNE_S seconds, default ROBUST_S), kept like the
 #             robust stages' runs as runs/TASK_finetune_s0
+#   cruise_roll
+#             the randomized roll from a trained one (CRUISE_INIT, default runs/roll_robust_s0) for
+#             CRUISE_STEPS (40M) env steps, once per cruise speed of CRUISE_SPEEDS (default "0.55
+#             0.62": reward.target_speed_m_s, progress paid up to it), all at once on the card,
+#             each with CRUISE_SET more env overrides (default randomize.friction_power=3.0), kept
+#             like the robust stages' runs as runs/roll_cruiseNNN_s0 (0.55 -> roll_cruise055_s0);
+#             CRUISE_S seconds (default ROBUST_S)
 #   terrain_bench
 #             `tars3d bench` of terrain with each heightfield collider ($BENCH_VARIANTS) at 2048 and
 #             8192 envs against Brax's MJX ant, then benchmarks/physics_profile.py of roll and
@@ -313,10 +321,11 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       # One report per run, all at once (the runtime half of each in ROBUSTNESS_WORKERS processes), into
       # $OUT/robustness_TASK_KIND.{json,txt}; a run that a stage of this campaign trains is
       # reported once that stage has kept it (its exported policy).
-      for kind in robust finetune nominal; do
+      for kind in ${ROBUSTNESS_KINDS:-robust finetune nominal}; do
         (
           local stage_name=${kind/robust/randomized}_$task waited=0
-          if [[ " $STAGES " == *" $stage_name "* || ( $kind != finetune && " $STAGES " == *" robust_$task "* ) ]]; then
+          [[ $kind == cruise* ]] && stage_name=cruise_$task
+          if [[ " $STAGES " == *" $stage_name "* || ( ( $kind == robust || $kind == nominal ) && " $STAGES " == *" robust_$task "* ) ]]; then
             while [ ! -f "$OUT/runs/${task}_${kind}_s0/policy.npz" ] && [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
               sleep 5; waited=$((waited + 5))
             done
@@ -329,6 +338,21 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
         ) &
       done
       wait ;;
+    cruise_roll)
+      # One training per cruise speed, side by side on the card.
+      local speed name init=${CRUISE_INIT:-runs/roll_robust_s0}
+      [ -e "$init" ] || { echo "cruise_roll: no $init to start from" >&2; return 1; }
+      runs=()
+      export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}
+      for speed in ${CRUISE_SPEEDS:-0.55 0.62}; do
+        name=roll_cruise${speed/./}_s0
+        TARS3D_COMPILE_CACHE=/tmp/cache_$name train "$name" "${CRUISE_S:-$ROBUST_S}" --task roll --seed 0 --init-from "$init" \
+          --timesteps "${CRUISE_STEPS:-40000000}" --set reward.target_speed_m_s="$speed" ${CRUISE_SET-randomize.friction_power=3.0} ${EXTRA:-} &
+        runs+=("runs/$name")
+      done
+      wait
+      keep "${runs[@]}"
+      summarise cruise_roll "${runs[@]}" ;;
     robust_roll) robust roll ;;
     robust_walk) robust walk ;;
     randomized_roll | randomized_walk)
@@ -341,7 +365,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk startup compile_flags ppo terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk startup compile_flags ppo cruise_roll terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done
