@@ -44,12 +44,13 @@
 #             starts from another), seed 0 ($FINETUNE_S seconds, default ROBUST_S), kept like the
 #             robust stages' runs as runs/TASK_finetune_s0
 #   cruise_roll
-#             the randomized roll from a trained one (CRUISE_INIT, default runs/roll_robust_s0) for
-#             CRUISE_STEPS (40M) env steps, once per cruise speed of CRUISE_SPEEDS (default "0.55
-#             0.62": reward.target_speed_m_s, progress paid up to it), all at once on the card,
-#             each with CRUISE_SET more env overrides (default randomize.friction_power=3.0), kept
-#             like the robust stages' runs as runs/roll_cruiseNNN_s0 (0.55 -> roll_cruise055_s0);
-#             CRUISE_S seconds (default ROBUST_S)
+#             the randomized roll from a trained one (CRUISE_INIT, default runs/roll_robust_s0;
+#             CRUISE_INIT= from scratch) for CRUISE_STEPS (40M) env steps, once per cruise speed of
+#             CRUISE_SPEEDS (default "0.55 0.62": reward.target_speed_m_s, progress paid up to it),
+#             all at once on the card (CRUISE_PARALLEL=0: one after another, each alone), each with
+#             CRUISE_SET more env overrides (default randomize.friction_power=3.0), kept like the
+#             robust stages' runs as runs/${CRUISE_PREFIX}NNN_s0 (default prefix roll_cruise:
+#             0.55 -> roll_cruise055_s0); CRUISE_S seconds (default ROBUST_S)
 #   terrain_bench
 #             `tars3d bench` of terrain with each heightfield collider ($BENCH_VARIANTS) at 2048 and
 #             8192 envs against Brax's MJX ant, then benchmarks/physics_profile.py of roll and
@@ -324,7 +325,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       for kind in ${ROBUSTNESS_KINDS:-robust finetune nominal}; do
         (
           local stage_name=${kind/robust/randomized}_$task waited=0
-          [[ $kind == cruise* ]] && stage_name=cruise_$task
+          [[ $kind == cruise* || $kind == scratch* ]] && stage_name=cruise_$task
           if [[ " $STAGES " == *" $stage_name "* || ( ( $kind == robust || $kind == nominal ) && " $STAGES " == *" robust_$task "* ) ]]; then
             while [ ! -f "$OUT/runs/${task}_${kind}_s0/policy.npz" ] && [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
               sleep 5; waited=$((waited + 5))
@@ -340,14 +341,15 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       wait ;;
     cruise_roll)
       # One training per cruise speed, side by side on the card.
-      local speed name init=${CRUISE_INIT:-runs/roll_robust_s0}
-      [ -e "$init" ] || { echo "cruise_roll: no $init to start from" >&2; return 1; }
+      local speed name init=${CRUISE_INIT-runs/roll_robust_s0}
+      [ -z "$init" ] || [ -e "$init" ] || { echo "cruise_roll: no $init to start from" >&2; return 1; }
       runs=()
-      export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}
+      [ "${CRUISE_PARALLEL:-1}" = 1 ] && export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}
       for speed in ${CRUISE_SPEEDS:-0.55 0.62}; do
-        name=roll_cruise${speed/./}_s0
-        TARS3D_COMPILE_CACHE=/tmp/cache_$name train "$name" "${CRUISE_S:-$ROBUST_S}" --task roll --seed 0 --init-from "$init" \
+        name=${CRUISE_PREFIX:-roll_cruise}${speed/./}_s0
+        TARS3D_COMPILE_CACHE=/tmp/cache_$name train "$name" "${CRUISE_S:-$ROBUST_S}" --task roll --seed 0 ${init:+--init-from "$init"} \
           --timesteps "${CRUISE_STEPS:-40000000}" --set reward.target_speed_m_s="$speed" ${CRUISE_SET-randomize.friction_power=3.0} ${EXTRA:-} &
+        [ "${CRUISE_PARALLEL:-1}" = 1 ] || wait $!
         runs+=("runs/$name")
       done
       wait
