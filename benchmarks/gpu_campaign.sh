@@ -322,6 +322,8 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       # One report per run, all at once (the runtime half of each in ROBUSTNESS_WORKERS processes), into
       # $OUT/robustness_TASK_KIND.{json,txt}; a run that a stage of this campaign trains is
       # reported once that stage has kept it (its exported policy).
+      # Several reports share the card: each takes a share of its memory, not JAX's default 75 %.
+      export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.2}
       for kind in ${ROBUSTNESS_KINDS:-robust finetune nominal}; do
         (
           local stage_name=${kind/robust/randomized}_$task waited=0
