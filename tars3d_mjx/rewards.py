@@ -72,6 +72,13 @@ def _cost_joint_limit(dof_pos_scaled, soft_limit):
   return jnp.sum(jnp.maximum(jnp.abs(dof_pos_scaled) - soft_limit, 0.0), axis=-1)
 
 
+def traction_excess(normal, tangential, margin):
+  """The tangential contact force beyond `margin` x the normal force, summed over contacts
+  ([..., contacts] -> [...]): the traction a gait asks of the floor past what a floor of
+  friction `margin` could give. 0 for a gait that stays inside that smaller cone."""
+  return jnp.sum(jnp.maximum(tangential - margin * normal, 0.0), axis=-1)
+
+
 def _reward_spin(axle_rate_rad_s, max_rate_rad_s):
   """The paper's angular-velocity reward for rolling: forward wheel rate about the axle."""
   return jnp.clip(axle_rate_rad_s, -max_rate_rad_s, max_rate_rad_s)
@@ -137,8 +144,10 @@ def terms(
   joint_soft_limit,
   spin_max_rad_s,
   progress_cap=0.0,
+  traction=0.0,
 ) -> dict:
-  """All unscaled terms, each [...]."""
+  """All unscaled terms, each [...]; `traction` is the env's `traction_excess` in body weights
+  (0 where reward.scales.traction is 0: the env then does not compute it)."""
   return {
     "progress": _reward_progress(potential_now, potential_prev, progress_cap),
     "alive": _reward_alive(up_proj),
@@ -149,12 +158,13 @@ def terms(
     "dof_at_limit": _cost_dof_at_limit(dof_pos_scaled),
     "joint_limit": _cost_joint_limit(dof_pos_scaled, joint_soft_limit),
     "spin": _reward_spin(axle_rate_rad_s, spin_max_rad_s),
+    "traction": jnp.zeros_like(up_proj) + traction,
   }
 
 
-TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit", "joint_limit", "spin")
+TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit", "joint_limit", "spin", "traction")
 # Scales <= 0: a positive one would pay for the cost (wrong_mode: the transform task's own).
-COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit", "wrong_mode")
+COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit", "traction", "wrong_mode")
 
 
 def check_scales(scales: Mapping) -> None:

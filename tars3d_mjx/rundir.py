@@ -314,6 +314,9 @@ ADDED_ENV_KEYS = {
   "randomize.imu_tilt_model": "fields",
   # Runs before the friction draws leaned toward the slippery edge drew it uniformly.
   "randomize.friction_power": 1.0,
+  # Runs before the traction cost had none.
+  "reward.scales.traction": 0.0,
+  "reward.traction_margin": 0.5,
   # Transform runs before the cost of staying in the other mode had none (None: not a transform run).
   "reward.scales.wrong_mode": lambda cfg: 0.0 if "command" in cfg else None,
 }

@@ -11,8 +11,10 @@ import pytest
 
 import tars3d_mjx
 from tars3d_mjx import constants as c
-from tars3d_mjx import rewards
+from tars3d_mjx import compat, rewards
 from tars3d_mjx.observation import OBS_SIZE, OBS_SLICES
+
+mjx = compat.import_mjx()
 
 
 @pytest.mark.parametrize("name", tars3d_mjx.ENV_NAMES)
@@ -280,6 +282,7 @@ def _isaaclab_terms_from_raw_states(m, before, after, action, target_xy, cfg, up
     "dof_at_limit": np.sum(dof_pos_scaled > 0.98, -1).astype(float),
     "joint_limit": np.sum(np.maximum(np.abs(dof_pos_scaled) - cfg.reward.joint_soft_limit, 0), -1),
     "spin": np.clip(axle_rate, -cfg.reward.spin_max_rad_s, cfg.reward.spin_max_rad_s),
+    "traction": np.zeros(len(a)),  # off (scale 0) in every default: the env does not compute it
   }
 
 
@@ -392,3 +395,66 @@ def test_reset_forward_is_mjx_forward_for_what_a_reset_state_is_read_for():
   after_lite, after_full = step(m, lite), step(m, full)
   for name in ("qpos", "qvel", "qacc", "actuator_force"):
     np.testing.assert_array_equal(np.asarray(getattr(after_lite, name)), np.asarray(getattr(after_full, name)), name)
+
+
+def _settled_roll_state(compiled_env, steps=30):
+  env, reset, step = compiled_env("roll")
+  state = reset(jax.random.split(jax.random.PRNGKey(3), NUM_ENVS))
+  for i in range(steps):
+    state = step(state, jnp.full((NUM_ENVS, env.action_size), 0.6 * np.sin(i / 4)))
+  return env, state
+
+
+def test_contact_forces_decode_the_pyramid_as_mujoco_does(compiled_env):
+  """`contact_forces` of MJX's data equals C MuJoCo's `mj_contactForce` on the same data
+  (mjx.get_data), contact by contact; MJX's candidate contacts out of reach carry nothing."""
+  from tars3d_mjx.envs.base import contact_forces
+
+  env, state = _settled_roll_state(compiled_env)
+  one = jax.tree_util.tree_map(lambda x: x[0], state.pipeline_state)
+  normal, tangential = map(np.asarray, jax.jit(contact_forces)(one))
+  md = mjx.get_data(env.mj_model, one)
+  assert md.ncon >= 1
+  f6 = np.zeros(6)
+  geom, pos = np.asarray(one._impl.contact.geom), np.asarray(one._impl.contact.pos)
+  matched = []
+  for i in range(md.ncon):
+    mujoco.mj_contactForce(env.mj_model, md, i, f6)
+    # The same contact in MJX's fixed list: its geom pair (a foot may touch at several points)
+    # and position.
+    gap = np.linalg.norm(pos - md.contact[i].pos, axis=1) + 1e3 * np.any(geom != md.contact[i].geom, axis=1)
+    k = int(np.argmin(gap))
+    assert gap[k] < 1e-6
+    np.testing.assert_allclose(normal[k], f6[0], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(tangential[k], np.hypot(f6[1], f6[2]), rtol=1e-4, atol=1e-5)
+    matched.append(k)
+  assert normal.sum() > 0.5 * env._weight_n  # it stands on those contacts
+  idle = [k for k in range(len(geom)) if k not in matched]
+  np.testing.assert_array_equal(normal[idle], 0.0)
+
+
+def test_traction_excess_counts_only_the_force_past_the_margin():
+  normal = jnp.array([[2.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
+  tangential = jnp.array([[1.5, 0.2, 0.0], [0.5, 0.6, 0.1]])
+  np.testing.assert_allclose(rewards.traction_excess(normal, tangential, 0.5), [0.5, 0.1], atol=1e-6)
+  np.testing.assert_allclose(rewards.traction_excess(normal, tangential, 0.0), [1.7, 1.2], atol=1e-6)
+
+
+def test_traction_cost_in_the_env_is_the_excess_in_body_weights(compiled_env):
+  """With reward.scales.traction set, the step logs scale x the excess past
+  reward.traction_margin of the contacts it ends on, over the robot's weight; a positive
+  scale (paying for traction) and a negative margin are refused."""
+  from tars3d_mjx.envs.base import contact_forces
+
+  _, settled = _settled_roll_state(compiled_env)
+  env = tars3d_mjx.make_env("roll", {"reward.scales.traction": -2.0, "reward.traction_margin": 0.3})
+  one = jax.tree_util.tree_map(lambda x: x[0], settled)
+  nxt = jax.jit(env.step)(one, jnp.full(env.action_size, 0.3))
+  normal, tangential = contact_forces(nxt.pipeline_state)
+  excess = float(rewards.traction_excess(normal, tangential, 0.3)) / (0.99 * 9.81)
+  assert excess > 0
+  np.testing.assert_allclose(float(nxt.metrics["reward/traction"]), -2.0 * excess, rtol=2e-3)
+  with pytest.raises(ValueError, match=r"reward.scales.traction = 1.0 would pay for the traction cost"):
+    tars3d_mjx.make_env("roll", {"reward.scales.traction": 1.0})
+  with pytest.raises(ValueError, match=r"reward.traction_margin = -0.1 must be >= 0"):
+    tars3d_mjx.make_env("roll", {"reward.traction_margin": -0.1})

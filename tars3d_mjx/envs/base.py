@@ -37,6 +37,18 @@ from tars3d_mjx import spec as spec_lib  # noqa: E402
 from tars3d_mjx.config import apply_overrides  # noqa: E402
 
 
+def contact_forces(data):
+  """(normal [..., contacts], |tangential| [..., contacts]) of each contact's force in its own
+  frame, as `mujoco.mj_contactForce` decodes it from the solver's pyramidal rows: condim 3, a
+  pair of opposing edges per friction direction (the robot's every geom). One env's data (vmap
+  it for a batch). MJX keeps every candidate contact; one out of reach has no force."""
+  contact = data._impl.contact
+  pyramid = data._impl.efc_force[contact.efc_address[:, None] + jnp.arange(4)]  # [contacts, 4]
+  mu = contact.friction[:, :2]
+  tangential = jnp.stack([pyramid[..., 0] - pyramid[..., 1], pyramid[..., 2] - pyramid[..., 3]], axis=-1) * mu
+  return pyramid.sum(axis=-1), jnp.linalg.norm(tangential, axis=-1)
+
+
 def default_config() -> ml_collections.ConfigDict:
   """Config shared by all tasks; a fresh ConfigDict each call.
 
@@ -103,8 +115,14 @@ def default_config() -> ml_collections.ConfigDict:
           "dof_at_limit": -1.0,
           "joint_limit": 0.0,
           "spin": 0.0,
+          # Cost of the tangential contact force past reward.traction_margin x the normal force,
+          # in body weights (rewards.traction_excess): 0 (off) in every task's default.
+          "traction": 0.0,
         },
         "death_cost": -2.0,
+        # The friction coefficient whose cone the traction cost holds a gait inside: 0.5, the
+        # slippery edge of the randomized floor (a gait that needs no more grips that floor too).
+        "traction_margin": 0.5,
         "dof_vel_scale": 0.2,
         "joint_soft_limit": 0.95,  # scaled units: the paper's joint-limit penalty starts here
         "spin_max_rad_s": 10.0,
@@ -240,6 +258,11 @@ class Tars3dEnv(Env):
     rewards.check_scales(cfg.reward.scales)
     self._potential_dt = c.PHYSICS_DT_S if cfg.reward.progress_dt == "physics" else c.CONTROL_DT_S
     m = self._mj_model
+    if cfg.reward.traction_margin < 0:
+      raise ValueError(f"reward.traction_margin = {cfg.reward.traction_margin} must be >= 0 (a friction coefficient)")
+    if cfg.reward.scales.traction and m.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
+      raise ValueError("reward.scales.traction reads pyramidal contact forces; the model's cone is elliptic")
+    self._weight_n = float(m.body_mass.sum() * np.linalg.norm(m.opt.gravity))
     name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)
     self._leg_ids = np.array([name2id(mujoco.mjtObj.mjOBJ_BODY, b) for b in c.LEG_BODIES])
     self._axle_site = name2id(mujoco.mjtObj.mjOBJ_SITE, c.AXLE_SITE)
@@ -475,6 +498,11 @@ class Tars3dEnv(Env):
     """The observation's command fields [COMMAND_SIZE], or None for a task without a command."""
     return None
 
+  def _traction_excess(self, data):
+    """rewards.traction_excess of the last physics step's contacts, in body weights."""
+    normal, tangential = contact_forces(data)
+    return rewards.traction_excess(normal, tangential, self._config.reward.traction_margin) / self._weight_n
+
   def _reward_terms(self, inputs: dict, data, kin, info) -> tuple[dict, dict]:
     """(unscaled reward terms, info) from the inputs of `rewards.terms`; a task may reweigh
     them, add its own and update its state in info."""
@@ -590,6 +618,7 @@ class Tars3dEnv(Env):
         joint_soft_limit=cfg.reward.joint_soft_limit,
         spin_max_rad_s=cfg.reward.spin_max_rad_s,
         progress_cap=cfg.reward.target_speed_m_s * self._dt / self._potential_dt,
+        traction=self._traction_excess(data) if cfg.reward.scales.traction else 0.0,
       ),
       data,
       kin,
