@@ -162,7 +162,18 @@ def terms(
   }
 
 
-TERM_NAMES = ("progress", "alive", "up", "heading", "actions", "energy", "dof_at_limit", "joint_limit", "spin", "traction")
+TERM_NAMES = (
+  "progress",
+  "alive",
+  "up",
+  "heading",
+  "actions",
+  "energy",
+  "dof_at_limit",
+  "joint_limit",
+  "spin",
+  "traction",
+)
 # Scales <= 0: a positive one would pay for the cost (wrong_mode: the transform task's own).
 COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit", "traction", "wrong_mode")
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import tars3d_mjx
-from tars3d_mjx import constants as c
 from tars3d_mjx import compat, rewards
+from tars3d_mjx import constants as c
 from tars3d_mjx.observation import OBS_SIZE, OBS_SLICES
 
 mjx = compat.import_mjx()
