@@ -850,6 +850,7 @@ def traction_section() -> str:
       rows,
     )
     + "\n\n"
+    + (data["note"] + "\n\n" if data.get("note") else "")
     + _source(data["card"], data["date"], data["command"], path)
   )
 
@@ -1150,24 +1151,14 @@ def results_page() -> str:
     "another seed of the randomness: it walks more slowly and falls more; the shipped walk policy stays the H100 one.",
     "",
     curve_section(
-      "roll_robust_h200",
-      "Roll with domain randomization on one H200: the default `tars3d train --task roll` with 80M steps, from "
-      "scratch (the first part of the `policies/roll_robust` training, sharing the card with a transform training)",
-      H200,
-      "2026-12-22",
-      next(p for p in cards if p["name"] == "roll_robust")["command"],
-    ),
-    "",
-    curve_section(
-      "roll_finetune_h100",
-      "Roll with domain randomization on one H100: 40M more steps from the run above (`--init-from`), with the "
-      "friction draws leaning further to the slippery edge (`--set randomize.friction_power=3.0`; the "
-      "`policies/roll_robust` run, sharing the card with a transform training)",
+      "roll_robust_h100",
+      "Roll with domain randomization, a cruise speed and a traction cost on one H100, alone on the card (the "
+      "`policies/roll_robust` run): the default `tars3d train --task roll` with progress paid up to 0.62 m/s, the "
+      "friction draws leaning further to the slippery edge and the tangential force past half the normal force "
+      "costed, 100M steps from scratch",
       H100,
       "2026-12-22",
-      "tars3d train --task roll --init-from runs/roll_robust_s0 --out runs/roll_finetune_s0 --set randomize.friction_power=3.0\n"
-      '# as run: PARALLEL=1 MEM_FRACTION=0.4 RESUME=1 STAGES="transform finetune_roll" FINETUNE_INIT=runs/roll_robust_s0 '
-      'FINETUNE_S=330 ROBUST_ARGS_roll="--set randomize.friction_power=3.0" TRANSFORM_S=330 bash benchmarks/gpu_campaign.sh',
+      next(p for p in cards if p["name"] == "roll_robust")["command"],
     ),
     "",
     curve_section(

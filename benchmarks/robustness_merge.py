@@ -2,8 +2,8 @@
 campaign's robustness stages) side by side in one report, as `tars3d robustness RUN RUN ...`
 writes it, with its plot.
 
-  python3 benchmarks/robustness_merge.py A.json B.json --json robustness_roll_h200.json \
-      --plot robustness_roll_h200.png [--title T] [--note N] [--card C] [--command C]
+  python3 benchmarks/robustness_merge.py A.json B.json --json robustness_roll_h100.json \
+      --plot robustness_roll_h100.png [--title T] [--note N] [--card C] [--command C]
 """
 
 from __future__ import annotations

@@ -11,6 +11,9 @@
   and once after each epoch. That function is private, so the hook checks the Brax version.
 - MuJoCo's `mujoco.mjx` prints "Failed to import warp" twice on import when the optional
   `warp-lang` is not installed; `import_mjx()` imports it with that message kept quiet.
+- MJX 3.17's JAX implementation keeps its contacts and constraint forces in `Data._impl`,
+  which the public `mjx.Data` does not expose (`mjx.get_data` copies them into a C `MjData`,
+  one env at a time, off the device); `mjx_contact_solution` reads them there.
 - XLA's CPU fusion emitters compile MJX's programs about twice as slowly as its older code
   generation: `tars3d_mjx/__init__.py` (`_fast_cpu_compile`) selects the older one where the
   installed jaxlib's XLA has the flag.
@@ -41,6 +44,14 @@ def import_mjx():
   from mujoco import mjx
 
   return mjx
+
+
+def mjx_contact_solution(data):
+  """(efc_address [contacts], efc_force [rows], friction [contacts, 5]) of one MJX Data (JAX
+  implementation): each candidate contact's first constraint row, the solver's force on every
+  row, and each contact's friction coefficients."""
+  impl = data._impl
+  return impl.contact.efc_address, impl.efc_force, impl.contact.friction
 
 
 # Brax's PPO pmaps its epochs over this axis name (brax.training.agents.ppo.train._PMAP_AXIS_NAME).

@@ -42,9 +42,9 @@ def contact_forces(data):
   frame, as `mujoco.mj_contactForce` decodes it from the solver's pyramidal rows: condim 3, a
   pair of opposing edges per friction direction (the robot's every geom). One env's data (vmap
   it for a batch). MJX keeps every candidate contact; one out of reach has no force."""
-  contact = data._impl.contact
-  pyramid = data._impl.efc_force[contact.efc_address[:, None] + jnp.arange(4)]  # [contacts, 4]
-  mu = contact.friction[:, :2]
+  address, efc_force, friction = compat.mjx_contact_solution(data)
+  pyramid = efc_force[address[:, None] + jnp.arange(4)]  # [contacts, 4]
+  mu = friction[:, :2]
   tangential = jnp.stack([pyramid[..., 0] - pyramid[..., 1], pyramid[..., 2] - pyramid[..., 3]], axis=-1) * mu
   return pyramid.sum(axis=-1), jnp.linalg.norm(tangential, axis=-1)
 
