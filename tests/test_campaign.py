@@ -172,3 +172,40 @@ def test_the_compile_flags_stage_trains_once_per_flag_set_each_on_its_own_cache(
     f"[] [/tmp/cache_flags_base] -m tars3d_mjx.cli train --out runs/flags_base {tail}",
     f"[--xla_a=1 --xla_b=0] [/tmp/cache_flags_fast] -m tars3d_mjx.cli train --out runs/flags_fast {tail}",
   ]
+
+
+def test_the_cruise_stage_trains_once_per_speed_from_its_start_or_from_scratch(tmp_path):
+  env = {"STAGES": "cruise_roll", "CRUISE_SPEEDS": "0.55 0.62", "CRUISE_STEPS": "1000"}
+  (tmp_path / "runs" / "roll_robust_s0").mkdir(parents=True)
+  trains = _stage_trains(tmp_path, env, echo="[$XLA_PYTHON_CLIENT_MEM_FRACTION] $@")
+  assert sorted(trains) == [
+    f"[0.3] -m tars3d_mjx.cli train --out runs/roll_cruise{tag}_s0 --task roll --seed 0 --init-from runs/roll_robust_s0 "
+    f"--timesteps 1000 --set reward.target_speed_m_s={speed} randomize.friction_power=3.0"
+    for tag, speed in (("055", "0.55"), ("062", "0.62"))
+  ]
+  # From scratch, one after another each alone on the card (JAX's own memory share), other overrides.
+  scratch = {
+    **env,
+    "CRUISE_INIT": "",
+    "CRUISE_PARALLEL": "0",
+    "CRUISE_PREFIX": "roll_t",
+    "CRUISE_SPEEDS": "0.6",
+    "CRUISE_SET": "reward.scales.traction=-1.0",
+  }
+  assert _stage_trains(tmp_path, scratch, echo="[$XLA_PYTHON_CLIENT_MEM_FRACTION] $@") == [
+    "[] -m tars3d_mjx.cli train --out runs/roll_t06_s0 --task roll --seed 0 --timesteps 1000 "
+    "--set reward.target_speed_m_s=0.6 reward.scales.traction=-1.0"
+  ]
+
+
+def test_the_robustness_stage_reports_the_named_runs_each_with_a_share_of_the_card(tmp_path):
+  for name in ("roll_cruise055_s0", "roll_nominal_s0"):
+    (tmp_path / "runs" / name).mkdir(parents=True)
+    (tmp_path / "runs" / name / "config.json").write_text("{}")
+  env = {"STAGES": "robustness_roll", "ROBUSTNESS_KINDS": "cruise055 missing", "ROBUSTNESS_WORKERS": "3"}
+  _stage_trains(tmp_path, env, echo="[$XLA_PYTHON_CLIENT_MEM_FRACTION] $@")
+  calls = (tmp_path / "args").read_text().splitlines()
+  reports = [line for line in calls if " robustness " in line]
+  assert reports == [
+    f"[0.2] -m tars3d_mjx.cli robustness runs/roll_cruise055_s0 --workers 3 --json {tmp_path}/out/robustness_roll_cruise055.json"
+  ]
