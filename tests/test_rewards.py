@@ -100,6 +100,7 @@ def test_matches_isaaclab_on_random_inputs():
     "dof_at_limit": -1.0,
     "joint_limit": 0.0,
     "spin": 0.0,
+    "traction": 0.0,
   }
   total, scaled = rewards.combine(unscaled, scales, terminated, w["death"])
   # Potentials are ~1e5 in float32: the progress difference carries ~1e-2 rounding.
