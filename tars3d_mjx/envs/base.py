@@ -38,7 +38,7 @@ from tars3d_mjx.config import apply_overrides  # noqa: E402
 
 
 def contact_forces(data):
-  """(normal [..., contacts], |tangential| [..., contacts]) of each contact's force in its own
+  """(normal [contacts], |tangential| [contacts]) of each contact's force in its own
   frame, as `mujoco.mj_contactForce` decodes it from the solver's pyramidal rows: condim 3, a
   pair of opposing edges per friction direction (the robot's every geom). One env's data (vmap
   it for a batch). MJX keeps every candidate contact; one out of reach has no force."""
