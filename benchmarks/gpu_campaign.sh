@@ -32,7 +32,8 @@
 #   robustness_roll, robustness_walk
 #             `tars3d robustness` of each of runs/TASK_{robust,finetune,nominal}_s0 that exists, at
 #             once, into $OUT/robustness_TASK_{robust,finetune,nominal}.{json,txt}
-#             (ROBUSTNESS_KINDS: other runs, e.g. "cruise055 cruise062" for runs/TASK_cruise055_s0, ...)
+#             (ROBUSTNESS_KINDS: other runs, e.g. "cruise055 cruise062" for runs/TASK_cruise055_s0, ...,
+#             which the cruise stage trains)
 #             (benchmarks/robustness_merge.py puts them side by side); beside the training stages
 #             (PARALLEL=1) it first waits, up to ROBUSTNESS_WAIT_S (500) seconds, until those
 #             stages have kept their runs; ROBUSTNESS_S (300) seconds for the report itself, its
@@ -326,8 +327,12 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.2}
       for kind in ${ROBUSTNESS_KINDS:-robust finetune nominal}; do
         (
-          local stage_name=${kind/robust/randomized}_$task waited=0
-          [[ $kind == cruise* || $kind == scratch* ]] && stage_name=cruise_$task
+          local stage_name waited=0
+          case $kind in  # the stage that trains runs/TASK_KIND_s0: a kind of its own comes from cruise_TASK
+            robust) stage_name=randomized_$task ;;
+            finetune | nominal) stage_name=${kind}_$task ;;
+            *) stage_name=cruise_$task ;;
+          esac
           if [[ " $STAGES " == *" $stage_name "* || ( ( $kind == robust || $kind == nominal ) && " $STAGES " == *" robust_$task "* ) ]]; then
             while [ ! -f "$OUT/runs/${task}_${kind}_s0/policy.npz" ] && [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
               sleep 5; waited=$((waited + 5))
