@@ -21,6 +21,14 @@
 #             first epoch (compiling) beside the second (running), timing.json and metrics.jsonl as
 #             $OUT/flags_NAME_*; FLAGS_S (120) seconds per run
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
+#   ppo_search
+#             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
+#             PPO settings, e.g. "kl02|desired_kl=0.02"; default: the config, a
+#             higher desired KL, twice the minibatches, twice the passes, half the unroll, less
+#             entropy), seed SEARCH_SEED (10: not one of the roll stage's), SEARCH_STEPS (30M) env
+#             steps in 5.08M-step epochs, all at once on the card: Brax's evaluation after each
+#             epoch per env step (learning per sample; the wall times are shared, not comparable);
+#             SEARCH_S (420) seconds, SEARCH_MEM_FRACTION (0.11) of the card's memory each
 #   robust_roll, robust_walk
 #             the default `tars3d train` (the full config: domain randomization) and the same with
 #             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
@@ -242,6 +250,24 @@ stage() {  # NAME: one stage
       done <<< "${COMPILE_FLAGS:-base|
 autotune0|--xla_gpu_autotune_level=0
 nofusionautotune|--xla_gpu_experimental_enable_fusion_autotuner=false}" ;;
+    ppo_search)
+      local name args
+      runs=()
+      export XLA_PYTHON_CLIENT_MEM_FRACTION=${SEARCH_MEM_FRACTION:-0.11}
+      while IFS='|' read -r name args; do
+        [ -n "$name" ] || continue
+        TARS3D_COMPILE_CACHE=/tmp/cache_search_$name train "search_${name}_s${SEARCH_SEED:-10}" "${SEARCH_S:-420}" --task roll \
+          --seed "${SEARCH_SEED:-10}" --timesteps "${SEARCH_STEPS:-30000000}" --ppo num_evals=7 $args ${EXTRA:-} &
+        runs+=("runs/search_${name}_s${SEARCH_SEED:-10}")
+      done <<< "${PPO_VARIANTS:-config|
+kl02|desired_kl=0.02
+minibatch16|num_minibatches=16 batch_size=512
+passes8|num_updates_per_batch=8
+unroll10|unroll_length=10
+entropy1e3|entropy_cost=0.001}"
+      wait
+      unset XLA_PYTHON_CLIENT_MEM_FRACTION
+      summarise ppo_search "${runs[@]}" ;;
     ppo)
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
@@ -374,7 +400,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk startup compile_flags ppo cruise_roll terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk startup compile_flags ppo ppo_search cruise_roll terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

@@ -82,6 +82,25 @@ def build_observation(xp, inputs: ObservationInputs, angular_velocity_scale: flo
   return xp.concatenate(parts, axis=-1)
 
 
+def stack_history(xp, frame, previous, history_steps: int):
+  """The policy's observation with `history_steps` earlier frames, newest first:
+  [..., (history_steps + 1) x frame size]. `previous` is the last such stack, or None at an
+  episode's start, where every earlier frame is this one. The env and the robot runtime both
+  stack through here, so the policy sees the same history in training and on the robot."""
+  if history_steps == 0:
+    return frame
+  if previous is None:
+    return xp.concatenate([frame] * (history_steps + 1), axis=-1)
+  return xp.concatenate([frame, previous[..., : history_steps * frame.shape[-1]]], axis=-1)
+
+
+def check_history_steps(value) -> int:
+  """`obs.history_steps` as an int, or a ValueError naming the bad value."""
+  if isinstance(value, bool) or int(value) != value or value < 0:
+    raise ValueError(f"obs.history_steps = {value!r} must be a whole number >= 0 (0: the current observation only)")
+  return int(value)
+
+
 def base_pitch(xp, obs):
   """The IMU leg's rotation about the axle (rad, in (-pi, pi]), read back from observations
   [..., OBS_SIZE]."""

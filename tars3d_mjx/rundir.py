@@ -295,6 +295,7 @@ def tuples(value):
 ADDED_ENV_KEYS = {
   "termination.min_up_proj": 0.0,  # walk's "went over its feet" fall; runs before it had none
   "reward.target_speed_m_s": 0.0,  # uncapped progress, as before the key existed
+  "obs.history_steps": 0,  # the current observation alone, as before the key existed
   "reward.progress_dt": "control",  # progress paid the speed itself before IsaacLab's form
   "physics.solver_iterations": 2,  # the solver settings before they were config keys
   "physics.max_contact_points": 8,

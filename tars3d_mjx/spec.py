@@ -31,6 +31,9 @@ class TaskSpec:
   # A commanded policy's target speed per mode (modes.MODES: walk, roll; m/s); empty for a
   # single-task policy. Files exported before the command existed lack it.
   command_speeds_m_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+  # Earlier frames the policy's observation ends with (observation.stack_history; the env's
+  # obs.history_steps); files exported before the history existed lack it: 0.
+  obs_history_steps: int = 0
 
   @property
   def takes_command(self) -> bool:
@@ -57,6 +60,7 @@ class TaskSpec:
       "angular_velocity_scale": float,
       "dof_vel_scale": float,
       "control_dt_s": float,
+      "obs_history_steps": int,
     }
     names = set(data.keys() if hasattr(data, "keys") else data.files)
     return cls(
@@ -69,7 +73,11 @@ class TaskSpec:
 
 
 FIELDS = tuple(f.name for f in dataclasses.fields(TaskSpec))
-REQUIRED_FIELDS = tuple(f.name for f in dataclasses.fields(TaskSpec) if f.default_factory is dataclasses.MISSING)
+REQUIRED_FIELDS = tuple(
+  f.name
+  for f in dataclasses.fields(TaskSpec)
+  if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+)
 
 
 @dataclass(frozen=True)
@@ -152,6 +160,8 @@ def check_against_robot(spec: TaskSpec, limits: RobotLimits | None = None, tol: 
     value = getattr(spec, name)
     if not (np.isfinite(value) and value > 0):
       raise ValueError(f"{name} = {value} must be positive and finite")
+  if not 0 <= spec.obs_history_steps <= 100:
+    raise ValueError(f"obs_history_steps = {spec.obs_history_steps} must be in 0..100")
   speeds = np.asarray(spec.command_speeds_m_s, float)
   if speeds.size and (speeds.shape != (2,) or not np.all(np.isfinite(speeds)) or np.any(speeds < 0)):
     raise ValueError(f"command_speeds_m_s {speeds.tolist()} must be two speeds >= 0 (walk, roll) or empty")

@@ -158,6 +158,11 @@ def init_from_policy_file(path, env, ppo_cfg, ppo_overrides=None) -> tuple[dict,
       f"{where}: its policy observes {layout}, the {env.__class__.__name__.lower()} env {tuple(env.observation_layout)}"
     )
   spec_lib.check_same_action_mapping(policy.spec, env.task_spec, where)
+  if policy.spec.obs_history_steps != env.observation_history_steps:
+    raise ValueError(
+      f"{where}: its policy sees {policy.spec.obs_history_steps} earlier observation(s), the env "
+      f"{env.observation_history_steps} (obs.history_steps)"
+    )
   hidden = tuple(int(k.shape[1]) for k in policy.kernels[:-1])
   for key, value in (("policy_layers", hidden), ("normalize_observations", True)):
     given = (ppo_overrides or {}).get(key)
@@ -285,7 +290,8 @@ def takes_command_after(env, obs_size: int) -> bool:
 
   layout = tuple(env.observation_layout)
   n = len(modes.COMMAND_LAYOUT)
-  return layout[-n:] == modes.COMMAND_LAYOUT and sum(size for _, size in layout[:-n]) == obs_size
+  single_frame = env.observation_history_steps == 0  # a history interleaves the command with the frames
+  return single_frame and layout[-n:] == modes.COMMAND_LAYOUT and sum(size for _, size in layout[:-n]) == obs_size
 
 
 def widen_observation(tree: dict, at: int, extra: int) -> dict:

@@ -132,7 +132,13 @@ def default_config() -> ml_collections.ConfigDict:
         # progress pays (substeps x speed); "control", the control period, so it pays the speed.
         "progress_dt": "physics",
       },
-      "obs": {"angular_velocity_scale": 0.25},
+      "obs": {
+        "angular_velocity_scale": 0.25,
+        # Earlier observations the policy also sees, newest first (observation.stack_history): a
+        # history lets it tell what one reading cannot, such as how the floor answered its last
+        # actions (slip) or how late the servos follow. 0: the current observation alone.
+        "history_steps": 0,
+      },
       "termination": {
         "min_axle_height_m": 0.08,  # below: lying down
         "max_axle_tilt_deg": 35.0,  # beyond: tipped over sideways
@@ -249,6 +255,7 @@ class Tars3dEnv(Env):
     self._mjx_step = jax.jit(_with_collider(mjx.step, self._collider))
     self._mjx_reset_forward = jax.jit(_with_collider(reset_forward, self._collider))
     self._randomized = bool(cfg.randomize.enabled)
+    self._history_steps = obs_lib.check_history_steps(cfg.obs.history_steps)
     randomize.check_config(cfg.randomize)
     # The env's own draw ranges, also read when traced (a robustness case swaps them).
     self.draws = randomize.env_draws(cfg.randomize, c.CONTROL_DT_S)
@@ -337,16 +344,27 @@ class Tars3dEnv(Env):
     return obs_lib.OBS_LAYOUT
 
   @property
+  def observation_history_steps(self) -> int:
+    """Earlier frames (`observation_layout` each) the policy's observation ends with."""
+    return self._history_steps
+
+  @property
+  def observation_frame_size(self) -> int:
+    """The size of one frame of the policy's observation: the fields of `observation_layout`."""
+    return sum(size for _, size in self.observation_layout)
+
+  @property
   def observation_size(self):
     size = self.policy_observation_size
     if self.privileged_critic:
-      return {"state": (size,), "privileged_state": (size + randomize.PRIVILEGED_SIZE,)}
+      return {"state": (size,), "privileged_state": (self.observation_frame_size + randomize.PRIVILEGED_SIZE,)}
     return size
 
   @property
   def policy_observation_size(self) -> int:
-    """The size of what the policy sees (the robot's measurements), whatever the critic sees."""
-    return sum(size for _, size in self.observation_layout)
+    """The size of what the policy sees (the robot's measurements, with their history), whatever
+    the critic sees."""
+    return self.observation_frame_size * (self._history_steps + 1)
 
   @staticmethod
   def policy_obs(obs):
@@ -382,6 +400,7 @@ class Tars3dEnv(Env):
       angular_velocity_scale=float(cfg.obs.angular_velocity_scale),
       dof_vel_scale=float(cfg.reward.dof_vel_scale),
       control_dt_s=float(self._dt),
+      obs_history_steps=self._history_steps,
     )
 
   # ------------------------------------------------------------------ ids and poses, by name
@@ -554,7 +573,7 @@ class Tars3dEnv(Env):
       info["latency"], info["imu_bias"] = randomize.draw_episode(self.draws, k_episode)
       info["action_queue"] = jnp.zeros((self._config.randomize.latency_steps + 1, self.action_size))
     info.update(self._command_reset(k_episode_command(rng)))
-    obs = self._observation(data, kin, info, self._projections(data, kin, info))
+    obs = self._observation(data, kin, info, self._projections(data, kin, info), previous=None)
     metrics = {f"reward/{name}": jnp.zeros(()) for name in self.REWARD_TERMS}
     metrics.update({"forward_speed": jnp.zeros(()), "nonfinite": jnp.zeros(()), "distance": jnp.zeros(())})
     return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
@@ -627,7 +646,9 @@ class Tars3dEnv(Env):
     reward, scaled = rewards.combine(unscaled, cfg.reward.scales, fallen, cfg.reward.death_cost)
     reward = jnp.where(finite, reward, 0.0)
     done = (fallen | ~finite).astype(jnp.float32)
-    obs = self._observation(data, kin, info, proj)
+    # A fresh start's observation is its reset's (Brax's auto-reset puts it back), whose history
+    # is that first frame alone: the stack never reaches into the episode before.
+    obs = self._observation(data, kin, info, proj, previous=self.policy_obs(state.obs))
     metrics = dict(state.metrics)  # wrappers may keep their own entries here
     metrics.update({f"reward/{name}": value for name, value in scaled.items()})
     metrics["forward_speed"] = kin.lin_vel_b[0]
@@ -668,7 +689,15 @@ class Tars3dEnv(Env):
       last_action=info["last_action"],
     )
 
-  def _observation(self, data, kin, info, proj):
+  def _observation(self, data, kin, info, proj, previous):
+    """The observation after `previous` (the last one's policy part; None at reset): the policy's
+    frame stacked on its history (`obs.history_steps`), and with a privileged critic its own."""
+    measured, privileged = self._frames(data, kin, info, proj)
+    stacked = obs_lib.stack_history(jnp, measured, previous, self._history_steps)
+    return stacked if privileged is None else {"state": stacked, "privileged_state": privileged}
+
+  def _frames(self, data, kin, info, proj):
+    """(what the robot measures now [frame], the critic's privileged observation or None)."""
     inputs = self._inputs(data, kin, info, proj)
     cfg = self._config
     command = self._command_obs(info)
@@ -678,7 +707,7 @@ class Tars3dEnv(Env):
       return out if command is None else jnp.concatenate([out, command])
 
     if not self._randomized:
-      return build(inputs)
+      return build(inputs), None
     tilt_in_fields = cfg.randomize.imu_tilt_model == "fields"
     if not tilt_in_fields:  # what a tilted board measures: the orientation-derived inputs again
       tilted = self._kinematics(data, imu_bias=info["imu_bias"])
@@ -690,6 +719,6 @@ class Tars3dEnv(Env):
     )
     measured = build(noisy)
     if not cfg.randomize.privileged_critic:
-      return measured
+      return measured, None
     privileged = randomize.privileged_values(self.sys, info["latency"], info["imu_bias"])
-    return {"state": measured, "privileged_state": jnp.concatenate([build(inputs), privileged])}
+    return measured, jnp.concatenate([build(inputs), privileged])

@@ -174,6 +174,7 @@ def run(
   estimator = ComplementaryEstimator(start_xy=tuple(start_xy))
   target_xy = start_xy + spec.target_distance_m * spec.target_dir
   last_action = np.zeros(len(targets))
+  stacked = None  # the last observation with its history (observation.stack_history)
   periods = []
   log = _StreamLog(log_path)
   ended = {"reason": "duration", "safe_state": None}
@@ -204,7 +205,10 @@ def run(
           truth = backend.ground_truth()
           est = dataclasses.replace(est, lin_vel=truth["lin_vel"], position=truth["centre"])
         mode = modes.schedule_at(mode_schedule, k * c.CONTROL_DT_S) if mode_schedule else None
-        obs = observe(spec, est, meas, target_xy, last_action, mode)
+        stacked = obs_lib.stack_history(
+          np, observe(spec, est, meas, target_xy, last_action, mode), stacked, spec.obs_history_steps
+        )
+        obs = stacked
         if mode is not None:
           commanded.append(mode)
           performed.append(int(modes.performed(np, np.asarray(meas.joint_pos))))

@@ -3,6 +3,7 @@
 File schema (SCHEMA_VERSION 1), every entry a numpy array:
   schema_version, obs_size, action_size, control_dt_s, layer_count, activation ("elu")
   obs_mean [obs], obs_std [obs]                    Brax running-statistics normaliser
+  obs = (obs_history_steps + 1) frames of the layout below, newest first (spec field; 0 if absent)
   layer_{i}_kernel [in, out], layer_{i}_bias [out]  policy MLP; the last layer outputs loc and scale
   obs_layout_names, obs_layout_sizes               tars3d_mjx.observation.OBS_LAYOUT, followed by
                                                    modes.COMMAND_LAYOUT for a commanded policy
@@ -114,9 +115,13 @@ class Policy:
     except KeyError as e:
       raise PolicyFileError(f"{path}: missing entry {e} of a {n}-layer network") from e
     obs_size, action_size = int(data["obs_size"]), int(data["action_size"])
-    expected_obs = sum(size for _, size in expected)
+    history = int(data["obs_history_steps"]) if "obs_history_steps" in data.files else 0
+    expected_obs = sum(size for _, size in expected) * (history + 1)
     if obs_size != expected_obs:
-      raise PolicyFileError(f"{path}: obs_size = {obs_size}; the runtime builds {expected_obs} observations")
+      raise PolicyFileError(
+        f"{path}: obs_size = {obs_size}; the runtime builds {expected_obs} observations "
+        f"({history + 1} frame(s) of {sum(size for _, size in expected)})"
+      )
     width = obs_size
     for i, (k, b) in enumerate(zip(kernels, biases)):
       if k.ndim != 2 or k.shape[0] != width or b.shape != (k.shape[1],):
