@@ -447,7 +447,7 @@ def test_a_tilted_imu_board_reads_in_the_env_as_in_the_runtime():
 
   def observe(data, info):
     kin = env._kinematics(data)
-    return env._observation(data, kin, info, env._projections(data, kin, info))
+    return env._observation(data, kin, info, env._projections(data, kin, info), previous=None)
 
   state = jax.jit(env.reset)(jax.random.PRNGKey(5))
   data = state.pipeline_state
