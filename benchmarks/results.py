@@ -686,6 +686,43 @@ def time_to_roll_section() -> str:
   )
 
 
+def ppo_search_sections() -> list[str]:
+  """Learning per sample of PPO variants of the default roll, trained at once on one card
+  (`ppo_search_<card>.json`: the ppo_search stage's summary, with each variant's settings)."""
+  out = []
+  for path in sorted(RESULTS_DIR.glob("ppo_search_*.json")):
+    data = _load(path)
+    runs = data["runs"]
+    bar = runs[0]["bar"]
+    steps = sorted({e["step"] for r in runs for e in r["evals"] if e["step"] > 0})
+    rows = []
+    for r in runs:
+      name = r["run"].removeprefix("search_").rsplit("_s", 1)[0]
+      by_step = {e["step"]: e for e in r["evals"]}
+      hit = r["first_at_bar"]
+      rows.append(
+        [f"`{name}`", data["variants"].get(name) or "(the config)"]
+        + [
+          f"{by_step[k]['speed_m_s']:.3f}" + ("" if by_step[k]["episode_length"] >= 950 else "*") if k in by_step else "—"
+          for k in steps
+        ]
+        + [f"**{hit['step'] / 1e6:.1f}M**" if hit else "not reached"]
+      )
+    out.append(
+      "## PPO settings and learning per sample (`STAGES=ppo_search`)\n\n"
+      f"The default `tars3d train --task roll` (seed {runs[0]['seed']}, not one of the time-to-roll seeds) once per "
+      "variant of its PPO settings, all at once on the card: Brax's evaluation speed (m/s) after each epoch, by env "
+      "steps, and the env steps to the first evaluation at the bar "
+      f"(>= {bar['speed_m_s']} m/s, episodes >= {bar['min_episode_fraction']:.0%} of their length; * marks an "
+      "evaluation whose episodes last under 95 % on average). The runs share the card, so their wall times say "
+      "nothing of one run alone.\n\n"
+      + _table(["variant", "PPO settings"] + [f"{k / 1e6:.1f}M" for k in steps] + ["to the bar"], rows)
+      + f"\n\n{data['note']} Commit `{data['commit']}`.\n\n"
+      + _source(data["card"], data["date"], data["command"], path)
+    )
+  return out
+
+
 def time_to_walk_section() -> str:
   """Wall time from launch to a walking policy for the default `tars3d train --task walk`, alone
   on the card (`walk_default_<card>.json`: the walk stage's summary, benchmarks/campaign_summary.py)."""
@@ -1219,6 +1256,10 @@ def results_page() -> str:
     "",
     time_to_walk_section(),
     "",
+  ]
+  for section in ppo_search_sections():
+    parts += [section, ""]
+  parts += [
     evaluate_beside_section(),
     "",
     compile_flags_section(),
