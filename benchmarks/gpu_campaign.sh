@@ -26,9 +26,10 @@
 #             PPO settings, e.g. "kl02|desired_kl=0.02"; default: the config, a
 #             higher desired KL, twice the minibatches, twice the passes, half the unroll, less
 #             entropy), seed SEARCH_SEED (10: not one of the roll stage's), SEARCH_STEPS (30M) env
-#             steps in 5.08M-step epochs, all at once on the card: Brax's evaluation after each
-#             epoch per env step (learning per sample; the wall times are shared, not comparable);
-#             SEARCH_S (420) seconds, SEARCH_MEM_FRACTION (0.11) of the card's memory each
+#             steps in 5.08M-step epochs, one after another alone on the card (SEARCH_PARALLEL=1: all at
+#             once, each with SEARCH_MEM_FRACTION (0.11) of the card's memory; seven trainings on one
+#             H100 ran six times slower in all than one): Brax's evaluation after each epoch per env
+#             step (learning per sample) and the time to the bar; SEARCH_S (150) seconds per variant
 #   robust_roll, robust_walk
 #             the default `tars3d train` (the full config: domain randomization) and the same with
 #             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
@@ -253,11 +254,12 @@ nofusionautotune|--xla_gpu_experimental_enable_fusion_autotuner=false}" ;;
     ppo_search)
       local name args
       runs=()
-      export XLA_PYTHON_CLIENT_MEM_FRACTION=${SEARCH_MEM_FRACTION:-0.11}
+      [ "${SEARCH_PARALLEL:-0}" = 1 ] && export XLA_PYTHON_CLIENT_MEM_FRACTION=${SEARCH_MEM_FRACTION:-0.11}
       while IFS='|' read -r name args; do
         [ -n "$name" ] || continue
-        TARS3D_COMPILE_CACHE=/tmp/cache_search_$name train "search_${name}_s${SEARCH_SEED:-10}" "${SEARCH_S:-420}" --task roll \
+        TARS3D_COMPILE_CACHE=/tmp/cache_search_$name train "search_${name}_s${SEARCH_SEED:-10}" "${SEARCH_S:-150}" --task roll \
           --seed "${SEARCH_SEED:-10}" --timesteps "${SEARCH_STEPS:-30000000}" --ppo num_evals=7 $args ${EXTRA:-} &
+        [ "${SEARCH_PARALLEL:-0}" = 1 ] || wait $!
         runs+=("runs/search_${name}_s${SEARCH_SEED:-10}")
       done <<< "${PPO_VARIANTS:-config|
 kl02|desired_kl=0.02

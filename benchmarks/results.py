@@ -687,8 +687,8 @@ def time_to_roll_section() -> str:
 
 
 def ppo_search_sections() -> list[str]:
-  """Learning per sample of PPO variants of the default roll, trained at once on one card
-  (`ppo_search_<card>.json`: the ppo_search stage's summary, with each variant's settings)."""
+  """Learning per sample of PPO variants of the default roll (`ppo_search_<card>.json`: the
+  ppo_search stage's summary, with each variant's settings and how the runs shared the card)."""
   out = []
   for path in sorted(RESULTS_DIR.glob("ppo_search_*.json")):
     data = _load(path)
@@ -703,7 +703,9 @@ def ppo_search_sections() -> list[str]:
       rows.append(
         [f"`{name}`", data["variants"].get(name) or "(the config)"]
         + [
-          f"{by_step[k]['speed_m_s']:.3f}" + ("" if by_step[k]["episode_length"] >= 950 else "*") if k in by_step else "—"
+          f"{by_step[k]['speed_m_s']:.3f}" + ("" if by_step[k]["episode_length"] >= 950 else "*")
+          if k in by_step
+          else "—"
           for k in steps
         ]
         + [f"**{hit['step'] / 1e6:.1f}M**" if hit else "not reached"]
@@ -711,11 +713,10 @@ def ppo_search_sections() -> list[str]:
     out.append(
       "## PPO settings and learning per sample (`STAGES=ppo_search`)\n\n"
       f"The default `tars3d train --task roll` (seed {runs[0]['seed']}, not one of the time-to-roll seeds) once per "
-      "variant of its PPO settings, all at once on the card: Brax's evaluation speed (m/s) after each epoch, by env "
+      "variant of its PPO settings: Brax's evaluation speed (m/s) after each epoch, by env "
       "steps, and the env steps to the first evaluation at the bar "
       f"(>= {bar['speed_m_s']} m/s, episodes >= {bar['min_episode_fraction']:.0%} of their length; * marks an "
-      "evaluation whose episodes last under 95 % on average). The runs share the card, so their wall times say "
-      "nothing of one run alone.\n\n"
+      "evaluation whose episodes last under 95 % on average).\n\n"
       + _table(["variant", "PPO settings"] + [f"{k / 1e6:.1f}M" for k in steps] + ["to the bar"], rows)
       + f"\n\n{data['note']} Commit `{data['commit']}`.\n\n"
       + _source(data["card"], data["date"], data["command"], path)

@@ -211,15 +211,21 @@ def test_the_robustness_stage_reports_the_named_runs_each_with_a_share_of_the_ca
   ]
 
 
-def test_the_ppo_search_trains_every_variant_at_once_with_its_ppo_settings(tmp_path):
+def test_the_ppo_search_trains_every_variant_with_its_ppo_settings_alone_or_at_once(tmp_path):
   env = {
     "STAGES": "ppo_search",
     "PPO_VARIANTS": "config|\nkl|desired_kl=0.02 entropy_cost=0.001",
     "SEARCH_STEPS": "1000",
   }
-  trains = _stage_trains(tmp_path, env, echo="[$XLA_PYTHON_CLIENT_MEM_FRACTION] [$TARS3D_COMPILE_CACHE] $@")
+  echo = "[$XLA_PYTHON_CLIENT_MEM_FRACTION] [$TARS3D_COMPILE_CACHE] $@"
   tail = "--task roll --seed 10 --timesteps 1000 --ppo num_evals=7"
-  assert sorted(trains) == [
-    f"[0.11] [/tmp/cache_search_config] -m tars3d_mjx.cli train --out runs/search_config_s10 {tail}",
-    f"[0.11] [/tmp/cache_search_kl] -m tars3d_mjx.cli train --out runs/search_kl_s10 {tail} desired_kl=0.02 entropy_cost=0.001",
-  ]
+  kl = "desired_kl=0.02 entropy_cost=0.001"
+
+  def expected(share):
+    return [
+      f"[{share}] [/tmp/cache_search_config] -m tars3d_mjx.cli train --out runs/search_config_s10 {tail}",
+      f"[{share}] [/tmp/cache_search_kl] -m tars3d_mjx.cli train --out runs/search_kl_s10 {tail} {kl}",
+    ]
+
+  assert _stage_trains(tmp_path, env, echo=echo) == expected("")  # one after another, JAX's own memory share
+  assert sorted(_stage_trains(tmp_path, {**env, "SEARCH_PARALLEL": "1"}, echo=echo)) == expected("0.11")
