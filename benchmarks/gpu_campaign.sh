@@ -25,7 +25,8 @@
 #             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
 #             PPO settings, e.g. "kl02|desired_kl=0.02"; default: the config, a
 #             higher desired KL, twice the minibatches, twice the passes, half the unroll, less
-#             entropy), seed SEARCH_SEED (10: not one of the roll stage's), SEARCH_STEPS (30M) env
+#             entropy), each with the seeds SEARCH_SEEDS (10: not one of the roll stage's; each its own
+#             empty compilation cache, as the roll stage's first runs), SEARCH_STEPS (30M) env
 #             steps in 5.08M-step epochs, one after another alone on the card (SEARCH_PARALLEL=1: all at
 #             once, each with SEARCH_MEM_FRACTION (0.11) of the card's memory; seven trainings on one
 #             H100 ran six times slower in all than one): Brax's evaluation after each epoch per env
@@ -255,12 +256,15 @@ nofusionautotune|--xla_gpu_experimental_enable_fusion_autotuner=false}" ;;
       local name args
       runs=()
       [ "${SEARCH_PARALLEL:-0}" = 1 ] && export XLA_PYTHON_CLIENT_MEM_FRACTION=${SEARCH_MEM_FRACTION:-0.11}
+      local seed
       while IFS='|' read -r name args; do
         [ -n "$name" ] || continue
-        TARS3D_COMPILE_CACHE=/tmp/cache_search_$name train "search_${name}_s${SEARCH_SEED:-10}" "${SEARCH_S:-150}" --task roll \
-          --seed "${SEARCH_SEED:-10}" --timesteps "${SEARCH_STEPS:-30000000}" --ppo num_evals=7 $args ${EXTRA:-} &
-        [ "${SEARCH_PARALLEL:-0}" = 1 ] || wait $!
-        runs+=("runs/search_${name}_s${SEARCH_SEED:-10}")
+        for seed in ${SEARCH_SEEDS:-10}; do
+          TARS3D_COMPILE_CACHE=/tmp/cache_search_${name}_s$seed train "search_${name}_s$seed" "${SEARCH_S:-150}" --task roll \
+            --seed "$seed" --timesteps "${SEARCH_STEPS:-30000000}" --ppo num_evals=7 $args ${EXTRA:-} &
+          [ "${SEARCH_PARALLEL:-0}" = 1 ] || wait $!
+          runs+=("runs/search_${name}_s$seed")
+        done
       done <<< "${PPO_VARIANTS:-config|
 kl02|desired_kl=0.02
 minibatch16|num_minibatches=16 batch_size=512

@@ -694,6 +694,8 @@ def ppo_search_sections() -> list[str]:
     data = _load(path)
     runs = data["runs"]
     bar = runs[0]["bar"]
+    seed_list = sorted({r["seed"] for r in runs})
+    seeds = ("seed " if len(seed_list) == 1 else "seeds ") + ", ".join(map(str, seed_list))
     steps = sorted({e["step"] for r in runs for e in r["evals"] if e["step"] > 0})
     rows = []
     for r in runs:
@@ -701,7 +703,10 @@ def ppo_search_sections() -> list[str]:
       by_step = {e["step"]: e for e in r["evals"]}
       hit = r["first_at_bar"]
       rows.append(
-        [f"`{name}`", data["variants"].get(name) or "(the config)"]
+        [
+          f"`{name}`" + (f", seed {r['seed']}" if len(seed_list) > 1 else ""),
+          data["variants"].get(name) or "(the config)",
+        ]
         + [
           f"{by_step[k]['speed_m_s']:.3f}" + ("" if by_step[k]["episode_length"] >= 950 else "*")
           if k in by_step
@@ -712,7 +717,7 @@ def ppo_search_sections() -> list[str]:
       )
     out.append(
       "## PPO settings and learning per sample (`STAGES=ppo_search`)\n\n"
-      f"The default `tars3d train --task roll` (seed {runs[0]['seed']}, not one of the time-to-roll seeds) once per "
+      f"The default `tars3d train --task roll` ({seeds}, not the time-to-roll seeds) once per "
       "variant of its PPO settings: Brax's evaluation speed (m/s) after each epoch, by env "
       "steps, and the env steps to the first evaluation at the bar "
       f"(>= {bar['speed_m_s']} m/s, episodes >= {bar['min_episode_fraction']:.0%} of their length; * marks an "

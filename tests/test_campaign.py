@@ -223,9 +223,12 @@ def test_the_ppo_search_trains_every_variant_with_its_ppo_settings_alone_or_at_o
 
   def expected(share):
     return [
-      f"[{share}] [/tmp/cache_search_config] -m tars3d_mjx.cli train --out runs/search_config_s10 {tail}",
-      f"[{share}] [/tmp/cache_search_kl] -m tars3d_mjx.cli train --out runs/search_kl_s10 {tail} {kl}",
+      f"[{share}] [/tmp/cache_search_config_s10] -m tars3d_mjx.cli train --out runs/search_config_s10 {tail}",
+      f"[{share}] [/tmp/cache_search_kl_s10] -m tars3d_mjx.cli train --out runs/search_kl_s10 {tail} {kl}",
     ]
 
   assert _stage_trains(tmp_path, env, echo=echo) == expected("")  # one after another, JAX's own memory share
   assert sorted(_stage_trains(tmp_path, {**env, "SEARCH_PARALLEL": "1"}, echo=echo)) == expected("0.11")
+  seeds = _stage_trains(tmp_path, {**env, "SEARCH_SEEDS": "3 4", "PPO_VARIANTS": "kl|desired_kl=0.02"}, echo=echo)
+  assert [line.split()[1] for line in seeds] == ["[/tmp/cache_search_kl_s3]", "[/tmp/cache_search_kl_s4]"]
+  assert [line.split(" --seed ")[1].split()[0] for line in seeds] == ["3", "4"]
