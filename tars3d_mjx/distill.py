@@ -87,6 +87,11 @@ def _check_expert(policy: Policy, task: str, where) -> None:
   up_kind, locked = ("axle", set(modes.OUTER_HIPS)) if task == "roll" else ("legs", set())
   if policy.spec.takes_command:
     raise ValueError(f"{where}: a commanded policy; the {task} expert must be a single-mode {task} policy")
+  if policy.spec.obs_history_steps:
+    raise ValueError(
+      f"{where}: a policy of {policy.spec.obs_history_steps} earlier observation(s); the {task} expert reads the "
+      "current observation alone (obs.history_steps=0)"
+    )
   theirs = {int(i) for i in np.flatnonzero(policy.spec.locked_mask)}
   if policy.spec.up_kind != up_kind or theirs != locked:
     raise ValueError(

@@ -65,6 +65,22 @@ def test_distill_checks_its_experts_and_settings():
     distill.distill(ROLL, WALK, "unused.npz", distill.DistillConfig(), progress=False)
 
 
+def test_an_expert_with_an_observation_history_is_refused(tmp_path):
+  data = dict(np.load(ROLL))
+  frame = data["obs_mean"].shape[0]
+  history = tmp_path / "roll_history.npz"
+  stacked = {k: np.tile(data[k], 2) for k in ("obs_mean", "obs_std")}
+  kernel = np.concatenate([data["layer_0_kernel"], np.zeros_like(data["layer_0_kernel"])])
+  np.savez(
+    history,
+    **{**data, **stacked, "layer_0_kernel": kernel, "obs_size": np.array(2 * frame), "obs_history_steps": np.array(1)},
+  )
+  with pytest.raises(
+    ValueError, match="1 earlier observation\\(s\\); the roll expert reads the current observation alone"
+  ):
+    distill.distill(WALK, history, "unused.npz", distill.DistillConfig(), progress=False)
+
+
 @pytest.mark.xdist_group("distill")
 def test_dagger_regresses_a_commanded_student_on_the_expert_and_writes_a_policy_file(tmp_path):
   out = tmp_path / "student.npz"
