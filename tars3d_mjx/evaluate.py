@@ -52,6 +52,11 @@ def exported_policy(path, env) -> NetworkPolicy:
   from tars3d_mjx.runtime.policy import Policy, forward
 
   loaded = Policy.load(path)  # validates the file
+  if loaded.spec.obs_history_steps != env.observation_history_steps:
+    raise ValueError(
+      f"{path}: its policy sees {loaded.spec.obs_history_steps} earlier observation(s), the env "
+      f"{env.observation_history_steps} (--set obs.history_steps={loaded.spec.obs_history_steps})"
+    )
   params = (loaded.obs_mean, loaded.obs_std, tuple(zip(loaded.kernels, loaded.biases)))
 
   def apply(params, obs):

@@ -106,3 +106,7 @@ def test_a_policy_file_keeps_its_history_and_a_start_must_see_the_same(tmp_path)
   assert Policy.load(REPO / "policies" / "roll_robust.npz").spec.obs_history_steps == 0
   with pytest.raises(ValueError, match="sees 0 earlier observation.*the env 2 \\(obs.history_steps\\)"):
     training.init_from_policy_file(REPO / "policies" / "roll_robust.npz", env, ppo_config.ppo_config("roll", "tiny"))
+  from tars3d_mjx import evaluate
+
+  with pytest.raises(ValueError, match="sees 0 earlier observation.*the env 2 \\(--set obs.history_steps=0\\)"):
+    evaluate.exported_policy(REPO / "policies" / "roll_robust.npz", env)
