@@ -860,7 +860,30 @@ def robustness_section() -> str:
       + ".",
     ]
   parts += ["", traction_section()]
+  if (RESULTS_DIR / "combined_parts_cpu.json").is_file():
+    parts += ["", combined_parts_section()]
   return "\n".join(parts)
+
+
+def combined_parts_section() -> str:
+  """The combined case's factors one at a time on the half-friction floor, through the runtime
+  (`combined_parts_cpu.json`, benchmarks/combined_parts.py)."""
+  path = RESULTS_DIR / "combined_parts_cpu.json"
+  data = _load(path)
+  results = data["results"]
+  cells = lambda r: f"{r['speed_vs_nominal']:.2f} ({r['forward_speed_m_s']:.3f} m/s), falls {r['fall_rate']:.2f}"
+  rows = [[name] + [cells(res["runtime"][name]) for res in results] for name in results[0]["runtime"]]
+  return (
+    "### The combined case in parts (`benchmarks/combined_parts.py`)\n\n"
+    f"Through the runtime `sim` backend, {data['starts']} starts of {data['seconds']:g} s per case: the half-friction "
+    "floor alone, then with each other factor of the combined case added to it, those factors together on the "
+    "nominal floor, and the combined case. Speed relative to the policy's own nominal case, and the share of "
+    "episodes that fell.\n\n"
+    + _table(["case"] + [f"`{pathlib.Path(res['policy']).name}`" for res in results], rows)
+    + "\n\n"
+    + (data["note"] + "\n\n" if data.get("note") else "")
+    + _source(data["card"], data["date"], data["command"], path)
+  )
 
 
 def traction_section() -> str:

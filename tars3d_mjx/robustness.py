@@ -262,14 +262,26 @@ def _cpu_only_worker() -> None:
 
 
 def runtime_cases(
-  policy, spec, env_cfg, initial, names, starts: int, seconds: float, seed=0, progress=None, workers: int = 1
+  policy,
+  spec,
+  env_cfg,
+  initial,
+  names,
+  starts: int,
+  seconds: float,
+  seed=0,
+  progress=None,
+  workers: int = 1,
+  cases: dict | None = None,
 ) -> dict:
   """Each case's `starts` runtime episodes (start i drawn from seed + i), summarised. `workers` > 1
   runs the episodes in that many processes (each episode is one C MuJoCo loop on one core); the
-  episodes and so the results are the same for any number of workers."""
+  episodes and so the results are the same for any number of workers. `cases`: the table `names`
+  are looked up in (default CASES), e.g. cases of several factors that CASES does not name."""
   if workers < 1:
     raise ValueError(f"workers = {workers} must be >= 1")
-  args = lambda name, i: (policy, spec, env_cfg, initial, CASES[name], seconds, seed + i)
+  table = CASES if cases is None else cases
+  args = lambda name, i: (policy, spec, env_cfg, initial, table[name], seconds, seed + i)
   if workers == 1:
     episodes = lambda name: [runtime_episode(*args(name, i)) for i in range(starts)]
     pool = None

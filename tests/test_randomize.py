@@ -415,6 +415,42 @@ def test_the_traction_a_gait_asks_for_and_reports_side_by_side(tiny_roll_run, tm
     robustness_merge.merge([rep, {**other, "mjx": {"nominal": rep["mjx"]["nominal"]}}])
 
 
+def test_the_combined_case_split_into_its_parts_through_the_runtime(tmp_path):
+  """benchmarks/combined_parts.py: half friction, then each other factor of the combined case
+  added to it, the others alone and the combined case; runtime episodes of a policy file only."""
+  import json
+  import sys
+
+  from tars3d_mjx import robustness
+
+  sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
+  import combined_parts
+
+  cases = combined_parts.part_cases()
+  assert cases["combined"] == robustness.CASES["combined"] and cases["friction_low"] == robustness.CASES["friction_low"]
+  assert cases["friction_low + latency"] == {
+    "friction": robustness.CASES["friction_low"]["friction"],
+    "latency_steps": robustness.CASES["latency"]["latency_steps"],
+  }
+  assert "friction" not in cases["combined without friction_low"]
+  out = tmp_path / "parts.json"
+  policy = pathlib.Path(__file__).resolve().parents[1] / "policies" / "roll_cpu.npz"
+  assert combined_parts.main([str(policy), "--starts", "1", "--seconds", "0.3", "--json", str(out)]) == 0
+  (result,) = json.loads(out.read_text())["results"]
+  assert result["task"] == "roll" and list(result["runtime"]) == list(cases)
+  assert result["runtime"]["nominal"]["speed_vs_nominal"] == 1.0
+  # The same episodes as the robustness report's own runtime cases, where a case is one of them.
+  env = tars3d_mjx.make_env("roll", overrides={"randomize.enabled": True})
+  from tars3d_mjx.runtime import Policy
+
+  p = Policy.load(policy)
+  own = robustness.runtime_cases(p, p.spec, env.config, env.init_joints, ["latency"], 1, 0.3)
+  parts = robustness.runtime_cases(
+    p, p.spec, env.config, env.init_joints, ["late"], 1, 0.3, cases={"late": robustness.CASES["latency"]}
+  )
+  assert own["latency"] == parts["late"]
+
+
 def test_a_runtime_episode_falls_by_the_env_rules_and_says_when():
   from tars3d_mjx import robustness
   from tars3d_mjx.runtime import Policy
