@@ -616,9 +616,13 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--plot", metavar="OUT.png", help="success and speed against amplitude")
   p.set_defaults(fn=_cmd_terrain_transfer)
 
-  p = sub.add_parser("sweep", help="training runs over a grid of env settings, evaluated and gait-labelled, as a table")
+  p = sub.add_parser(
+    "sweep", help="training runs over a grid of env (and ppo.KEY PPO) settings, evaluated and gait-labelled, as a table"
+  )
   p.add_argument("--task", choices=TASKS, default="roll")
-  p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2", help="an axis (repeat for more)")
+  p.add_argument(
+    "--grid", action="append", default=[], metavar="KEY=V1,V2", help="an axis (repeat for more); ppo.KEY: a PPO setting"
+  )
   p.add_argument("--random", type=int, metavar="N", help="also draw N points uniformly from the --range axes")
   p.add_argument("--range", action="append", default=[], metavar="KEY=LOW:HIGH")
   p.add_argument("--random-seed", type=int, default=0)

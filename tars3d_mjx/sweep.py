@@ -9,7 +9,8 @@ hash of them, so two points never share one) trained by `training.train`, then e
 (`gaits.classify`). `<out>/sweep.json` holds the plan; `<out>/results.csv`, `results.md` and
 `results.png` (speed against CoT, coloured by gait) the table.
 
-Any env key may vary (task.*, physics.*, reward.*, ...). Run the same command again after an
+Any env key may vary (task.*, physics.*, reward.*, ...), and any PPO setting as `ppo.KEY`
+(`--grid ppo.num_updates_per_batch=4,8`: learning per sample). Run the same command again after an
 interruption: finished points are skipped, a point killed mid-training resumes from its last
 checkpoint with the settings saved in its run directory (whatever they are), and a point that
 finished training but not its evaluation is evaluated. A point's result depends only on its
@@ -74,8 +75,19 @@ def point_name(overrides: dict, seed: int) -> str:
   return f"{readable}_s{seed}_{digest}"
 
 
+PPO_PREFIX = "ppo."  # a point's setting with this prefix is a PPO setting, the rest env settings
+
+
+def split_point(overrides: dict) -> tuple[dict, dict]:
+  """(env settings, PPO settings) of a point: `ppo.KEY` is PPO's KEY."""
+  env = {k: v for k, v in overrides.items() if not k.startswith(PPO_PREFIX)}
+  ppo = {k[len(PPO_PREFIX) :]: v for k, v in overrides.items() if k.startswith(PPO_PREFIX)}
+  return env, ppo
+
+
 def plan(task: str, points: list[dict], seeds: int, ppo: dict, size: str | None) -> dict:
-  """The sweep's plan, every point validated before anything trains."""
+  """The sweep's plan, every point validated before anything trains. A point that varies PPO
+  settings (`ppo.KEY`) keeps them as its "ppo", on top of the sweep's `ppo`."""
   import tars3d_mjx
   from tars3d_mjx import ppo_config
 
@@ -83,15 +95,21 @@ def plan(task: str, points: list[dict], seeds: int, ppo: dict, size: str | None)
     raise ValueError(f"--seeds {seeds}: at least 1")
   if not points:
     points = [{}]
-  for overrides in points:
-    apply_overrides(tars3d_mjx.default_config(task), overrides, what=f"{task} env config")
-  apply_overrides(ppo_config.ppo_config(task, size or "full"), ppo, what="PPO config")
-  if "seed" in ppo:
+  if "seed" in ppo or any(f"{PPO_PREFIX}seed" in overrides for overrides in points):
     raise ValueError("the sweep sets each point's seed: use --seeds N instead of --ppo seed=...")
   rows = []
   for overrides in points:
+    env, point_ppo = split_point(overrides)
+    both = sorted(set(point_ppo) & set(ppo))
+    if both:
+      raise ValueError(f"PPO setting(s) {', '.join(both)} given both as --ppo and as a sweep axis (ppo.KEY)")
+    apply_overrides(tars3d_mjx.default_config(task), env, what=f"{task} env config")
+    apply_overrides(ppo_config.ppo_config(task, size or "full"), {**ppo, **point_ppo}, what="PPO config")
     for seed in range(seeds):
-      rows.append({"name": point_name(overrides, seed), "env": overrides, "seed": seed})
+      row = {"name": point_name(overrides, seed), "env": env, "seed": seed}
+      if point_ppo:  # absent otherwise: plans of env-only sweeps stay as they were written
+        row["ppo"] = point_ppo
+      rows.append(row)
   return {"task": task, "size": size, "ppo": ppo, "points": rows}
 
 
@@ -120,7 +138,12 @@ def _train_point(task, run_dir, point, size, ppo, progress) -> None:
   if _resumable(run_dir):
     training.train(task, run_dir, resume=True, progress=progress)  # its saved settings, whatever they are
   else:
-    training.train(task, run_dir, point["env"], {**ppo, "seed": point["seed"]}, size=size, progress=progress)
+    training.train(task, run_dir, point["env"], point_ppo(point, ppo), size=size, progress=progress)
+
+
+def point_ppo(point: dict, ppo: dict) -> dict:
+  """The PPO settings a point trains with: the sweep's, its own axes and its seed."""
+  return {**ppo, **point.get("ppo", {}), "seed": point["seed"]}
 
 
 def _train_command(task, run_dir, point, size, ppo) -> list[str]:
@@ -132,8 +155,9 @@ def _train_command(task, run_dir, point, size, ppo) -> list[str]:
     cmd += ["--size", size]
   if point["env"]:
     cmd += ["--set"] + [f"{k}={cli_value(v)}" for k, v in point["env"].items()]
-  if ppo:
-    cmd += ["--ppo"] + [f"{k}={cli_value(v)}" for k, v in ppo.items()]
+  settings = {k: v for k, v in point_ppo(point, ppo).items() if k != "seed"}
+  if settings:
+    cmd += ["--ppo"] + [f"{k}={cli_value(v)}" for k, v in settings.items()]
   return cmd
 
 
@@ -381,14 +405,16 @@ def table(out: pathlib.Path, the_plan: dict) -> list[dict]:
     if path.is_file():
       rows.append(json.loads(path.read_text()))
   keys = sorted({k for p in the_plan["points"] for k in p["env"]})
-  header = list(keys) + [c for c in COLUMNS if c != "name"] + ["name"]
+  ppo_keys = sorted({k for p in the_plan["points"] for k in p.get("ppo", {})})
+  header = list(keys) + [PPO_PREFIX + k for k in ppo_keys] + [c for c in COLUMNS if c != "name"] + ["name"]
   fmt = lambda v: "" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
   buf = io.StringIO()
   writer = csv.writer(buf)
   writer.writerow(header)
   lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
   for r in rows:
-    cells = [fmt(r["env"].get(k)) for k in keys] + [fmt(r.get(c)) for c in COLUMNS if c != "name"] + [r["name"]]
+    cells = [fmt(r["env"].get(k)) for k in keys] + [fmt(r.get("ppo", {}).get(k)) for k in ppo_keys]
+    cells += [fmt(r.get(c)) for c in COLUMNS if c != "name"] + [r["name"]]
     writer.writerow(cells)
     lines.append("| " + " | ".join(cells) + " |")
   atomic_write_text(out / "results.csv", buf.getvalue())

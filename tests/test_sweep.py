@@ -39,6 +39,33 @@ def test_bad_settings_fail_before_any_run(tmp_path):
   assert not (tmp_path / "s").exists()
 
 
+def test_ppo_settings_are_sweep_axes_too(tmp_path):
+  points = sweep.grid(["ppo.num_updates_per_batch=4,8", "reward.scales.spin=0.1"])
+  the_plan = sweep.plan("roll", points, 1, {"desired_kl": 0.02}, "tiny")
+  first = the_plan["points"][0]
+  assert first["env"] == {"reward.scales.spin": 0.1} and first["ppo"] == {"num_updates_per_batch": 4}
+  assert first["name"].startswith("num_updates_per_batch=4_spin=0.1_s0_")
+  assert sweep.point_ppo(first, the_plan["ppo"]) == {"desired_kl": 0.02, "num_updates_per_batch": 4, "seed": 0}
+  cmd = sweep._train_command("roll", tmp_path / "p", the_plan["points"][1], "tiny", the_plan["ppo"])
+  assert cmd[cmd.index("--ppo") + 1 :] == ["desired_kl=0.02", "num_updates_per_batch=8"]
+  assert cmd[cmd.index("--set") + 1 : cmd.index("--ppo")] == ["reward.scales.spin=0.1"]
+  # An env-only sweep's plan has no "ppo" per point: plans written before PPO axes still resume.
+  assert "ppo" not in sweep.plan("roll", [{"reward.scales.spin": 0.1}], 1, {}, "tiny")["points"][0]
+  with pytest.raises(ValueError, match="unknown PPO config key 'num_update'"):
+    sweep.plan("roll", [{"ppo.num_update": 8}], 1, {}, "tiny")
+  with pytest.raises(ValueError, match="desired_kl given both as --ppo and as a sweep axis"):
+    sweep.plan("roll", [{"ppo.desired_kl": 0.05}], 1, {"desired_kl": 0.02}, "tiny")
+  with pytest.raises(ValueError, match="use --seeds"):
+    sweep.plan("roll", [{"ppo.seed": 3}], 1, {}, "tiny")
+  # The table has a column per PPO axis.
+  (tmp_path / "points" / first["name"]).mkdir(parents=True)
+  (tmp_path / "points" / first["name"] / sweep.RESULT_FILE).write_text(json.dumps({**first, "gait": "roll"}))
+  sweep.table(tmp_path, the_plan)
+  header = (tmp_path / "results.md").read_text().splitlines()[2]
+  assert "| reward.scales.spin | ppo.num_updates_per_batch | seed |" in header
+  assert "| 0.1 | 4 | 0 | roll |" in (tmp_path / "results.md").read_text()
+
+
 def test_a_sweep_interrupted_and_resumed_gives_the_table_of_an_uninterrupted_one(tmp_path, tiny_roll_run):
   args = dict(seeds=2, ppo=TINY_RUN_PPO, size="tiny", episodes=2, seconds=0.3, progress=False)
   # A non-reward key (the run's terrain seed, unused on the flat floor: the same program).
