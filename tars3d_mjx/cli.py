@@ -137,12 +137,17 @@ def _cmd_eval(args) -> int:
   return 0
 
 
-def _check_run_dirs(names) -> None:
+def _check_run_dirs(names, policy_files: bool = False) -> None:
+  """Each name a run directory, or with `policy_files` also an exported policy file (.npz)."""
   from tars3d_mjx import rundir
 
   for name in names:
-    if not (pathlib.Path(name) / rundir.CONFIG_FILE).is_file():
-      raise ValueError(f"{name} is not a run directory (no config.json)")
+    if policy_files and str(name).endswith(".npz"):
+      if not pathlib.Path(name).is_file():
+        raise ValueError(f"{name}: no such policy file")
+    elif not (pathlib.Path(name) / rundir.CONFIG_FILE).is_file():
+      also = " or a policy file (.npz)" if policy_files else ""
+      raise ValueError(f"{name} is not a run directory (no config.json){also}")
 
 
 def _cmd_robustness(args) -> int:
@@ -151,7 +156,7 @@ def _cmd_robustness(args) -> int:
   _compilation_cache()
   try:
     names = robustness.check_cases(args.cases)
-    _check_run_dirs(args.run_dirs)
+    _check_run_dirs(args.run_dirs, policy_files=True)
     reports = {}
     for run_dir in args.run_dirs:
       rep = robustness.report(
@@ -582,7 +587,9 @@ def build_parser() -> argparse.ArgumentParser:
   p = sub.add_parser(
     "robustness", help="a run's policy under named robot-model mismatches, in MJX and the runtime sim backend"
   )
-  p.add_argument("run_dirs", nargs="+", metavar="RUN", help="one or more runs, reported side by side")
+  p.add_argument(
+    "run_dirs", nargs="+", metavar="RUN", help="one or more runs or exported policies (.npz), reported side by side"
+  )
   p.add_argument("--cases", nargs="*", help="cases to run (default: all; nominal always)")
   p.add_argument("--episodes", type=int, default=64, help="MJX episodes per case")
   p.add_argument("--starts", type=int, default=8, help="runtime sim episodes per case")

@@ -339,7 +339,9 @@ def report(
   workers: int = 1,
 ) -> dict:
   """The robustness report of a run's latest checkpoint (MJX) and of its exported policy
-  (`policy_path`, or exported here) through the runtime `sim` backend."""
+  (`policy_path`, or exported here) through the runtime `sim` backend. `run_dir` may also be an
+  exported policy file (`.npz`, e.g. policies/roll_robust.npz): both halves then run that file,
+  in the env of its task with the task's default settings (`policy_file_run`)."""
   import tempfile
 
   from tqdm.auto import tqdm
@@ -348,9 +350,13 @@ def report(
   from tars3d_mjx.runtime.policy import Policy
 
   names = check_cases(cases)
-  run = rundir.read_run_config(run_dir)
+  from_file = str(run_dir).endswith(".npz")
+  run = policy_file_run(run_dir) if from_file else rundir.read_run_config(run_dir)
   env = robustness_env(run)
-  _, policy, step = evaluate.load_policy(run_dir)
+  if from_file:
+    policy, step, policy_path = evaluate.exported_policy(run_dir, env), None, run_dir
+  else:
+    _, policy, step = evaluate.load_policy(run_dir)
   bar = tqdm(total=len(names) * (2 if runtime else 1), desc="robustness cases", disable=not progress)
   tick = lambda name: (bar.set_postfix_str(name), bar.update())
   import datetime
@@ -366,7 +372,9 @@ def report(
     "card": f"{card} (MJX); the runtime on the host CPU",
     "task": run["task"],
     "step": step,
-    "trained_with": "domain randomization" if env_from_run_randomized(run) else "nominal",
+    "trained_with": "a policy file"
+    if from_file
+    else ("domain randomization" if env_from_run_randomized(run) else "nominal"),
     "physics": {k: env.config.physics[k] for k in ("integrator", "solver_iterations", "max_contact_points")},
     "cases": {name: CASES[name] for name in names},
     "mjx": mjx_cases(env, policy, names, episodes, seconds, seed, tick),
@@ -384,6 +392,22 @@ def report(
   return out
 
 
+def policy_file_run(path) -> dict:
+  """A run record for an exported policy file, which keeps its task's action mapping and
+  observation but not the env settings it trained with: its task (walk or roll, from what it
+  holds upright) with that task's default env config and the file's observation history."""
+  import tars3d_mjx
+  from tars3d_mjx.runtime.policy import Policy
+
+  spec = Policy.load(path).spec
+  if spec.takes_command:
+    raise ValueError(f"{path}: a commanded (transform) policy; the robustness cases run walk and roll policies")
+  task = "roll" if spec.up_kind == "axle" else "walk"
+  env_config = tars3d_mjx.default_config(task)
+  env_config.obs.history_steps = spec.obs_history_steps
+  return {"task": task, "env_config": env_config.to_dict()}
+
+
 def env_from_run_randomized(run: dict) -> bool:
   return bool(run["env_config"].get("randomize", {}).get("enabled", False))
 
@@ -399,9 +423,12 @@ def passes(results: dict, keep: float = 0.8, max_falls: float = 0.05) -> dict:
 
 def markdown(report_: dict) -> str:
   """The report as a markdown table: one row per case, MJX and runtime side by side."""
+  if report_["step"] is None:  # a policy file: no training step, no training record
+    source = f"{report_['task']}, a policy file in the task's default env"
+  else:
+    source = f"{report_['task']}, step {report_['step']:,}, trained on {report_['trained_with']}"
   lines = [
-    f"Robustness of `{report_['run']}` ({report_['task']}, step {report_['step']:,}, trained on "
-    f"{report_['trained_with']}); physics {report_['physics']}.",
+    f"Robustness of `{report_['run']}` ({source}); physics {report_['physics']}.",
     "",
     "| case | MJX speed (m/s) | vs nominal | falls | drift (deg) | CoT | runtime speed | vs nominal | falls |",
     "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",

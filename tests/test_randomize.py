@@ -375,6 +375,25 @@ def test_the_robustness_report_of_a_tiny_policy(tiny_roll_run, tmp_path):
   assert next(line for line in table if line.startswith("| combined |")).endswith("| not run |")
 
 
+def test_the_robustness_report_of_a_policy_file_is_that_of_its_run(tiny_roll_run, tmp_path):
+  """A policy file alone (e.g. a shipped one): the same cases in MJX and through the runtime, in
+  its task's default env; for a run trained in that env, the run's own report."""
+  from tars3d_mjx import export, robustness
+
+  path = export.export(tiny_roll_run, tmp_path / "policy.npz")
+  kw = dict(cases=["latency"], episodes=2, starts=1, seconds=0.3, progress=False)
+  from_file, from_run = robustness.report(path, **kw), robustness.report(tiny_roll_run, **kw)
+  assert from_file["trained_with"] == "a policy file" and from_file["task"] == "roll" and from_file["step"] is None
+  assert "(roll, a policy file in the task's default env)" in robustness.markdown(from_file)
+  for half in ("mjx", "runtime"):
+    for case in ("nominal", "latency"):
+      mine, theirs = from_file[half][case], from_run[half][case]
+      assert mine["forward_speed_m_s"] == pytest.approx(theirs["forward_speed_m_s"], abs=1e-4), (half, case)
+      assert mine["fall_rate"] == theirs["fall_rate"]
+  with pytest.raises(ValueError, match="a commanded \\(transform\\) policy"):
+    robustness.policy_file_run(pathlib.Path(__file__).resolve().parents[1] / "policies" / "transform.npz")
+
+
 def test_runtime_episodes_in_worker_processes_give_the_same_report(tiny_roll_run, tmp_path):
   from tars3d_mjx import export, robustness, rundir
   from tars3d_mjx.runtime.policy import Policy
