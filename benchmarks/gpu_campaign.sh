@@ -43,7 +43,8 @@
 #             `tars3d robustness` of each of runs/TASK_{robust,finetune,nominal}_s0 that exists, at
 #             once, into $OUT/robustness_TASK_{robust,finetune,nominal}.{json,txt}
 #             (ROBUSTNESS_KINDS: other runs, e.g. "cruise055 cruise062" for runs/TASK_cruise055_s0, ...,
-#             which the cruise stage trains)
+#             which the cruise stage trains; ROBUSTNESS_POLICIES: exported policies reported beside them,
+#             e.g. policies/roll_robust.npz into $OUT/robustness_TASK_file_roll_robust.json)
 #             (benchmarks/robustness_merge.py puts them side by side); beside the training stages
 #             (PARALLEL=1) it first waits, up to ROBUSTNESS_WAIT_S (500) seconds, until those
 #             stages have kept their runs; ROBUSTNESS_S (300) seconds for the report itself, its
@@ -375,6 +376,15 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
             --workers "${ROBUSTNESS_WORKERS:-4}" ${ROBUSTNESS_ARGS:-} \
             --json "$OUT/robustness_${task}_$kind.json" > "$OUT/robustness_${task}_$kind.txt" 2>&1
           echo "$stage ${task}_${kind}_s0: exit $?" >&2
+        ) &
+      done
+      local file
+      for file in ${ROBUSTNESS_POLICIES:-}; do  # exported policies beside the runs, e.g. the shipped one
+        (
+          timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "$file" \
+            --workers "${ROBUSTNESS_WORKERS:-4}" ${ROBUSTNESS_ARGS:-} \
+            --json "$OUT/robustness_${task}_file_$(basename "$file" .npz).json" > "$OUT/robustness_${task}_file_$(basename "$file" .npz).txt" 2>&1
+          echo "$stage $file: exit $?" >&2
         ) &
       done
       wait ;;

@@ -209,6 +209,13 @@ def test_the_robustness_stage_reports_the_named_runs_each_with_a_share_of_the_ca
   assert reports == [
     f"[0.2] -m tars3d_mjx.cli robustness runs/roll_cruise055_s0 --workers 3 --json {tmp_path}/out/robustness_roll_cruise055.json"
   ]
+  # Exported policies beside them, each into a report of its own.
+  _stage_trains(tmp_path, {**env, "ROBUSTNESS_POLICIES": "policies/roll_robust.npz"}, echo="$@")
+  calls = (tmp_path / "args").read_text().splitlines()
+  assert sorted(line for line in calls if " robustness " in line) == [
+    f"-m tars3d_mjx.cli robustness policies/roll_robust.npz --workers 3 --json {tmp_path}/out/robustness_roll_file_roll_robust.json",
+    f"-m tars3d_mjx.cli robustness runs/roll_cruise055_s0 --workers 3 --json {tmp_path}/out/robustness_roll_cruise055.json",
+  ]
 
 
 def test_the_ppo_search_trains_every_variant_with_its_ppo_settings_alone_or_at_once(tmp_path):
