@@ -4,8 +4,8 @@ to it one at a time, the other factors together on the nominal floor, and the co
 
 A policy that keeps its speed under every single factor may still lose more under two together
 (a slippery floor and late servos); the table says which pair does. Runtime episodes only (C
-MuJoCo and the numpy policy: an exported `.npz` is all it needs), with the env config of the
-policy's task and the full config's randomization (the physics and reset noise it trained with).
+MuJoCo and the numpy policy: an exported `.npz` is all it needs), in the env `tars3d robustness`
+runs a policy file in: its task's default config (the physics and reset noise it trained with).
 
   python3 benchmarks/combined_parts.py policies/roll_robust.npz --starts 64 --workers 2 --json combined_parts.json
 """
@@ -20,7 +20,6 @@ import sys
 
 import mujoco
 
-import tars3d_mjx
 from tars3d_mjx import robustness
 from tars3d_mjx.io import atomic_write_text
 from tars3d_mjx.runtime.policy import Policy
@@ -49,24 +48,18 @@ def part_cases() -> dict:
   return cases
 
 
-def task_of(policy: Policy) -> str:
-  if policy.spec.takes_command:
-    raise SystemExit("combined_parts: a commanded (transform) policy needs a mode schedule; give a walk or roll policy")
-  return "roll" if policy.spec.up_kind == "axle" else "walk"
-
-
 def measure(policy_path, starts: int, seconds: float, workers: int) -> dict:
+  """The part cases' runtime episodes of a policy file, in the env `tars3d robustness` runs a
+  policy file in (its task's defaults, its observation history)."""
   policy = Policy.load(policy_path)
-  task = task_of(policy)
-  env = tars3d_mjx.make_env(
-    task, overrides={"randomize.enabled": True, "obs.history_steps": policy.spec.obs_history_steps}
-  )
+  run = robustness.policy_file_run(policy_path)
+  env = robustness.robustness_env(run)
   cases = part_cases()
   rows = robustness.runtime_cases(
     policy, policy.spec, env.config, env.init_joints, list(cases), starts, seconds, workers=workers, cases=cases
   )
   robustness.relative(rows)
-  return {"policy": str(policy_path), "task": task, "cases": cases, "runtime": rows}
+  return {"policy": str(policy_path), "task": run["task"], "cases": cases, "runtime": rows}
 
 
 def markdown(result: dict) -> str:
@@ -88,7 +81,10 @@ def main(argv=None) -> int:
     ap.error(f"--starts must be >= 1 (got {args.starts}) and --seconds > 0 (got {args.seconds})")
   results = []
   for path in args.policies:
-    result = measure(path, args.starts, args.seconds, args.workers)
+    try:
+      result = measure(path, args.starts, args.seconds, args.workers)
+    except ValueError as e:  # a commanded policy, a bad file
+      ap.error(str(e))
     print(f"{path} ({result['task']}), {args.starts} starts per case:\n{markdown(result)}\n", flush=True)
     results.append(result)
   if args.json:

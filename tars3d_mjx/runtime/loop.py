@@ -205,10 +205,9 @@ def run(
           truth = backend.ground_truth()
           est = dataclasses.replace(est, lin_vel=truth["lin_vel"], position=truth["centre"])
         mode = modes.schedule_at(mode_schedule, k * c.CONTROL_DT_S) if mode_schedule else None
-        stacked = obs_lib.stack_history(
+        obs = stacked = obs_lib.stack_history(
           np, observe(spec, est, meas, target_xy, last_action, mode), stacked, spec.obs_history_steps
         )
-        obs = stacked
         if mode is not None:
           commanded.append(mode)
           performed.append(int(modes.performed(np, np.asarray(meas.joint_pos))))
