@@ -18,6 +18,7 @@ import time
 import jax
 
 COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+SLOWEST = 8  # programs kept in the record's `slowest_compiles`, by compile time
 PHASES = ("critic_warmup", "startup", "epoch", "checkpoint", "eval")
 
 
@@ -31,6 +32,7 @@ class PhaseTimer:
     self._mark = time.time() if t_launch is None else t_launch
     self._t_launch = self._mark
     self._compiles, self._compile_s = 0, 0.0
+    self._slowest: list[dict] = []
     self._at_mark = (0, 0.0)
     self._active = True
     self.phases: list[dict] = []
@@ -42,6 +44,10 @@ class PhaseTimer:
     if self._active and event == COMPILE_EVENT:
       self._compiles += 1
       self._compile_s += duration_s
+      # JAX names the jitted function (`fun_name`). A phase is named when it ends, so a program
+      # keeps the position of the phase it compiled in, named in `summary`.
+      row = {"program": str(kwargs.get("fun_name", "?")), "s": duration_s, "phase_at": len(self.phases)}
+      self._slowest = sorted([*self._slowest, row], key=lambda r: -r["s"])[:SLOWEST]
 
   def end(self, phase: str) -> dict:
     if phase not in PHASES:
@@ -88,8 +94,15 @@ class PhaseTimer:
       "eval_compiles": of("eval", "compiles"),
       "compiles": self._compiles,
       "compile_s": round(self._compile_s, 3),
+      "slowest_compiles": [self._named(r) for r in self._slowest],
       "finished": self._finished,
     }
+
+  def _named(self, row: dict) -> dict:
+    """A `slowest_compiles` row: program, seconds, and the phase it compiled in ("running": not ended)."""
+    at = row["phase_at"]
+    phase = f"{self.phases[at]['phase']} {self.phases[at]['index']}" if at < len(self.phases) else "running"
+    return {"program": row["program"], "s": round(row["s"], 3), "phase": phase}
 
 
 def describe(summary: dict) -> str:

@@ -37,6 +37,30 @@ def test_phase_timer_counts_the_compilations_of_each_phase():
   assert "XLA compilation" in timing.describe(timer.summary())
 
 
+def test_the_record_names_the_slowest_programs_and_the_phase_each_compiled_in():
+  timer = timing.PhaseTimer()
+  small = jax.jit(lambda x: x + 1.0)
+  small(np.ones(2, np.float32)).block_until_ready()
+  timer.end("startup")
+
+  def big(x):
+    for i in range(60):
+      x = jnp.tanh(x @ x.T[:, :8] + i) if x.shape[1] == 8 else x
+    return x
+
+  jax.jit(big)(np.ones((8, 8), np.float32)).block_until_ready()
+  slowest = timer.summary()["slowest_compiles"]
+  assert [r["program"] for r in slowest] == ["jit(big)", "jit(<lambda>)"]
+  assert slowest[0]["phase"] == "running" and slowest[1]["phase"] == "startup 0"
+  assert slowest[0]["s"] >= slowest[1]["s"] > 0
+  timer.end("epoch")
+  assert timer.summary()["slowest_compiles"][0]["phase"] == "epoch 0"
+  for i in range(timing.SLOWEST + 3):
+    jax.jit(lambda x, i=i: x * i)(np.ones(i + 1, np.float32)).block_until_ready()
+  assert len(timer.summary()["slowest_compiles"]) == timing.SLOWEST
+  timer.close()
+
+
 def test_the_timing_record_is_rewritten_as_each_phase_ends_so_a_stopped_run_keeps_it(tmp_path):
   earlier = {"startup_s": 1.0, "epoch_s": [2.0], "finished": True}
   rundir.write_timing(tmp_path, earlier)  # a first session; this one resumes
