@@ -221,6 +221,7 @@ stage() {  # NAME: one stage
     roll)
       runs=()
       for seed in $SEEDS; do
+        rm -rf "/tmp/cache_roll_s$seed"
         TARS3D_COMPILE_CACHE=/tmp/cache_roll_s$seed train "roll_s$seed" "$ROLL_S" --task roll --seed "$seed" ${EVALS:+--ppo num_evals=$EVALS} ${ROLL_ARGS:-}
         runs+=("runs/roll_s$seed")
         summarise roll "${runs[@]}"
