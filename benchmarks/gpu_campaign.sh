@@ -17,10 +17,11 @@
 #   compile_flags
 #             the default `tars3d train --task roll` for two epochs (FLAGS_STEPS, 10M env steps), each
 #             with its own empty compilation cache, once per line of COMPILE_FLAGS ("NAME|XLA_FLAGS";
-#             default: none; XLA's LLVM code generation split over threads (off in XLA's defaults: one
-#             thread per program), with XLA's own thread count and with 16): start-up and the
-#             first epoch (compiling) beside the second (running), timing.json and metrics.jsonl as
-#             $OUT/flags_NAME_*; FLAGS_S (120) seconds per run
+#             default: none; each program's LLVM module split into 16 parts compiled at once; XLA's
+#             while loops never unrolled); a set XLA refuses is skipped, named on stderr: start-up
+#             and the first epoch (compiling) beside the second (running), timing.json and
+#             metrics.jsonl as $OUT/flags_NAME_*; FLAGS_S (120) seconds per run; COMPILE_LOG=1:
+#             XLA's timers of each compilation's parts as $OUT/flags_NAME_compile_log.txt
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   ppo_search
 #             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
@@ -248,8 +249,24 @@ stage() {  # NAME: one stage
       while IFS='|' read -r name flags; do
         [ -n "$name" ] || continue
         rm -rf "/tmp/cache_flags_$name"
-        XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
-          --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}
+        # XLA stops the process at a flag it does not know: a one-line program finds that first.
+        if ! XLA_FLAGS=$flags timeout --foreground 120 python3 -c "import jax; jax.numpy.zeros(1).block_until_ready()" \
+          > "$OUT/flags_${name}_check.txt" 2>&1; then
+          echo "flags_$name: XLA refuses '$flags': $(grep -m1 -o 'Unknown flag.*' "$OUT/flags_${name}_check.txt")" >&2
+          continue
+        fi
+        rm -f "$OUT/flags_${name}_check.txt"
+        # COMPILE_LOG=1: XLA's own timers of each program's compilation (HLO passes, LLVM, ptxas,
+        # autotuning) into $OUT/flags_NAME_compile_log.txt.
+        if [ "${COMPILE_LOG:-0}" = 1 ]; then
+          TF_CPP_MIN_LOG_LEVEL=0 TF_CPP_VMODULE=${COMPILE_VMODULE:-gpu_compiler=1,nvptx_compiler=1,compile_module_to_llvm_ir=1,cpu_compiler=1} \
+            XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
+            --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}
+          grep -E " time: |Compiling" "runs/flags_$name.log" > "$OUT/flags_${name}_compile_log.txt"
+        else
+          XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
+            --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}
+        fi
         [ -d "runs/flags_$name" ] && printf '%s\n' "$flags" > "runs/flags_$name/xla_flags.txt"
         cp "runs/flags_$name/timing.json" "$OUT/flags_${name}_timing.json" 2> /dev/null
         cp "runs/flags_$name/metrics.jsonl" "$OUT/flags_${name}_metrics.jsonl" 2> /dev/null
@@ -259,8 +276,8 @@ stage() {  # NAME: one stage
           --card "$(nvidia-smi --query-gpu=name --format=csv,noheader 2> /dev/null | head -1)" --date "$(date -u +%F)" \
           --commit "$(git rev-parse --short HEAD 2> /dev/null)" > /dev/null 2>&1
       done <<< "${COMPILE_FLAGS:-base|
-llvmpar|--xla_gpu_enable_llvm_module_compilation_parallelism=true
-llvmpar16|--xla_gpu_enable_llvm_module_compilation_parallelism=true --xla_gpu_force_compilation_parallelism=16}" ;;
+par16|--xla_gpu_force_compilation_parallelism=16
+nounroll|--xla_gpu_enable_while_loop_unrolling=WHILE_LOOP_UNROLLING_NO_UNROLL}" ;;
     ppo_search)
       local name args
       runs=()

@@ -143,12 +143,14 @@ def test_a_detached_job_outlives_the_process_group_that_started_it(tmp_path):
   assert bad.returncode == 2 and "'soon'" in bad.stderr
 
 
-def _stage_trains(cwd: pathlib.Path, env: dict[str, str], echo: str = "$@") -> list[str]:
+def _stage_trains(cwd: pathlib.Path, env: dict[str, str], echo: str = "$@", refuse: str = "") -> list[str]:
   """The campaign's stages of `env["STAGES"]` with a `python3` that only records `echo` per call:
-  the lines of its `train` calls."""
+  the lines of its `train` calls. `refuse`: a `python3 -c` whose XLA_FLAGS hold it fails, as
+  XLA stops at a flag it does not know."""
   bin_dir = cwd / "bin"
   bin_dir.mkdir(exist_ok=True)
-  (bin_dir / "python3").write_text(f'#!/bin/sh\necho "{echo}" >> "$ARGS_FILE"\n')
+  check = f'case "$1|$XLA_FLAGS" in "-c|"*{refuse}*) echo "Unknown flag in XLA_FLAGS: x" >&2; exit 1;; esac\n'
+  (bin_dir / "python3").write_text(f'#!/bin/sh\n{check if refuse else ""}echo "{echo}" >> "$ARGS_FILE"\n')
   (bin_dir / "python3").chmod(0o755)
   args = cwd / "args"
   args.unlink(missing_ok=True)
@@ -175,13 +177,18 @@ def test_the_compile_flags_stage_trains_once_per_flag_set_each_on_its_own_cache(
     f"[] [/tmp/cache_flags_base] -m tars3d_mjx.cli train --out runs/flags_base {tail}",
     f"[--xla_a=1 --xla_b=0] [/tmp/cache_flags_fast] -m tars3d_mjx.cli train --out runs/flags_fast {tail}",
   ]
-  # The default sets: XLA's own, then its LLVM code generation split over threads.
+  # The default sets: XLA's own, each program's LLVM module in 16 parts, no while-loop unrolling.
   defaults = _stage_trains(tmp_path, {"STAGES": "compile_flags"}, echo="[$XLA_FLAGS] $@")
   assert [line.split("]")[0] + "]" for line in defaults] == [
     "[]",
-    "[--xla_gpu_enable_llvm_module_compilation_parallelism=true]",
-    "[--xla_gpu_enable_llvm_module_compilation_parallelism=true --xla_gpu_force_compilation_parallelism=16]",
+    "[--xla_gpu_force_compilation_parallelism=16]",
+    "[--xla_gpu_enable_while_loop_unrolling=WHILE_LOOP_UNROLLING_NO_UNROLL]",
   ]
+  # A set XLA refuses is skipped, not trained, and the stage goes on to the next.
+  env = {"STAGES": "compile_flags", "COMPILE_FLAGS": "base|\nold|--xla_gone=1\nfast|--xla_a=1", "PACK": "0"}
+  kept = _stage_trains(tmp_path, env, echo="[$XLA_FLAGS] $@", refuse="xla_gone")
+  assert [line.split("]")[0] + "]" for line in kept] == ["[]", "[--xla_a=1]"]
+  assert "Unknown flag" in (tmp_path / "out" / "flags_old_check.txt").read_text()
 
 
 def test_the_cruise_stage_trains_once_per_speed_from_its_start_or_from_scratch(tmp_path):
