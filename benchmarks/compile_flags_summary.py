@@ -1,5 +1,5 @@
 """The compile_flags stage's runs as the results page's table: per run its `XLA_FLAGS`, start-up,
-epochs, evaluations, compilation and the env steps of its evaluations.
+epochs, evaluations, compilation (with the slowest programs) and the env steps of its evaluations.
 
 Each run directory holds the trainer's timing.json and metrics.jsonl and the stage's
 xla_flags.txt (the flags it ran with). The run's name is `flags_NAME`; NAME keys the table
@@ -36,6 +36,7 @@ def read_run(run: pathlib.Path) -> dict:
     "eval_s": t["eval_s"],
     "compile_s": t["compile_s"],
     "compiles": t["compiles"],
+    "slowest_compiles": t.get("slowest_compiles", []),
     "finished": t.get("finished", True),
     "steps": sorted({r["step"] for r in rows if "eval/episode_reward" in r}),
   }

@@ -489,6 +489,31 @@ def cpu_compile_section() -> str:
   )
 
 
+PROGRAMS = {  # what the trainer's programs are, by the name JAX compiles them under
+  "jit(generate_eval_unroll)": "evaluation",
+  "jit(draw_fields)": "randomization draws",
+}
+
+
+def _slowest_cell(slowest: list[dict], n: int = 3) -> str:
+  """The `n` slowest compilations of a run's timing.json: seconds, program, the phase it compiled in."""
+  if not slowest:
+    return "not recorded"
+
+  def name(r):
+    if r["program"] in PROGRAMS:
+      return PROGRAMS[r["program"]]
+    # Brax's pmapped programs all compile as jit(_fun): the reset in the start-up, the training epoch in the first.
+    phase = r["phase"].split()[0]
+    return (
+      {"startup": "reset", "epoch": "training epoch"}.get(phase, r["program"])
+      if r["program"] == "jit(_fun)"
+      else r["program"]
+    )
+
+  return ", ".join(f"{r['s']:.0f} s {name(r)}" for r in slowest[:n])
+
+
 def compile_flags_section() -> str:
   """The default roll's start-up and first epochs under sets of XLA's GPU flags (`compile_flags_<card>.json`:
   per flag set its `XLA_FLAGS`, start-up, epochs, evaluations and compilation; a `note` says what they show)."""
@@ -507,6 +532,7 @@ def compile_flags_section() -> str:
           f"{r['startup_s'] + r['epoch_s'][0]:.1f} s",
           f"{r['epoch_s'][1]:.2f} s ({epoch / 1e6:.2f}M env steps/s)",
           f"{r['compile_s']:.1f} s in {r['compiles']} programs",
+          _slowest_cell(r.get("slowest_compiles", [])),
         ]
       )
     if "autotune0" in data["runs"]:
@@ -525,7 +551,16 @@ def compile_flags_section() -> str:
       "in a fresh process with its own empty compilation cache and one set of `XLA_FLAGS`, one after another "
       "alone on the card. The first epoch compiles the training step; the second runs it.\n\n"
       + _table(
-        ["XLA_FLAGS", "start-up", "first epoch", "launch to the end of it", "second epoch", "XLA compilation"], rows
+        [
+          "XLA_FLAGS",
+          "start-up",
+          "first epoch",
+          "launch to the end of it",
+          "second epoch",
+          "XLA compilation",
+          "slowest",
+        ],
+        rows,
       )
       + f"\n\n{verdict}"
       + (f" Commit `{data['commit']}`." if data.get("commit") else "")

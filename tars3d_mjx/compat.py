@@ -161,12 +161,6 @@ def training_state_hook(tap, first_evaluation_beside: bool = False, every_evalua
     ppo_train._strip_weak_type = original
 
 
-def one_layout(tree, like):
-  """`tree` without weak types, committed to the sharding of `like`'s first leaf."""
-  sharding = getattr(jax.tree_util.tree_leaves(like)[0], "sharding", None)
-  return jax.tree_util.tree_map(lambda x: jax.device_put(jnp.asarray(x, dtype=x.dtype), sharding), tree)
-
-
 PENDING_EVALUATION = "eval/pending"  # the key of the metrics of an evaluation still running
 
 
@@ -207,16 +201,13 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False, every_evalu
   for every evaluation: each runs beside the next epoch instead of before it; the caller waits
   for the last one.
 
-  `Evaluator.run_evaluation` donates an env state to its jitted unroll: first the one its
-  `__init__` made by `reset` (uncommitted arrays), then the one the previous evaluation returned
-  (committed to the parameters' device, one field weak-typed). Two argument layouts, so the
-  second evaluation compiled the whole 1000-step unroll again (as long as the first). Here every
-  call gets the state in one layout: strong types, committed where the parameters are.
-
-  The unroll resets the envs itself and only donates that first state's buffers, so `__init__`
-  here builds it as zeros of the reset's shapes (`jax.eval_shape`, traced but not compiled)
-  instead of compiling and running a reset of its own: the same Evaluator as Brax 0.14.2's
-  (`brax/training/acting.py`), without that program (about 6 s of a CPU start-up)."""
+  Brax's `Evaluator` donates an env state to its jitted unroll (first one its `__init__` makes
+  by compiling and running a reset of its own, then the one the previous evaluation returned),
+  though the unroll resets the envs itself and reads nothing of that state. The donated state
+  came in two argument layouts (uncommitted, then committed with a weak-typed field), so the
+  second evaluation compiled the whole 1000-step unroll again. Here the unroll takes only the
+  policy and the key: one program, compiled once, and no reset program or reset trace of the
+  evaluator's own in the start-up. The same evaluation as Brax 0.14.2's (`brax/training/acting.py`)."""
   from brax import envs
   from brax.training import acting
 
@@ -226,17 +217,16 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False, every_evalu
     self._key = key
     self._eval_walltime = 0.0
     eval_env = envs.training.EvalWrapper(eval_env)
-    shapes = jax.eval_shape(eval_env.reset, jax.random.split(key, num_eval_envs))
-    self._eval_state_to_donate = jax.tree_util.tree_map(lambda s: np.zeros(s.shape, s.dtype), shapes)
+    self._eval_state_to_donate = None  # `run_evaluation` keeps each evaluation's final state here
 
-    def generate_eval_unroll(eval_env_state_donated, policy_params, key):
+    def generate_eval_unroll(policy_params, key):
       eval_first_state = eval_env.reset(jax.random.split(key, num_eval_envs))
       return acting.generate_unroll(
         eval_env, eval_first_state, eval_policy_fn(policy_params), key, unroll_length=episode_length // action_repeat
       )[0]
 
-    unroll = self._unroll = jax.jit(generate_eval_unroll, donate_argnums=(0,), keep_unused=True)
-    self._generate_eval_unroll = lambda state, params, key: unroll(one_layout(state, params), params, key)
+    unroll = self._unroll = jax.jit(generate_eval_unroll)
+    self._generate_eval_unroll = lambda _state, params, key: unroll(params, key)
     self._steps_per_unroll = episode_length * num_eval_envs
     if first_evaluation_beside or every_evaluation_beside:
       self.run_evaluation = _Beside(self, every=every_evaluation_beside)
@@ -269,12 +259,11 @@ class _Beside:
       self._started = True
       # Traced here, compiled and run in the thread: Brax's randomization wrapper traces the env by
       # setting the shared env's `sys` to a tracer, so two traces at once would mix their models.
-      state = one_layout(evaluator._eval_state_to_donate, policy_params)
-      lowered = evaluator._unroll.lower(state, policy_params, evaluator._key)
+      lowered = evaluator._unroll.lower(policy_params, evaluator._key)
 
       def compile_and_run():
         compiled = lowered.compile()
-        evaluator._generate_eval_unroll = lambda state, params, key: compiled(one_layout(state, params), params, key)
+        evaluator._generate_eval_unroll = lambda _state, params, key: compiled(params, key)
         return run()
 
       self._pending = PendingEvaluation(compile_and_run)
