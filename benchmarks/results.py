@@ -732,6 +732,44 @@ def time_to_roll_section() -> str:
   )
 
 
+def compile_programs_sections() -> list[str]:
+  """Roll runs of the roll stage with other settings (`roll_<name>_<card>.json`: the stage's summary
+  with `settings`, card, date, command and a `note`): each run's start-up, first epoch, XLA
+  compilation with its slowest programs, and its evaluations."""
+  out = []
+  for path in sorted(RESULTS_DIR.glob("roll_passes8_*.json")):
+    data = _load(path)
+    rows, curve = [], {}
+    for r in data["runs"]:
+      t = r["timing"][-1]
+      rows.append(
+        [
+          str(r["seed"]),
+          f"{t['startup_s']:.1f} s",
+          f"{t['epoch_s'][0]:.1f} s" if t["epoch_s"] else "not reached",
+          f"{t['compile_s']:.1f} s in {t['compiles']} programs",
+          _slowest_cell(t.get("slowest_compiles", [])),
+        ]
+      )
+      for e in r["evals"]:
+        curve.setdefault(e["step"], {})[r["seed"]] = f"{e['speed_m_s']:.3f} m/s, {e['wall_s']:.1f} s"
+    seeds = [r["seed"] for r in data["runs"]]
+    curve_rows = [[f"{step / 1e6:.1f}M"] + [by.get(seed, "") for seed in seeds] for step, by in sorted(curve.items())]
+    out.append(
+      f"### The default roll with `{data['settings']}`: where its start-up's compilation goes\n\n"
+      "Each seed in a fresh process with an empty compilation cache, alone on the card. Brax's pmapped "
+      "programs compile as `jit(_fun)`: in the start-up that is the env reset of all envs, in the first epoch "
+      "the training epoch; the evaluation (`jit(generate_eval_unroll)`, a reset and 1000 steps of 64 envs) "
+      "compiles beside the first epoch.\n\n"
+      + _table(["seed", "start-up", "first epoch", "XLA compilation", "slowest compilations"], rows)
+      + "\n\nEvaluations (speed, seconds from launch):\n\n"
+      + _table(["env steps"] + [f"seed {seed}" for seed in seeds], curve_rows)
+      + f"\n\n{data['note']} Commit `{data['commit']}`.\n\n"
+      + _source(data["card"], data["date"], data["command"], path)
+    )
+  return out
+
+
 def ppo_search_sections() -> list[str]:
   """Learning per sample of PPO variants of the default roll (`ppo_search_<card>.json`: the
   ppo_search stage's summary, with each variant's settings and how the runs shared the card)."""
@@ -1341,7 +1379,7 @@ def results_page() -> str:
     time_to_walk_section(),
     "",
   ]
-  for section in ppo_search_sections():
+  for section in ppo_search_sections() + compile_programs_sections():
     parts += [section, ""]
   parts += [
     evaluate_beside_section(),

@@ -269,7 +269,10 @@ def test_the_compile_flags_table_reads_each_runs_flags_timing_and_steps(tmp_path
     d = tmp_path / f"flags_{name}"
     d.mkdir()
     timing = {"startup_s": 30.0, "epoch_s": epochs, "eval_s": [2.1] * len(epochs), "compile_s": 60.0}
-    (d / "timing.json").write_text(json.dumps([{**timing, "compiles": 120, "finished": finished}]))
+    slowest = [{"program": "jit(_fun)", "s": 20.0, "phase": "epoch 0"}] if finished else []
+    (d / "timing.json").write_text(
+      json.dumps([{**timing, "compiles": 120, "slowest_compiles": slowest, "finished": finished}])
+    )
     rows = [{"step": s, "eval/episode_reward": 1.0} for s in (0, 5, 10)[: len(epochs) + 1]] + [{"step": 3}]
     (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (d / "xla_flags.txt").write_text(flags + "\n")
@@ -287,6 +290,7 @@ def test_the_compile_flags_table_reads_each_runs_flags_timing_and_steps(tmp_path
     "eval_s": [2.1, 2.1],
     "compile_s": 60.0,
     "compiles": 120,
+    "slowest_compiles": [{"program": "jit(_fun)", "s": 20.0, "phase": "epoch 0"}],
     "finished": True,
     "steps": [0, 5, 10],
   }

@@ -28,6 +28,25 @@ def test_results_check_fails_on_a_figure_edited_by_hand(tmp_path, monkeypatch):
   assert results.main(["--check"]) == 1
 
 
+def test_the_slowest_compilations_are_named_by_what_they_compile():
+  import importlib.util
+
+  spec = importlib.util.spec_from_file_location("results", REPO / "benchmarks" / "results.py")
+  results = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(results)
+  slowest = [
+    {"program": "jit(generate_eval_unroll)", "s": 45.4, "phase": "epoch 0"},
+    {"program": "jit(_fun)", "s": 37.5, "phase": "epoch 0"},
+    {"program": "jit(_fun)", "s": 15.0, "phase": "startup 0"},
+    {"program": "jit(draw_fields)", "s": 1.5, "phase": "startup 0"},
+  ]
+  assert results._slowest_cell(slowest) == "45 s evaluation, 38 s training epoch, 15 s reset"
+  assert results._slowest_cell(slowest[3:] + [{"program": "jit(f)", "s": 1.0, "phase": "running"}]) == (
+    "2 s randomization draws, 1 s jit(f)"
+  )
+  assert results._slowest_cell([]) == "not recorded"
+
+
 # `name._attr` where name is not self / cls: a read of another object's private attribute. The one
 # allowed place is compat.py, whose hooks into Brax's private functions check Brax's version.
 PRIVATE_READ = re.compile(r"(?<![\w.])(?!self\b|cls\b)([A-Za-z_]\w*)\._[a-z]\w*")
