@@ -541,7 +541,7 @@ def compile_flags_section() -> str:
         f"Without XLA's autotuning (level 0) the programs compile in {base['compile_s'] - slow['compile_s']:.0f} s "
         f"less, but an epoch then runs {slow['epoch_s'][1] / base['epoch_s'][1]:.2f}x as long, which costs more than "
         "it saves by the second epoch; turning the fusion autotuner off changes neither the compile time nor the "
-        "epoch. The default keeps XLA's flags."
+        "epoch. The default keeps XLA's flags." + (f" {data['note']}" if data.get("note") else "")
       )
     else:
       verdict = data["note"]
