@@ -21,7 +21,8 @@
 #             while loops never unrolled); a set XLA refuses is skipped, named on stderr: start-up
 #             and the first epoch (compiling) beside the second (running), timing.json and
 #             metrics.jsonl as $OUT/flags_NAME_*; FLAGS_S (120) seconds per run; COMPILE_LOG=1:
-#             XLA's timers of each compilation's parts as $OUT/flags_NAME_compile_log.txt
+#             XLA's timers of each compilation's parts as $OUT/flags_NAME_compile_log.txt, per
+#             program in $OUT/flags_NAME_compile_programs.{txt,json} (benchmarks/compile_log_summary.py)
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   ppo_search
 #             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
@@ -263,6 +264,8 @@ stage() {  # NAME: one stage
             XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
             --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}
           grep -E " time: |Compiling" "runs/flags_$name.log" > "$OUT/flags_${name}_compile_log.txt"
+          python3 benchmarks/compile_log_summary.py "$OUT/flags_${name}_compile_log.txt" \
+            --json "$OUT/flags_${name}_compile_programs.json" > "$OUT/flags_${name}_compile_programs.txt" 2>&1
         else
           XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
             --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}

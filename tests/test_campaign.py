@@ -302,3 +302,44 @@ def test_the_compile_flags_table_reads_each_runs_flags_timing_and_steps(tmp_path
   (base / "timing.json").unlink()
   with pytest.raises(SystemExit, match="has no timing.json: it stopped before its start-up ended"):
     compile_flags_summary.main([str(base), "--json", str(out)])
+
+
+def test_the_compile_log_summary_splits_each_programs_compilation_into_its_timed_parts(tmp_path):
+  """benchmarks/compile_log_summary.py on XLA's timer lines (the CPU compiler's, as logged here)."""
+  import sys
+
+  sys.path.insert(0, str(ROOT / "benchmarks"))
+  import compile_log_summary
+
+  head = "I1224 18:27:56.569143    5893 cpu_compiler.cc:1269] "
+  lines = [
+    head
+    + "Running HLO passes on [jit__fun] for CPU time: 2.7 s (2700000 us) (cumulative: 2.7 s, max: 2.7 s, #called: 1)",
+    head + "CpuCompiler - Running LLVM verifier time: 14 us (14 us) (cumulative: 14 us, max: 14 us, #called: 1)",
+    head + "Compiling [jit__fun] for CPU using JIT time: 6.28 s (6276440 us) (cumulative: 6.81 s)",
+    "an unrelated line",
+    head + "Running HLO passes on [jit_generate_eval_unroll] for CPU time: 10 s (10000000 us)",
+    head + "Compiling [jit_generate_eval_unroll] for CPU using JIT time: 13.6 s (13579877 us)",
+    head + "Running HLO passes on [jit__fun] for CPU time: 500 ms (500000 us)",
+    head + "Compiling [jit__fun] for CPU using JIT time: 1.5 min (90000000 us)",
+  ]
+  programs = compile_log_summary.parse(lines)
+  named = [(p["program"], p["index"], round(p["total_s"], 3)) for p in programs]
+  assert named == [
+    ("jit__fun", 0, 6.28),
+    ("(unnamed)", 0, 0.0),
+    ("jit_generate_eval_unroll", 0, 13.6),
+    ("jit__fun", 1, 90.0),
+  ]
+  assert programs[0]["parts"] == {"Running HLO passes on [] for CPU": 2.7, "Compiling [] for CPU using JIT": 6.28}
+  assert programs[3]["parts"]["Running HLO passes on [] for CPU"] == 0.5
+  log = tmp_path / "log.txt"
+  log.write_text("\n".join(lines))
+  out = tmp_path / "programs.json"
+  compile_log_summary.main([str(log), "--json", str(out)])
+  assert [p["total_s"] for p in json.loads(out.read_text())["programs"]][:2] == [90.0, 13.6]
+  log.write_text("no timers here\n")
+  with pytest.raises(SystemExit, match="no XLA timer lines in"):
+    compile_log_summary.main([str(log)])
+  with pytest.raises(SystemExit, match="no log at"):
+    compile_log_summary.main([str(tmp_path / "missing.txt")])
