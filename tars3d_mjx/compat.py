@@ -206,8 +206,9 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False, every_evalu
   though the unroll resets the envs itself and reads nothing of that state. The donated state
   came in two argument layouts (uncommitted, then committed with a weak-typed field), so the
   second evaluation compiled the whole 1000-step unroll again. Here the unroll takes only the
-  policy and the key: one program, compiled once, and no reset program or reset trace of the
-  evaluator's own in the start-up. The same evaluation as Brax 0.14.2's (`brax/training/acting.py`)."""
+  policy and the key: one program, compiled once, and no state of the evaluator's own to build
+  (Brax compiles and runs a reset for it). The same evaluation as Brax 0.14.2's
+  (`brax/training/acting.py`)."""
   from brax import envs
   from brax.training import acting
 
