@@ -258,17 +258,19 @@ stage() {  # NAME: one stage
         fi
         rm -f "$OUT/flags_${name}_check.txt"
         # COMPILE_LOG=1: XLA's own timers of each program's compilation (HLO passes, LLVM, ptxas,
-        # autotuning) into $OUT/flags_NAME_compile_log.txt.
-        if [ "${COMPILE_LOG:-0}" = 1 ]; then
-          TF_CPP_MIN_LOG_LEVEL=0 TF_CPP_VMODULE=${COMPILE_VMODULE:-gpu_compiler=1,nvptx_compiler=1,compile_module_to_llvm_ir=1,cpu_compiler=1} \
-            XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
+        # autotuning) into $OUT/flags_NAME_compile_log.txt. A subshell keeps the log level to this run.
+        (
+          if [ "${COMPILE_LOG:-0}" = 1 ]; then
+            export TF_CPP_MIN_LOG_LEVEL=0
+            export TF_CPP_VMODULE=${COMPILE_VMODULE:-gpu_compiler=1,nvptx_compiler=1,compile_module_to_llvm_ir=1,cpu_compiler=1}
+          fi
+          XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
             --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}
+        )
+        if [ "${COMPILE_LOG:-0}" = 1 ]; then
           grep -E " time: |Compiling" "runs/flags_$name.log" > "$OUT/flags_${name}_compile_log.txt"
           python3 benchmarks/compile_log_summary.py "$OUT/flags_${name}_compile_log.txt" \
             --json "$OUT/flags_${name}_compile_programs.json" > "$OUT/flags_${name}_compile_programs.txt" 2>&1
-        else
-          XLA_FLAGS=$flags TARS3D_COMPILE_CACHE=/tmp/cache_flags_$name train "flags_$name" "${FLAGS_S:-120}" --task roll \
-            --seed 0 --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 ${EXTRA:-}
         fi
         [ -d "runs/flags_$name" ] && printf '%s\n' "$flags" > "runs/flags_$name/xla_flags.txt"
         cp "runs/flags_$name/timing.json" "$OUT/flags_${name}_timing.json" 2> /dev/null

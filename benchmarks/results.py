@@ -493,23 +493,19 @@ PROGRAMS = {  # what the trainer's programs are, by the name JAX compiles them u
   "jit(generate_eval_unroll)": "evaluation",
   "jit(draw_fields)": "randomization draws",
 }
+# Brax's pmapped programs all compile as jit(_fun): the reset in the start-up, the training epoch in the first.
+PMAPPED_BY_PHASE = {"startup": "reset", "epoch": "training epoch"}
 
 
 def _slowest_cell(slowest: list[dict], n: int = 3) -> str:
-  """The `n` slowest compilations of a run's timing.json: seconds, program, the phase it compiled in."""
+  """The `n` slowest compilations of a run's timing.json: seconds and what each program is."""
   if not slowest:
     return "not recorded"
 
   def name(r):
-    if r["program"] in PROGRAMS:
-      return PROGRAMS[r["program"]]
-    # Brax's pmapped programs all compile as jit(_fun): the reset in the start-up, the training epoch in the first.
-    phase = r["phase"].split()[0]
-    return (
-      {"startup": "reset", "epoch": "training epoch"}.get(phase, r["program"])
-      if r["program"] == "jit(_fun)"
-      else r["program"]
-    )
+    if r["program"] == "jit(_fun)":
+      return PMAPPED_BY_PHASE.get(r["phase"].split()[0], r["program"])
+    return PROGRAMS.get(r["program"], r["program"])
 
   return ", ".join(f"{r['s']:.0f} s {name(r)}" for r in slowest[:n])
 
@@ -733,8 +729,8 @@ def time_to_roll_section() -> str:
 
 
 def compile_programs_sections() -> list[str]:
-  """Roll runs of the roll stage with other settings (`roll_<name>_<card>.json`: the stage's summary
-  with `settings`, card, date, command and a `note`): each run's start-up, first epoch, XLA
+  """Roll-stage runs with twice the passes (`roll_passes8_<card>.json`: the stage's summary with
+  `settings`, card, date, command and a `note`): each run's start-up, first epoch, XLA
   compilation with its slowest programs, and its evaluations."""
   out = []
   for path in sorted(RESULTS_DIR.glob("roll_passes8_*.json")):
