@@ -303,8 +303,7 @@ def terrain_transfer_sections() -> list[str]:
   return out
 
 
-def ppo_section() -> str:
-  paths = [RESULTS_DIR / "ppo_throughput_h100_2048.json", RESULTS_DIR / "ppo_throughput_h100_8192.json"]
+def _ppo_rows(paths) -> list[list[str]]:
   rows = []
   for path in paths:
     for r in _load(path)["rows"]:
@@ -312,18 +311,38 @@ def ppo_section() -> str:
       rows.append(
         [r["env"], str(r["num_envs"]), f"{r['batch_size']} x {r['num_minibatches']}", f"{r['steps_per_s']:,.0f}", ratio]
       )
+  return rows
+
+
+def ppo_section() -> str:
+  """`benchmarks/ppo_throughput.py` on the H100 (two files, 2048 and 8192 envs), then each other
+  card's `ppo_throughput_<card>_8192.json` (with its card, date, commit and command)."""
+  headers = ["env", "envs", "batch x minibatches", "env steps/s", "× ant"]
+  paths = [RESULTS_DIR / "ppo_throughput_h100_2048.json", RESULTS_DIR / "ppo_throughput_h100_8192.json"]
   command = (
     "python3 benchmarks/ppo_throughput.py --tasks roll --num-envs 2048 --json ppo_throughput_h100_2048.json\n"
     "python3 benchmarks/ppo_throughput.py --tasks roll --num-envs 8192 --json ppo_throughput_h100_8192.json"
   )
-  return (
+  out = (
     "## PPO training throughput against Brax's ant (`benchmarks/ppo_throughput.py`)\n\n"
     "Brax's `ppo.train` with the full config on both envs; env steps per second of training, the mean over "
-    "the epochs after the two that compile, evaluations off.\n\n"
-    + _table(["env", "envs", "batch x minibatches", "env steps/s", "× ant"], rows)
+    "the epochs after the two that compile, evaluations off. Both envs run under the same `XLA_FLAGS` (on the H100 "
+    "below, XLA's defaults; on the H200, the package's GPU default without Triton's GEMM fusions).\n\n"
+    + _table(headers, _ppo_rows(paths))
     + "\n\n"
     + _source(H100, "2026-12-15", command, *paths)
   )
+  for path in sorted(RESULTS_DIR.glob("ppo_throughput_*_8192.json")):
+    data = _load(path)
+    if "card" not in data:  # the H100's, above
+      continue
+    out += (
+      f"\n\nOn {data['card']} (commit `{data['commit']}`):\n\n"
+      + _table(headers, _ppo_rows([path]))
+      + "\n\n"
+      + _source(data["card"], data["date"], data["command"], path)
+    )
+  return out
 
 
 def _evaluations(name: str) -> list[dict]:
@@ -516,24 +535,28 @@ def compile_flags_section() -> str:
   parts = []
   for path in sorted(RESULTS_DIR.glob("compile_flags_*.json")):
     data = _load(path)
-    base = data["runs"]["base"]
+    epoch_steps = next(r["steps"][1] - r["steps"][0] for r in data["runs"].values() if len(r["steps"]) > 1)
     rows = []
     for r in data["runs"].values():
-      epoch = (r["steps"][1] - r["steps"][0]) / r["epoch_s"][1]  # every epoch runs as many env steps
+      # A run the stage's time limit stopped before the end of its first epoch (`epoch_s` empty).
+      unfinished = "not finished in the time limit"
       rows.append(
         [
           f"`{r['xla_flags']}`" if r["xla_flags"] else "(none)",
           f"{r['startup_s']:.1f} s",
-          f"{r['epoch_s'][0]:.1f} s",
-          f"{r['startup_s'] + r['epoch_s'][0]:.1f} s",
-          f"{r['epoch_s'][1]:.2f} s ({epoch / 1e6:.2f}M env steps/s)",
-          f"{r['compile_s']:.1f} s in {r['compiles']} programs",
+          f"{r['epoch_s'][0]:.1f} s" if r["epoch_s"] else unfinished,
+          f"{r['startup_s'] + r['epoch_s'][0]:.1f} s" if r["epoch_s"] else "",
+          f"{r['epoch_s'][1]:.2f} s ({epoch_steps / r['epoch_s'][1] / 1e6:.2f}M env steps/s)"
+          if len(r["epoch_s"]) > 1
+          else "",
+          f"{r['compile_s']:.1f} s in {r['compiles']} programs" + ("" if r["epoch_s"] else " (start-up)"),
           _slowest_cell(r.get("slowest_compiles", [])),
         ]
       )
+    title = data.get("title") or f"XLA's flags and the compile time on {data['card']}"
     parts.append(
-      f"## XLA's flags and the compile time on {data['card']} (`STAGES=compile_flags`)\n\n"
-      f"The default `tars3d train --task roll` for two epochs ({2 * base['steps'][1] / 1e6:.1f}M env steps), each run "
+      f"## {title} (`STAGES=compile_flags`)\n\n"
+      f"The default `tars3d train --task roll` for two epochs ({2 * epoch_steps / 1e6:.1f}M env steps), each run "
       "in a fresh process with its own empty compilation cache and one set of `XLA_FLAGS`, one after another "
       "alone on the card. The first epoch compiles the training step; the second runs it.\n\n"
       + _table(
@@ -630,10 +653,14 @@ def evaluate_beside_section() -> str:
 
 def time_to_roll_section() -> str:
   """Wall time from launch to a rolling policy for the default `tars3d train --task roll`, three
-  seeds on an empty compilation cache and one on the warm cache (`roll_default_h100.json`: the
-  roll stage's summary, benchmarks/campaign_summary.py)."""
-  path = RESULTS_DIR / "roll_default_h100.json"
-  config_path = RESULTS_DIR / "roll_default_h100_config.json"
+  seeds on an empty compilation cache and one on the warm cache, one section per card
+  (`roll_default_<card>.json`: the roll stage's summary, benchmarks/campaign_summary.py)."""
+  paths = [p for p in sorted(RESULTS_DIR.glob("roll_default_*.json")) if not p.stem.endswith("_config")]
+  return "\n\n".join(_time_to_roll(path) for path in paths)
+
+
+def _time_to_roll(path) -> str:
+  config_path = path.with_name(path.stem + "_config.json")
   data = _load(path)
   ppo = _load(config_path)["ppo_config"]
   bar = data["runs"][0]["bar"]
@@ -683,7 +710,7 @@ def time_to_roll_section() -> str:
     else "Not every seed reached the bar with an empty cache. "
   )
   return (
-    "## Time to a rolling policy: the default `tars3d train --task roll` (`STAGES=roll`)\n\n"
+    f"## Time to a rolling policy on {data['card']}: the default `tars3d train --task roll` (`STAGES=roll`)\n\n"
     f"The full roll config: {ppo['num_envs']} envs in {ppo['num_minibatches']} minibatches of {ppo['batch_size']}, "
     f"{ppo['num_timesteps'] / 1e6:.0f}M env steps in {ppo['num_evals'] - 1} epochs, domain randomization, Brax's "
     f"evaluation of {ppo['num_eval_envs']} episodes after each epoch (the starting policy's beside the first). Each "
@@ -824,11 +851,18 @@ def time_to_walk_section() -> str:
     recompiles = sum(t["epoch_compiles"][1:]) + sum(t["eval_compiles"])
     since = [e["episode_length"] for e in r["evals"] if e["step"] >= (hit or r["evals"][-1])["step"]]
     parts.append(
-      "## Time to a walking policy: the default `tars3d train --task walk` (`STAGES=walk`)\n\n"
+      f"## {data.get('title') or 'Time to a walking policy on ' + data['card']}: the default `tars3d train --task walk` "
+      "(`STAGES=walk`)\n\n"
       f"The full walk config: {ppo['num_envs']} envs, {ppo['num_timesteps'] / 1e6:.0f}M env steps, domain "
       f"randomization, Brax's evaluation of {ppo['num_eval_envs']} episodes (randomized, pushes included) after "
-      f"each of {ppo['num_evals'] - 1} epochs; alone on the card, an empty compilation cache. The run took "
-      f"{t['total_s']:.0f} s in all: {t['startup_s']:.0f} s of start-up (compilation and the starting policy's "
+      f"each of {ppo['num_evals'] - 1} epochs; alone on the card, an empty compilation cache. "
+      + (
+        f"The run took {t['total_s']:.0f} s in all"
+        if t.get("finished", True)
+        else f"The stage's limit stopped the run {data['limit_s']} s after launch, at "
+        f"{r['evals'][-1]['step'] / 1e6:.1f}M steps"
+      )
+      + f": {t['startup_s']:.0f} s of start-up (compilation and the starting policy's "
       f"evaluation), a first epoch of {t['epoch_s'][0]:.1f} s, later ones {min(later):.1f}-{max(later):.1f} s; "
       f"{'no' if not recompiles else recompiles} later epoch or evaluation compiled.\n\n"
       + (
@@ -839,7 +873,9 @@ def time_to_walk_section() -> str:
         else "The bar was not reached. "
       )
       + (
-        f"With no episode ending early: at {full['wall_s']:.1f} s ({full['step'] / 1e6:.1f}M steps). "
+        ""
+        if not hit
+        else f"With no episode ending early: at {full['wall_s']:.1f} s ({full['step'] / 1e6:.1f}M steps). "
         if full
         else "No evaluation had every episode last its full length: under the randomized dynamics and the "
         "pushes a few still end early (from the bar on, the mean episode lasts "
@@ -848,6 +884,7 @@ def time_to_walk_section() -> str:
       )
       + "\n\n"
       + _table(["env steps", "from launch", "speed", "mean episode steps"], rows)
+      + (f"\n\n{data['note']}" if data.get("note") else "")
       + f"\n\nCommit `{data['commit']}`. "
       + _source(data["card"], data["date"], data["command"], path, config_path)
     )
