@@ -11,6 +11,7 @@ Usage: python benchmarks/results.py [--check]
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import pathlib
 import sys
@@ -27,9 +28,19 @@ CPU = "2-core CPU (x86-64), jax 0.10.2"
 
 
 def _load(path: pathlib.Path):
+  if path.name.endswith(".jsonl.gz"):  # a long run's metrics, kept compressed
+    text = gzip.decompress(path.read_bytes()).decode()
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
   if path.suffix == ".jsonl":
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
   return json.loads(path.read_text())
+
+
+def _metrics_path(name: str) -> pathlib.Path:
+  """A run's `metrics.jsonl` as `benchmarks/results/NAME_metrics.jsonl`, or `.jsonl.gz`."""
+  path = RESULTS_DIR / f"{name}_metrics.jsonl"
+  packed = path.with_name(path.name + ".gz")
+  return packed if packed.is_file() else path
 
 
 def _rel(path: pathlib.Path) -> str:
@@ -347,7 +358,7 @@ def ppo_section() -> str:
 
 def _evaluations(name: str) -> list[dict]:
   """The evaluation rows of a run's metrics.jsonl (`benchmarks/results/NAME_metrics.jsonl`)."""
-  return [r for r in _load(RESULTS_DIR / f"{name}_metrics.jsonl") if "eval/episode_forward_speed" in r]
+  return [r for r in _load(_metrics_path(name)) if "eval/episode_forward_speed" in r]
 
 
 def _episode_length(row: dict) -> float:
@@ -361,7 +372,7 @@ def _eval_speed(row: dict) -> float:
 
 def curve_section(name: str, title: str, card: str, date: str, command: str) -> str:
   """Brax's deterministic evaluations during one training run (its metrics.jsonl)."""
-  path = RESULTS_DIR / f"{name}_metrics.jsonl"
+  path = _metrics_path(name)
   rows = [
     [f"{r['step'] / 1e6:.2f}M", f"{r['wall_s']:.0f}", f"{_eval_speed(r):.3f}", f"{_episode_length(r):.0f}"]
     for r in _evaluations(name)
