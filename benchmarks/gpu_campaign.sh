@@ -25,6 +25,11 @@
 #             metrics.jsonl as $OUT/flags_NAME_*; FLAGS_S (120) seconds per run; COMPILE_LOG=1:
 #             XLA's timers of each compilation's parts as $OUT/flags_NAME_compile_log.txt, per
 #             program in $OUT/flags_NAME_compile_programs.{txt,json} (benchmarks/compile_log_summary.py)
+#   reset_beside
+#             the default `tars3d train --task roll` for two epochs (FLAGS_STEPS), the first reset of
+#             the envs beside the start-up (the default) and before it (`--reset-first`), alternating,
+#             RESET_REPEATS (2) times, each with its own empty compilation cache: the runs' timing and
+#             evaluations in $OUT/reset_beside.json; FLAGS_S (120) seconds per run
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   ppo_search
 #             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
@@ -247,6 +252,20 @@ stage() {  # NAME: one stage
         cp "runs/startup_$cache/timing.json" "$OUT/startup_${cache}_timing.json" 2> /dev/null
         cp "runs/startup_$cache/metrics.jsonl" "$OUT/startup_${cache}_metrics.jsonl" 2> /dev/null
       done ;;
+    reset_beside)
+      # The first reset beside the start-up (the default) against before it (`--reset-first`), the
+      # default roll for two epochs, each run in a fresh process with its own empty compilation
+      # cache, alternating, RESET_REPEATS (2) times.
+      local i how
+      for i in $(seq "${RESET_REPEATS:-2}"); do
+        for how in beside first; do
+          rm -rf "/tmp/cache_reset_${how}_$i"
+          TARS3D_COMPILE_CACHE=/tmp/cache_reset_${how}_$i train "reset_${how}_$i" "${FLAGS_S:-120}" --task roll --seed 0 \
+            --timesteps "${FLAGS_STEPS:-10000000}" --ppo num_evals=3 $([ "$how" = first ] && echo --reset-first) ${EXTRA:-}
+          runs+=("runs/reset_${how}_$i")
+          summarise reset_beside "${runs[@]}"
+        done
+      done ;;
     compile_flags)
       local name flags
       while IFS='|' read -r name flags; do
@@ -449,7 +468,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk startup compile_flags ppo ppo_search cruise_roll terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk startup reset_beside compile_flags ppo ppo_search cruise_roll terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

@@ -590,6 +590,62 @@ def compile_flags_section() -> str:
   return "\n\n".join(parts)
 
 
+def startup_reset_section() -> str:
+  """Brax's first reset of the envs before and beside the rest of the start-up: the CPU's
+  `startup_reset_cpu.json` (`benchmarks/startup_cpu.py --compare reset`), each GPU's
+  `reset_beside_<card>.json` (the reset_beside stage's summary, with card, date, commit, command
+  and note), or the command that measures it on a GPU."""
+  cols = [
+    ("startup_s", "start-up", "{:.1f} s"),
+    ("first_epoch_s", "first epoch", "{:.1f} s"),
+    ("to_first_trained_eval_s", "launch to the first evaluation after training", "{:.1f} s"),
+    ("compile_s", "XLA compilation", "{:.1f} s"),
+  ]
+  path = RESULTS_DIR / "startup_reset_cpu.json"
+  data = _load(path)
+  out = (
+    "## The first reset of the envs beside the start-up (`compat.first_reset_beside`)\n\n"
+    "Brax's PPO starts by compiling and running the reset of every training env, and only then traces the "
+    "networks, the evaluation and the training epoch, which read nothing of the reset's state but its shapes. "
+    "By default the reset is traced at once and compiled and run in a thread; the first epoch waits for its "
+    "state (`tars3d train --reset-first`: Brax's order). The same program and keys, so the same state: "
+    "a test trains the tiny roll both ways to the same evaluations. On "
+    f"{data['card']}, the {data['size']} roll config with domain randomization, each run in a fresh process "
+    "with an empty compilation cache, the two settings alternating:\n\n"
+    + _settings_table(data["rows"], cols)
+    + "\n\n"
+    + (data["note"] + "\n\n" if data.get("note") else "")
+    + _source(data["card"], data["date"], data["command"], path)
+  )
+  gpu = sorted(RESULTS_DIR.glob("reset_beside_*.json"))
+  for path in gpu:
+    data = _load(path)
+    rows = {}
+    for r in data["runs"]:
+      t = r["timing"][-1]
+      how = "before" if "_first_" in r["run"] else "beside"
+      trained = [e for e in r["evals"] if e["step"] > 0]
+      rows[f"first reset {how} the start-up, run {r['run'].rsplit('_', 1)[1]}"] = {
+        "startup_s": t["startup_s"],
+        "first_epoch_s": t["epoch_s"][0] if t["epoch_s"] else float("nan"),
+        "to_first_trained_eval_s": trained[0]["wall_s"] if trained else float("nan"),
+        "compile_s": t["compile_s"],
+      }
+    out += (
+      f"\n\nOn {data['card']}, the default roll for two epochs:\n\n"
+      + _settings_table(rows, cols)
+      + f"\n\n{data['note']} Commit `{data['commit']}`.\n\n"
+      + _source(data["card"], data["date"], data["command"], path)
+    )
+  if not gpu:
+    out += (
+      "\n\nNot measured on a GPU yet, where the reset's compilation is the start-up's longest "
+      "(`STAGES=roll` above): `STAGES=reset_beside bash benchmarks/gpu_campaign.sh` runs the default roll for "
+      "two epochs both ways, alternating, twice."
+    )
+  return out
+
+
 def startup_cpu_section() -> str:
   """The evaluation of the starting policy before and beside the first epoch (`benchmarks/startup_cpu.py`)."""
   path = RESULTS_DIR / "startup_cpu.json"
@@ -1429,6 +1485,8 @@ def results_page() -> str:
   ]
   if (RESULTS_DIR / "startup_cpu.json").is_file():
     parts += [startup_cpu_section(), ""]
+  if (RESULTS_DIR / "startup_reset_cpu.json").is_file():
+    parts += [startup_reset_section(), ""]
   parts += [
     cpu_compile_section(),
     "",

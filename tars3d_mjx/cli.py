@@ -76,6 +76,7 @@ def _cmd_train(args) -> int:
     init_from=args.init_from,
     compile_cache=not args.no_compile_cache,
     every_evaluation_beside=args.evaluate_beside,
+    reset_beside=not args.reset_first,
     t_launch=timing.process_start_time(),  # the clock counts the imports too
   )
   print(summary_text(summary))
@@ -570,6 +571,13 @@ def build_parser() -> argparse.ArgumentParser:
     help="run each of Brax's evaluations in a thread beside the next epoch instead of before it "
     "(the starting policy's always runs beside the first); its row and checkpoint follow when the next "
     "evaluation starts",
+  )
+  p.add_argument(
+    "--reset-first",
+    action="store_true",
+    help="compile and run the first reset of the training envs before the rest of the start-up, as Brax "
+    "does (default: in a thread beside it, which the rest waits on only where the first epoch starts; "
+    "the same state either way)",
   )
   p.add_argument(
     "--resume",

@@ -145,34 +145,108 @@ def check_brax_version(version: str | None = None) -> None:
 
 
 @contextlib.contextmanager
-def training_state_hook(tap, first_evaluation_beside: bool = False, every_evaluation_beside: bool = False):
+def training_state_hook(
+  tap, first_evaluation_beside: bool = False, every_evaluation_beside: bool = False, reset_beside: bool = True
+):
   """Within the block, Brax PPO's epoch loop passes (training_state, env_state[, metrics])
   through `tap(original, tree)` before and after each epoch; `tap` returns the tree to use.
-  `first_evaluation_beside`, `every_evaluation_beside`: see `evaluations_compiled_once`."""
+  `first_evaluation_beside`, `every_evaluation_beside`: see `evaluations_compiled_once`;
+  `reset_beside`: see `first_reset_beside`."""
   check_brax_version()
   from brax.training.agents.ppo import train as ppo_train
 
   original = ppo_train._strip_weak_type
-  ppo_train._strip_weak_type = lambda tree: tap(original, tree)
+  with contextlib.ExitStack() as stack:
+    resolve = stack.enter_context(first_reset_beside()) if reset_beside else (lambda tree: tree)
+    ppo_train._strip_weak_type = lambda tree: tap(original, resolve(tree))
+    stack.callback(setattr, ppo_train, "_strip_weak_type", original)
+    stack.enter_context(evaluations_compiled_once(first_evaluation_beside, every_evaluation_beside))
+    stack.enter_context(training_metrics_on_host())
+    yield
+
+
+class _ResetBeside:
+  """`jax.pmap(env.reset)` whose call traces the reset at once, compiles and runs it in a thread,
+  and returns the state's shapes (`first_reset_beside`)."""
+
+  def __init__(self, pmapped):
+    self._pmapped = pmapped
+    self.placeholder = None  # the tree of ShapeDtypeStructs the call returned
+    self.pending: PendingEvaluation | None = None
+
+  def __call__(self, keys):
+    # Traced here: Brax's randomization wrapper traces the env by setting the shared env's `sys`.
+    lowered = self._pmapped.lower(keys)
+    self.pending = PendingEvaluation(lambda: lowered.compile()(keys), name="tars3d-first-reset")
+    self.placeholder = jax.tree_util.tree_map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype), lowered.out_info)
+    return self.placeholder
+
+  def resolve(self, tree):
+    """`tree` with the placeholder state replaced by the reset's result (waiting for it)."""
+    if self.placeholder is None or not (isinstance(tree, tuple) and len(tree) == 2 and tree[1] is self.placeholder):
+      return tree
+    self.placeholder = None
+    return tree[0], self.pending.result()
+
+
+def _is_env_reset(fun) -> bool:
+  from brax.envs import base
+
+  return getattr(fun, "__name__", None) == "reset" and isinstance(getattr(fun, "__self__", None), base.Env)
+
+
+@contextlib.contextmanager
+def first_reset_beside():
+  """Within the block, Brax PPO's first reset of the training envs compiles beside what follows.
+
+  Brax 0.14.2's `ppo.train` starts with `jax.pmap(env.reset)(keys)`: the reset of every env is
+  traced, compiled and run before the networks, the evaluation and the training epoch are even
+  traced, though what comes next reads only the state's shapes until the first epoch runs. Its
+  compilation is the longest of the start-up (18 s of 52-63 s on an H200's host). Here that first
+  `jax.pmap(env.reset)` returns a function that traces the reset at once, compiles and runs it in
+  a thread, and returns the state's shapes (`jax.ShapeDtypeStruct`s, all Brax reads of it); the
+  yielded `resolve(tree)` swaps the real state in where the epoch loop first passes
+  `(training_state, env_state)` through `_strip_weak_type`, waiting for the thread. The same
+  program and keys as Brax's, so the same state."""
+  original = jax.pmap
+  lazy: list[_ResetBeside] = []
+
+  def pmap(fun, *args, **kwargs):
+    pmapped = original(fun, *args, **kwargs)
+    if lazy or args or set(kwargs) != {"axis_name"} or not _is_env_reset(fun):
+      return pmapped
+    lazy.append(_ResetBeside(pmapped))
+    return lazy[0]
+
+  def resolve(tree):
+    return lazy[0].resolve(tree) if lazy else tree
+
+  jax.pmap = pmap
   try:
-    with evaluations_compiled_once(first_evaluation_beside, every_evaluation_beside), training_metrics_on_host():
-      yield
+    yield resolve
   finally:
-    ppo_train._strip_weak_type = original
+    jax.pmap = original
+    if lazy and lazy[0].pending is not None:
+      lazy[0].pending.wait()  # a training that never ran an epoch leaves no compilation behind
 
 
 PENDING_EVALUATION = "eval/pending"  # the key of the metrics of an evaluation still running
 
 
 class PendingEvaluation:
-  """An evaluation running in a thread of its own; `result()` waits for its metrics."""
+  """An evaluation (or another call: the first reset) running in a thread of its own; `result()`
+  waits for what it returns."""
 
-  def __init__(self, run):
+  def __init__(self, run, name: str = "tars3d-evaluation"):
     self._metrics, self._error = None, None
     self.started_at = time.time()
     self.done_at: float | None = None  # time.time() when it finished
-    self._thread = threading.Thread(target=self._run, args=(run,), name="tars3d-evaluation", daemon=True)
+    self._thread = threading.Thread(target=self._run, args=(run,), name=name, daemon=True)
     self._thread.start()
+
+  def wait(self) -> None:
+    """Waits for the call to end, its error (if any) left for `result()`."""
+    self._thread.join()
 
   def _run(self, run) -> None:
     try:

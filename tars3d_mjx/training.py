@@ -368,6 +368,7 @@ def train(
   compile_cache: bool | str = True,
   first_evaluation_beside: bool = True,
   every_evaluation_beside: bool = False,
+  reset_beside: bool = True,
   t_launch: float | None = None,
 ) -> dict:
   """Train (or resume) a run; returns a summary with the final step and metrics.
@@ -382,6 +383,8 @@ def train(
   beside the first epoch instead of before it (`compat.evaluations_compiled_once`).
   `every_evaluation_beside`: each later evaluation too runs beside the epoch after it; its row
   and its checkpoint are written when the next evaluation starts (the last one's at the end).
+  `reset_beside`: Brax's first reset of the training envs compiles and runs in a thread beside
+  the rest of the start-up instead of before it (`compat.first_reset_beside`; the same state).
   `t_launch`: the `time.time()` the run's clock (start-up, `wall_s`) counts from, the process's
   start (timing.json's `clock`: "process"); None: this call ("call"). `tars3d train` passes its
   process's start, so its timings include Python's imports."""
@@ -596,7 +599,7 @@ def train(
         logger.log(int(step), metrics, extra)
 
       try:
-        with compat.training_state_hook(tap, first_evaluation_beside, every_evaluation_beside):
+        with compat.training_state_hook(tap, first_evaluation_beside, every_evaluation_beside, reset_beside):
           _, params, metrics = ppo_train.train(
             environment=env,
             num_timesteps=remaining_epochs * per_epoch,

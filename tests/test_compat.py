@@ -236,3 +236,63 @@ def test_a_failing_evaluation_beside_raises_where_its_result_is_asked_for():
     pending.result()
   assert pending.done_at is not None
   assert compat.PendingEvaluation(lambda: {"eval/x": 1.0}).result() == {"eval/x": 1.0}
+
+
+def _vmapped_brax_env():
+  """A Brax env of one observation, vmapped as Brax's training wraps it."""
+  from brax.envs import base, wrappers
+
+  class Env(base.Env):
+    def reset(self, rng):
+      zero = jax.numpy.zeros(())
+      return base.State(pipeline_state=None, obs=jax.random.normal(rng, (3,)), reward=zero, done=zero)
+
+    def step(self, state, action):
+      return state
+
+    observation_size = 3
+    action_size = 1
+    backend = "mjx"
+
+  return wrappers.training.VmapWrapper(Env())
+
+
+def test_the_first_reset_compiles_in_a_thread_and_gives_the_same_state():
+  import threading
+
+  env = _vmapped_brax_env()
+  keys = jax.random.split(jax.random.PRNGKey(3), 4).reshape(1, 4, 2)
+  expected = jax.pmap(env.reset, axis_name="i")(keys)
+  threads = []
+  seen = threading.Thread.start
+
+  def start(self):
+    threads.append(self.name)
+    return seen(self)
+
+  original_pmap = jax.pmap
+  with pytest.MonkeyPatch.context() as mp:
+    mp.setattr(threading.Thread, "start", start)
+    with compat.first_reset_beside() as resolve:
+      placeholder = jax.pmap(env.reset, axis_name="i")(keys)
+      # What Brax reads of it before the first epoch: shapes.
+      assert isinstance(placeholder.obs, jax.ShapeDtypeStruct) and placeholder.obs.shape == (1, 4, 3)
+      # Another pmap of the same reset (Brax's donated reset between epochs) is a plain one.
+      again = jax.pmap(env.reset, axis_name="i")(keys)
+      assert not isinstance(again.obs, jax.ShapeDtypeStruct)
+      state = "training state"
+      assert resolve((state, "other")) == (state, "other")
+      resolved_state, env_state = resolve((state, placeholder))
+      assert resolved_state is state
+      np.testing.assert_array_equal(env_state.obs, expected.obs)
+      assert resolve((state, placeholder))[1] is placeholder  # swapped once
+  assert threads == ["tars3d-first-reset"]
+  assert jax.pmap is original_pmap
+
+
+def test_a_first_reset_that_does_not_trace_raises_at_its_call():
+  env = _vmapped_brax_env()
+  keys = jax.numpy.zeros((1, 4, 3), dtype=jax.numpy.uint32)  # not keys: the trace fails at once
+  with compat.first_reset_beside():
+    with pytest.raises((TypeError, ValueError)):
+      jax.pmap(env.reset, axis_name="i")(keys)

@@ -419,16 +419,23 @@ def test_a_nominal_run_starts_a_randomized_one_with_its_critic_blind_to_the_priv
   assert source["params"]["value"]["params"]["hidden_0"]["kernel"].shape == (n, hidden)  # the source is left as it was
 
 
-def test_every_evaluation_beside_logs_and_checkpoints_what_the_default_does(tmp_path, tiny_roll_run):
-  """`every_evaluation_beside`: each evaluation runs beside the epoch after it. The run logs the
-  same evaluations (steps, scores) in the same order as the session's tiny run, which evaluated
-  before each epoch, and keeps the same checkpoints: each written after its evaluation's row, the
-  last one after training."""
+def test_every_evaluation_beside_and_the_reset_first_log_and_checkpoint_what_the_default_does(tmp_path, tiny_roll_run):
+  """`every_evaluation_beside`: each evaluation runs beside the epoch after it; `reset_beside=False`:
+  Brax's first reset of the envs compiles and runs before the rest of the start-up. The run logs
+  the same evaluations (steps, scores) in the same order as the session's tiny run, which
+  evaluated before each epoch and compiled its first reset beside the start-up, and keeps the same
+  checkpoints: each written after its evaluation's row, the last one after training."""
   import numpy as np
 
   run_dir = tmp_path / "beside"
   summary = training.train(
-    "roll", run_dir, ppo_overrides=TINY_RUN_PPO, size="tiny", progress=False, every_evaluation_beside=True
+    "roll",
+    run_dir,
+    ppo_overrides=TINY_RUN_PPO,
+    size="tiny",
+    progress=False,
+    every_evaluation_beside=True,
+    reset_beside=False,
   )
 
   def evaluations(run):
