@@ -177,8 +177,11 @@ class _ResetBeside:
   def __call__(self, keys):
     # Traced here: Brax's randomization wrapper traces the env by setting the shared env's `sys`.
     lowered = self._pmapped.lower(keys)
+    shapes = getattr(lowered, "out_info", None)
+    if shapes is None:  # a jax whose lowered pmap does not tell its outputs: Brax's order
+      return lowered.compile()(keys)
     self.pending = PendingEvaluation(lambda: lowered.compile()(keys), name="tars3d-first-reset")
-    self.placeholder = jax.tree_util.tree_map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype), lowered.out_info)
+    self.placeholder = jax.tree_util.tree_map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype), shapes)
     return self.placeholder
 
   def resolve(self, tree):
@@ -207,13 +210,16 @@ def first_reset_beside():
   a thread, and returns the state's shapes (`jax.ShapeDtypeStruct`s, all Brax reads of it); the
   yielded `resolve(tree)` swaps the real state in where the epoch loop first passes
   `(training_state, env_state)` through `_strip_weak_type`, waiting for the thread. The same
-  program and keys as Brax's, so the same state."""
+  program and keys as Brax's, so the same state. One process only (a multi-host run keeps Brax's
+  order)."""
   original = jax.pmap
   lazy: list[_ResetBeside] = []
 
   def pmap(fun, *args, **kwargs):
     pmapped = original(fun, *args, **kwargs)
-    if lazy or args or set(kwargs) != {"axis_name"} or not _is_env_reset(fun):
+    # Across processes a lowered pmap's executable takes global arrays, not the host's keys (jax's
+    # pmap.lower says so): there, Brax's order.
+    if lazy or args or set(kwargs) != {"axis_name"} or not _is_env_reset(fun) or jax.process_count() > 1:
       return pmapped
     lazy.append(_ResetBeside(pmapped))
     return lazy[0]
