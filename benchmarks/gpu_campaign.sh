@@ -53,6 +53,7 @@
 #             `tars3d robustness` of each of runs/TASK_{robust,finetune,nominal}_s0 that exists, at
 #             once, into $OUT/robustness_TASK_{robust,finetune,nominal}.{json,txt}
 #             (ROBUSTNESS_KINDS: other runs, e.g. "cruise055 cruise062" for runs/TASK_cruise055_s0, ...,
+#             a kind that names its seed for that seed's run, e.g. cruise062_s1 for runs/TASK_cruise062_s1,
 #             which the cruise stage trains; ROBUSTNESS_POLICIES: exported policies reported beside them,
 #             e.g. policies/roll_robust.npz into $OUT/robustness_TASK_file_roll_robust.json)
 #             (benchmarks/robustness_merge.py puts them side by side); beside the training stages
@@ -71,8 +72,8 @@
 #             CRUISE_SPEEDS (default "0.55 0.62": reward.target_speed_m_s, progress paid up to it),
 #             all at once on the card (CRUISE_PARALLEL=0: one after another, each alone), each with
 #             CRUISE_SET more env overrides (default randomize.friction_power=3.0), kept like the
-#             robust stages' runs as runs/${CRUISE_PREFIX}NNN_s0 (default prefix roll_cruise:
-#             0.55 -> roll_cruise055_s0); CRUISE_S seconds (default ROBUST_S)
+#             robust stages' runs as runs/${CRUISE_PREFIX}NNN_sSEED (default prefix roll_cruise:
+#             0.55 -> roll_cruise055_s0; SEED: CRUISE_SEED, default 0); CRUISE_S seconds (default ROBUST_S)
 #   terrain_bench
 #             `tars3d bench` of terrain with each heightfield collider ($BENCH_VARIANTS) at 2048 and
 #             8192 envs against Brax's MJX ant, then benchmarks/physics_profile.py of roll and
@@ -412,22 +413,24 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.2}
       for kind in ${ROBUSTNESS_KINDS:-robust finetune nominal}; do
         (
-          local stage_name waited=0
-          case $kind in  # the stage that trains runs/TASK_KIND_s0: a kind of its own comes from cruise_TASK
+          local stage_name waited=0 run
+          # runs/TASK_KIND_s0, or runs/TASK_KIND where KIND names its seed (cruise062_s1)
+          if [[ $kind =~ _s[0-9]+$ ]]; then run=${task}_$kind; else run=${task}_${kind}_s0; fi
+          case ${kind%_s[0-9]*} in  # the stage that trains it: a kind of its own comes from cruise_TASK
             robust) stage_name=randomized_$task ;;
             finetune | nominal) stage_name=${kind}_$task ;;
             *) stage_name=cruise_$task ;;
           esac
           if [[ " $STAGES " == *" $stage_name "* || ( ( $kind == robust || $kind == nominal ) && " $STAGES " == *" robust_$task "* ) ]]; then
-            while [ ! -f "$OUT/runs/${task}_${kind}_s0/policy.npz" ] && [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
+            while [ ! -f "$OUT/runs/$run/policy.npz" ] && [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
               sleep 5; waited=$((waited + 5))
             done
           fi
-          [ -f "runs/${task}_${kind}_s0/config.json" ] || exit 0
-          timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "runs/${task}_${kind}_s0" \
+          [ -f "runs/$run/config.json" ] || exit 0
+          timeout --foreground "${ROBUSTNESS_S:-300}" python3 -m tars3d_mjx.cli robustness "runs/$run" \
             --workers "${ROBUSTNESS_WORKERS:-4}" ${ROBUSTNESS_ARGS:-} \
             --json "$OUT/robustness_${task}_$kind.json" > "$OUT/robustness_${task}_$kind.txt" 2>&1
-          echo "$stage ${task}_${kind}_s0: exit $?" >&2
+          echo "$stage $run: exit $?" >&2
         ) &
       done
       local file
@@ -447,8 +450,8 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       runs=()
       [ "${CRUISE_PARALLEL:-1}" = 1 ] && export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}
       for speed in ${CRUISE_SPEEDS:-0.55 0.62}; do
-        name=${CRUISE_PREFIX:-roll_cruise}${speed/./}_s0
-        TARS3D_COMPILE_CACHE=/tmp/cache_$name train "$name" "${CRUISE_S:-$ROBUST_S}" --task roll --seed 0 ${init:+--init-from "$init"} \
+        name=${CRUISE_PREFIX:-roll_cruise}${speed/./}_s${CRUISE_SEED:-0}
+        TARS3D_COMPILE_CACHE=/tmp/cache_$name train "$name" "${CRUISE_S:-$ROBUST_S}" --task roll --seed "${CRUISE_SEED:-0}" ${init:+--init-from "$init"} \
           --timesteps "${CRUISE_STEPS:-40000000}" --set reward.target_speed_m_s="$speed" ${CRUISE_SET-randomize.friction_power=3.0} ${EXTRA:-} &
         [ "${CRUISE_PARALLEL:-1}" = 1 ] || wait $!
         runs+=("runs/$name")
