@@ -413,15 +413,15 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
       export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.2}
       for kind in ${ROBUSTNESS_KINDS:-robust finetune nominal}; do
         (
-          local stage_name waited=0 run
+          local stage_name waited=0 run base=${kind%_s[0-9]*}
           # runs/TASK_KIND_s0, or runs/TASK_KIND where KIND names its seed (cruise062_s1)
           if [[ $kind =~ _s[0-9]+$ ]]; then run=${task}_$kind; else run=${task}_${kind}_s0; fi
-          case ${kind%_s[0-9]*} in  # the stage that trains it: a kind of its own comes from cruise_TASK
+          case $base in  # the stage that trains it: a kind of its own comes from cruise_TASK
             robust) stage_name=randomized_$task ;;
-            finetune | nominal) stage_name=${kind}_$task ;;
+            finetune | nominal) stage_name=${base}_$task ;;
             *) stage_name=cruise_$task ;;
           esac
-          if [[ " $STAGES " == *" $stage_name "* || ( ( $kind == robust || $kind == nominal ) && " $STAGES " == *" robust_$task "* ) ]]; then
+          if [[ " $STAGES " == *" $stage_name "* || ( ( $base == robust || $base == nominal ) && " $STAGES " == *" robust_$task "* ) ]]; then
             while [ ! -f "$OUT/runs/$run/policy.npz" ] && [ "$waited" -lt "${ROBUSTNESS_WAIT_S:-500}" ]; do
               sleep 5; waited=$((waited + 5))
             done

@@ -9,6 +9,9 @@
   checkpoint (brax issue #655). `training_state_hook` reads and replaces the whole state where
   Brax 0.14.2's epoch loop passes it through the module-level `_strip_weak_type`, once before
   and once after each epoch. That function is private, so the hook checks the Brax version.
+- Brax's `ppo.train` compiles and runs its first reset of the envs before it traces anything
+  else, though nothing reads more than the state's shapes until the first epoch:
+  `first_reset_beside` (within `training_state_hook`) compiles and runs it in a thread.
 - MuJoCo's `mujoco.mjx` prints "Failed to import warp" twice on import when the optional
   `warp-lang` is not installed; `import_mjx()` imports it with that message kept quiet.
 - MJX 3.17's JAX implementation keeps its contacts and constraint forces in `Data._impl`,
@@ -205,7 +208,7 @@ def first_reset_beside():
   Brax 0.14.2's `ppo.train` starts with `jax.pmap(env.reset)(keys)`: the reset of every env is
   traced, compiled and run before the networks, the evaluation and the training epoch are even
   traced, though what comes next reads only the state's shapes until the first epoch runs. Its
-  compilation is the longest of the start-up (18 s of 52-63 s on an H200's host). Here that first
+  compilation is the longest of the start-up (18 s of 51-63 s on an H200's host). Here that first
   `jax.pmap(env.reset)` returns a function that traces the reset at once, compiles and runs it in
   a thread, and returns the state's shapes (`jax.ShapeDtypeStruct`s, all Brax reads of it); the
   yielded `resolve(tree)` swaps the real state in where the epoch loop first passes
