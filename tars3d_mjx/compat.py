@@ -183,6 +183,7 @@ class _ResetBeside:
     shapes = getattr(lowered, "out_info", None)
     if shapes is None:  # a jax whose lowered pmap does not tell its outputs: Brax's order
       return lowered.compile()(keys)
+    self._keys = keys
     self.pending = PendingEvaluation(lambda: lowered.compile()(keys), name="tars3d-first-reset")
     self.placeholder = jax.tree_util.tree_map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype), shapes)
     return self.placeholder
@@ -192,7 +193,14 @@ class _ResetBeside:
     if self.placeholder is None or not (isinstance(tree, tuple) and len(tree) == 2 and tree[1] is self.placeholder):
       return tree
     self.placeholder = None
-    return tree[0], self.pending.result()
+    try:
+      state = self.pending.result()
+    except Exception:
+      # Brax's own call, here in the epoch loop's thread: where the lowered program's compile or
+      # call fails (a jax whose pmap executables take other inputs), it runs the reset as Brax
+      # would; an error of the reset itself is raised again from here.
+      state = self._pmapped(self._keys)
+    return tree[0], state
 
 
 def _is_env_reset(fun) -> bool:

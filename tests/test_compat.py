@@ -290,6 +290,23 @@ def test_the_first_reset_compiles_in_a_thread_and_gives_the_same_state():
   assert jax.pmap is original_pmap
 
 
+def test_a_first_reset_whose_thread_fails_runs_as_brax_runs_it(monkeypatch):
+  """Where the lowered reset's compile (or call) fails in the thread, the first epoch gets the
+  state from Brax's own pmapped call."""
+  env = _vmapped_brax_env()
+  keys = jax.random.split(jax.random.PRNGKey(5), 4).reshape(1, 4, 2)
+  expected = jax.pmap(env.reset, axis_name="i")(keys)
+
+  def refuse(self, *args, **kwargs):
+    raise RuntimeError("this executable takes global arrays")
+
+  with compat.first_reset_beside() as resolve:
+    monkeypatch.setattr(jax.stages.Lowered, "compile", refuse)
+    placeholder = jax.pmap(env.reset, axis_name="i")(keys)
+    _, env_state = resolve(("training state", placeholder))
+  np.testing.assert_array_equal(env_state.obs, expected.obs)
+
+
 def test_a_first_reset_that_does_not_trace_raises_at_its_call():
   env = _vmapped_brax_env()
   keys = jax.numpy.zeros((1, 4, 3), dtype=jax.numpy.uint32)  # not keys: the trace fails at once
