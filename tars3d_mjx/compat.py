@@ -110,9 +110,10 @@ def device_put_replicated(x, devices):
   sharding = _pmap_layout(tuple(devices), BRAX_PMAP_AXIS)
 
   def put(leaf):
-    leaf = jnp.asarray(leaf)
-    leaf = jnp.asarray(leaf, dtype=leaf.dtype)  # drops a weak type
-    return jax.device_put(jnp.broadcast_to(leaf[None], (len(devices),) + leaf.shape), sharding)
+    # Stacked in numpy (a numpy array has no weak type), so that nothing compiles: on a GPU each
+    # small eager program takes a compilation of its own, per leaf shape.
+    host = np.asarray(leaf, dtype=jax.dtypes.canonicalize_dtype(np.result_type(leaf)))
+    return jax.device_put(np.broadcast_to(host[None], (len(devices),) + host.shape), sharding)
 
   return jax.tree_util.tree_map(put, x)
 

@@ -81,7 +81,8 @@ class _StateTap:
     return out
 
   def unreplicated(self):
-    return jax.tree_util.tree_map(lambda x: np.asarray(x[0]), self.latest)
+    # The first device's copy, indexed on the host: `x[0]` on the device compiles a program per leaf shape.
+    return jax.tree_util.tree_map(lambda x: np.asarray(x.addressable_shards[0].data)[0], self.latest)
 
 
 # ---------------------------------------------------------------------------- --init-from

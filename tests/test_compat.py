@@ -86,6 +86,34 @@ def test_live_training_metrics_compile_nothing_per_finished_episode_count():
   assert len(aggregator._ep_metrics_buffer["forward_speed"]) == 1 + 2 + 3 + 5
 
 
+def test_replicating_and_unreplicating_a_state_compiles_nothing():
+  """`compat.device_put_replicated` (a resumed or --init-from state) and the training tap's
+  `unreplicated` copy every leaf without an XLA program: on a GPU each would be a compilation
+  of its own per leaf shape."""
+  from tars3d_mjx import timing, training
+
+  compiles = [0]
+  jax.monitoring.register_event_duration_secs_listener(
+    lambda event, duration, **kw: compiles.__setitem__(0, compiles[0] + (event == timing.COMPILE_EVENT))
+  )
+  tree = {"w": np.arange(6.0).reshape(2, 3), "n": 7, "s": 0.5, "hi": np.zeros((), np.uint32), "k": np.ones(17, np.int8)}
+  replicated = compat.device_put_replicated(tree, jax.local_devices())
+  tap = training._StateTap(None, jax.local_device_count())
+  tap.latest = replicated
+  back = tap.unreplicated()
+  assert compiles[0] == 0
+  assert {k: (v.dtype, v.shape) for k, v in replicated.items()} == {
+    "w": (np.float32, (jax.local_device_count(), 2, 3)),
+    "n": (np.int32, (jax.local_device_count(),)),
+    "s": (np.float32, (jax.local_device_count(),)),
+    "hi": (np.uint32, (jax.local_device_count(),)),
+    "k": (np.int8, (jax.local_device_count(), 17)),
+  }
+  assert not any(jax.typeof(v).weak_type for v in replicated.values())
+  np.testing.assert_array_equal(back["w"], tree["w"])
+  assert back["n"] == 7 and back["s"] == 0.5
+
+
 def _xla_flags_after(monkeypatch, hook, opt_out_env, version, flags=None, opt_out=None):
   """XLA_FLAGS after one of the package's flag hooks runs with this jaxlib version, XLA_FLAGS and opt-out."""
   from importlib import metadata
