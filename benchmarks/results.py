@@ -527,6 +527,13 @@ PROGRAMS = {  # what the trainer's programs are, by the name JAX compiles them u
 PMAPPED_BY_PHASE = {"startup": "reset", "epoch": "training epoch"}
 
 
+def _clock_note(timings: list[dict]) -> str:
+  """Where runs' times from launch count from (the page's intro: from the trainer's start unless said)."""
+  if any(t.get("clock") == "process" for t in timings):
+    return " Times from launch count from the process's start, imports included."
+  return ""
+
+
 def _slowest_cell(slowest: list[dict], n: int = 3) -> str:
   """The `n` slowest compilations of a run's timing.json: seconds and what each program is."""
   if not slowest:
@@ -807,7 +814,9 @@ def _time_to_roll(path) -> str:
     f"randomization), an evaluation {min(evals_s):.1f}-{max(evals_s):.1f} s.\n\n"
     "Every evaluation (speed, mean episode steps, seconds from launch):\n\n"
     + _table(["env steps"] + names, curve_rows)
-    + f"\n\nCommit `{data['commit']}`; {data['note']}.\n\n"
+    + f"\n\nCommit `{data['commit']}`; {data['note']}."
+    + _clock_note([r["timing"][-1] for r in data["runs"]])
+    + "\n\n"
     + _source(data["card"], data["date"], data["command"], path, config_path)
   )
 
@@ -952,7 +961,7 @@ def time_to_walk_section() -> str:
       + "\n\n"
       + _table(["env steps", "from launch", "speed", "mean episode steps"], rows)
       + (f"\n\n{data['note']}" if data.get("note") else "")
-      + f"\n\nCommit `{data['commit']}`. "
+      + f"\n\nCommit `{data['commit']}`.{_clock_note([t])} "
       + _source(data["card"], data["date"], data["command"], path, config_path)
     )
   return "\n\n".join(parts)
@@ -1370,8 +1379,8 @@ def results_page() -> str:
     "section (`tests/test_results.py` checks that this page matches them). Every command reruns the figure. "
     "Ratios against Brax's ant come from the same command on the same card. Times from launch count from the "
     "trainer's start, once Python has imported JAX, Brax and MuJoCo (about 3.5 s on the 2-core CPU, not timed "
-    'on the GPU hosts), for every run here; a run whose `timing.json` reads `"clock": "process"` (`tars3d '
-    "train`) counts from its process's start, imports included.",
+    "on the GPU hosts), except where a section says they count from the process's start, imports included (a "
+    '`tars3d train` run whose `timing.json` reads `"clock": "process"`).',
     "",
     policy_section(cards),
     "",
