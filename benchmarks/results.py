@@ -632,15 +632,16 @@ def startup_reset_section() -> str:
       t = r["timing"][-1]
       how = "before" if "_first_" in r["run"] else "beside"
       trained = [e for e in r["evals"] if e["step"] > 0]
+      missing = f"not reached in {data['limit_s']} s" if "limit_s" in data else "not reached"
       rows[f"first reset {how} the start-up, run {r['run'].rsplit('_', 1)[1]}"] = {
-        "startup_s": t["startup_s"],
-        "first_epoch_s": t["epoch_s"][0] if t["epoch_s"] else float("nan"),
-        "to_first_trained_eval_s": trained[0]["wall_s"] if trained else float("nan"),
-        "compile_s": t["compile_s"],
+        "startup_s": f"{t['startup_s']:.1f} s",
+        "first_epoch_s": f"{t['epoch_s'][0]:.1f} s" if t["epoch_s"] else missing,
+        "to_first_trained_eval_s": f"{trained[0]['wall_s']:.1f} s" if trained else missing,
+        "compile_s": f"{t['compile_s']:.1f} s" if t["finished"] else f"{t['compile_s']:.1f} s by the limit",
       }
     out += (
       f"\n\nOn {data['card']}, the default roll for two epochs:\n\n"
-      + _settings_table(rows, cols)
+      + _settings_table(rows, [(key, header, "{}") for key, header, _ in cols])
       + f"\n\n{data['note']} Commit `{data['commit']}`.\n\n"
       + _source(data["card"], data["date"], data["command"], path)
     )
@@ -784,7 +785,11 @@ def _time_to_roll(path) -> str:
     else "Not every seed reached the bar with an empty cache. "
   )
   return (
-    f"## Time to a rolling policy on {data['card']}: the default `tars3d train --task roll` (`STAGES=roll`)\n\n"
+    "## "
+    + data.get(
+      "title", f"Time to a rolling policy on {data['card']}: the default `tars3d train --task roll` (`STAGES=roll`)"
+    )
+    + "\n\n"
     f"The full roll config: {ppo['num_envs']} envs in {ppo['num_minibatches']} minibatches of {ppo['batch_size']}, "
     f"{ppo['num_timesteps'] / 1e6:.0f}M env steps in {ppo['num_evals'] - 1} epochs, domain randomization, Brax's "
     f"evaluation of {ppo['num_eval_envs']} episodes after each epoch (the starting policy's beside the first). Each "
