@@ -523,8 +523,10 @@ PROGRAMS = {  # what the trainer's programs are, by the name JAX compiles them u
   "jit(generate_eval_unroll)": "evaluation",
   "jit(draw_fields)": "randomization draws",
 }
-# Brax's pmapped programs all compile as jit(_fun): the reset in the start-up, the training epoch in the first.
+# Brax's pmapped programs all compile as jit(_fun): the reset in the start-up, the training epoch in the
+# first, unless the reset compiles beside them in its own thread (`compat.first_reset_beside`).
 PMAPPED_BY_PHASE = {"startup": "reset", "epoch": "training epoch"}
+PROGRAMS_BY_THREAD = {"tars3d-first-reset": "reset", "tars3d-evaluation": "evaluation"}
 
 
 def _clock_note(timings: list[dict]) -> str:
@@ -539,8 +541,19 @@ def _slowest_cell(slowest: list[dict], n: int = 3) -> str:
   if not slowest:
     return "not recorded"
 
+  # A record without threads where no pmapped program compiled in the start-up had its reset beside
+  # it: the first epoch's pmapped programs are then the training epoch and, the smaller, the reset.
+  beside = "thread" not in slowest[0] and not any(
+    r["program"] == "jit(_fun)" and r["phase"] == "startup 0" and r["s"] >= 1.0 for r in slowest
+  )
+  epoch_pmapped = [r for r in slowest if r["program"] == "jit(_fun)" and r["phase"] == "epoch 0"]
+
   def name(r):
+    if r.get("thread") in PROGRAMS_BY_THREAD and r["program"] == "jit(_fun)":
+      return PROGRAMS_BY_THREAD[r["thread"]]
     if r["program"] == "jit(_fun)":
+      if beside and len(epoch_pmapped) >= 2 and r is epoch_pmapped[1]:
+        return "reset"
       return PMAPPED_BY_PHASE.get(r["phase"].split()[0], r["program"])
     return PROGRAMS.get(r["program"], r["program"])
 
@@ -855,8 +868,9 @@ def compile_programs_sections() -> list[str]:
     out.append(
       f"### {title}\n\n"
       "Each run in a fresh process with an empty compilation cache, alone on the card. Brax's pmapped "
-      "programs compile as `jit(_fun)`: in the start-up that is the env reset of all envs, in the first epoch "
-      "the training epoch; the evaluation (`jit(generate_eval_unroll)`, a reset and 1000 steps of 64 envs) "
+      "programs compile as `jit(_fun)`: the env reset of all envs (in the start-up, or beside the first epoch "
+      "where `compat.first_reset_beside` compiles it in a thread, the default since cb02982) and the training "
+      "epoch (in the first epoch); the evaluation (`jit(generate_eval_unroll)`, a reset and 1000 steps of 64 envs) "
       "compiles beside the first epoch.\n\n"
       + _table(["run", "start-up", "first epoch", "XLA compilation", "slowest compilations"], rows)
       + "\n\nEvaluations (speed, seconds from launch):\n\n"

@@ -13,6 +13,7 @@ programs compiled before it.
 
 from __future__ import annotations
 
+import threading
 import time
 
 import jax
@@ -72,7 +73,15 @@ class PhaseTimer:
       self._compile_s += duration_s
       # JAX names the jitted function (`fun_name`). A phase is named when it ends, so a program
       # keeps the position of the phase it compiled in, named in `summary`.
-      row = {"program": str(kwargs.get("fun_name", "?")), "s": duration_s, "phase_at": len(self.phases)}
+      # JAX reports a compile in the thread that asked for it: the thread's name tells programs of
+      # one name apart (Brax's pmapped reset and training epoch both compile as `jit(_fun)`; the
+      # reset's thread is `tars3d-first-reset` where it compiles beside the start-up).
+      row = {
+        "program": str(kwargs.get("fun_name", "?")),
+        "s": duration_s,
+        "phase_at": len(self.phases),
+        "thread": threading.current_thread().name,
+      }
       self._slowest = sorted([*self._slowest, row], key=lambda r: -r["s"])[:SLOWEST]
 
   def end(self, phase: str) -> dict:
@@ -138,10 +147,11 @@ class PhaseTimer:
     }
 
   def _named(self, row: dict) -> dict:
-    """A `slowest_compiles` row: program, seconds, and the phase it compiled in ("running": not ended)."""
+    """A `slowest_compiles` row: program, seconds, the phase it compiled in ("running": not ended)
+    and the thread that compiled it."""
     at = row["phase_at"]
     phase = f"{self.phases[at]['phase']} {self.phases[at]['index']}" if at < len(self.phases) else "running"
-    return {"program": row["program"], "s": round(row["s"], 3), "phase": phase}
+    return {"program": row["program"], "s": round(row["s"], 3), "phase": phase, "thread": row["thread"]}
 
 
 def describe(summary: dict) -> str:

@@ -45,6 +45,16 @@ def test_the_slowest_compilations_are_named_by_what_they_compile():
     "2 s randomization draws, 1 s jit(f)"
   )
   assert results._slowest_cell([]) == "not recorded"
+  # The reset compiled beside the start-up (compat.first_reset_beside): named by its thread where the
+  # record has threads, else the smaller of the first epoch's two pmapped programs.
+  beside = [
+    {"program": "jit(generate_eval_unroll)", "s": 42.8, "phase": "epoch 0", "thread": "tars3d-evaluation"},
+    {"program": "jit(_fun)", "s": 21.3, "phase": "epoch 0", "thread": "tars3d-first-reset"},
+    {"program": "jit(_fun)", "s": 20.1, "phase": "epoch 0", "thread": "MainThread"},
+  ]
+  assert results._slowest_cell(beside) == "43 s evaluation, 21 s reset, 20 s training epoch"
+  unthreaded = [{k: v for k, v in r.items() if k != "thread"} for r in beside]
+  assert results._slowest_cell(unthreaded) == "43 s evaluation, 21 s training epoch, 20 s reset"
 
 
 # `name._attr` where name is not self / cls: a read of another object's private attribute. The one

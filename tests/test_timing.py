@@ -81,6 +81,23 @@ def test_the_record_names_the_slowest_programs_and_the_phase_each_compiled_in():
   timer.close()
 
 
+def test_each_slow_compilation_names_the_thread_that_asked_for_it():
+  import threading
+
+  timer = timing.PhaseTimer()
+  jax.jit(lambda x: x * 2.5 - 0.5)(np.ones(7, np.float32)).block_until_ready()
+  worker = threading.Thread(
+    target=lambda: jax.jit(lambda x: x * 3.5 + 0.5)(np.ones(9, np.float32)).block_until_ready(),
+    name="tars3d-first-reset",
+  )
+  worker.start()
+  worker.join()
+  timer.end("startup")
+  timer.close()
+  threads = {r["thread"] for r in timer.summary()["slowest_compiles"]}
+  assert threads == {threading.current_thread().name, "tars3d-first-reset"}
+
+
 def test_the_timing_record_is_rewritten_as_each_phase_ends_so_a_stopped_run_keeps_it(tmp_path):
   earlier = {"startup_s": 1.0, "epoch_s": [2.0], "finished": True}
   rundir.write_timing(tmp_path, earlier)  # a first session; this one resumes
