@@ -405,9 +405,21 @@ def _settled_roll_state(compiled_env, steps=30):
   return env, state
 
 
+def _rows_kept(data, rows):
+  """Per MJX contact: whether all its constraint rows have a nonzero Jacobian (get_data keeps them)."""
+  efc_j = np.asarray(data._impl.efc_J)
+  return [bool((efc_j[a : a + rows] != 0).any(axis=1).all()) for a in np.asarray(data._impl.contact.efc_address)]
+
+
 def test_contact_forces_decode_the_pyramid_as_mujoco_does(compiled_env):
   """`contact_forces` of MJX's data equals C MuJoCo's `mj_contactForce` on the same data
-  (mjx.get_data), contact by contact; MJX's candidate contacts out of reach carry nothing."""
+  (mjx.get_data), contact by contact; MJX's candidate contacts out of reach carry nothing.
+
+  MJX's constraint rows of a contact are active where its distance is below zero, while
+  `get_data` copies every contact at a distance of zero or below and drops the constraint rows
+  whose Jacobian is zero, then renumbers the kept contacts' `efc_address`. A contact at exactly
+  zero keeps a renumbered address that points at other rows (or past them), so C MuJoCo's force
+  for it is not a reference: it is checked to carry no force in MJX instead."""
   from tars3d_mjx.envs.base import contact_forces
 
   env, state = _settled_roll_state(compiled_env)
@@ -416,21 +428,64 @@ def test_contact_forces_decode_the_pyramid_as_mujoco_does(compiled_env):
   md = mjx.get_data(env.mj_model, one)
   assert md.ncon >= 1
   f6 = np.zeros(6)
-  geom, pos = np.asarray(one._impl.contact.geom), np.asarray(one._impl.contact.pos)
-  matched = []
+  contact = one._impl.contact
+  geom, pos, dist = np.asarray(contact.geom), np.asarray(contact.pos), np.asarray(contact.dist)
+  rows = 2 * (env.mj_model.geom_condim.max() - 1)  # the pyramid's edges
+  kept = _rows_kept(one, rows)
+  matched, compared = [], 0
   for i in range(md.ncon):
-    mujoco.mj_contactForce(env.mj_model, md, i, f6)
     # The same contact in MJX's fixed list: its geom pair (a foot may touch at several points)
     # and position.
     gap = np.linalg.norm(pos - md.contact[i].pos, axis=1) + 1e3 * np.any(geom != md.contact[i].geom, axis=1)
     k = int(np.argmin(gap))
     assert gap[k] < 1e-6
+    matched.append(k)
+    if not kept[k]:  # inactive in MJX (a distance of exactly zero): nothing to decode
+      assert dist[k] >= 0 and normal[k] == tangential[k] == 0.0
+      continue
+    mujoco.mj_contactForce(env.mj_model, md, i, f6)
     np.testing.assert_allclose(normal[k], f6[0], rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(tangential[k], np.hypot(f6[1], f6[2]), rtol=1e-4, atol=1e-5)
-    matched.append(k)
+    compared += 1
+  assert compared >= 1
   assert normal.sum() > 0.5 * env._weight_n  # it stands on those contacts
   idle = [k for k in range(len(geom)) if k not in matched]
   np.testing.assert_array_equal(normal[idle], 0.0)
+
+
+def test_the_contact_check_skips_only_a_contact_get_data_cannot_copy(compiled_env):
+  """The edge case the check above steps around, built by hand: one of the settled contacts
+  moved to a distance of exactly zero (inactive in MJX: zero Jacobian rows, no force). C MuJoCo
+  then decodes that contact from rows that are not its own, and the other contacts as before."""
+  env, state = _settled_roll_state(compiled_env)
+  one = jax.tree_util.tree_map(lambda x: x[0], state.pipeline_state)
+  contact = one._impl.contact
+  active = np.flatnonzero(np.asarray(contact.dist) < 0)
+  assert len(active) >= 2
+  rows = 2 * (env.mj_model.geom_condim.max() - 1)
+  first, last = active[0], active[-1]
+  a = int(contact.efc_address[last])
+  impl = one._impl.replace(
+    contact=contact.replace(dist=contact.dist.at[last].set(0.0)),
+    efc_J=one._impl.efc_J.at[a : a + rows].set(0.0),
+    efc_force=one._impl.efc_force.at[a : a + rows].set(0.0),
+  )
+  before, after = mjx.get_data(env.mj_model, one), mjx.get_data(env.mj_model, one.replace(_impl=impl))
+  assert after.ncon == before.ncon and after.nefc == before.nefc - rows
+  # get_data copies the contacts at a distance of zero or below in MJX's order.
+  copied = np.flatnonzero(np.asarray(contact.dist) <= 0)
+  dropped = int(np.flatnonzero(copied == last)[0])
+  f_before, f_after = np.zeros(6), np.zeros(6)
+  kept = _rows_kept(one, rows)
+  for i, k in enumerate(copied):
+    if i == dropped or not kept[k]:  # not kept: a contact already at exactly zero (the check above)
+      continue
+    mujoco.mj_contactForce(env.mj_model, before, i, f_before)
+    mujoco.mj_contactForce(env.mj_model, after, i, f_after)
+    np.testing.assert_allclose(f_after, f_before, err_msg=f"contact {k} (distances {np.asarray(contact.dist)})")
+  address = after.contact[dropped].efc_address
+  own = [after.contact[i].efc_address for i in range(after.ncon) if i != dropped]
+  assert first != last and (address in own or address + rows > after.nefc or address == -1)
 
 
 def test_traction_excess_counts_only_the_force_past_the_margin():
