@@ -42,6 +42,17 @@ def _reward_progress(potential_now, potential_prev, cap=0.0):
   return jnp.where(cap > 0, jnp.minimum(progress, cap), progress)  # a per-env cap (a commanded speed)
 
 
+def _cost_overspeed(potential_now, potential_prev, cap=0.0):
+  """How far the potential's gain over a control step passes `cap` (the progress that
+  `_reward_progress` leaves unpaid), 0 without a cap. Scaled by reward.scales.overspeed (<= 0):
+  at -1 a step past the cruise speed costs what the same shortfall below it does, so the gait is
+  asked to hold the cruise speed rather than to pass it where the floor allows."""
+  excess = jnp.maximum(potential_now - potential_prev - cap, 0.0)
+  if isinstance(cap, (int, float)):
+    return excess if cap > 0 else jnp.zeros_like(excess)
+  return jnp.where(cap > 0, excess, 0.0)
+
+
 def _reward_alive(like):
   return jnp.ones_like(like)
 
@@ -159,6 +170,7 @@ def terms(
     "joint_limit": _cost_joint_limit(dof_pos_scaled, joint_soft_limit),
     "spin": _reward_spin(axle_rate_rad_s, spin_max_rad_s),
     "traction": jnp.zeros_like(up_proj) + traction,
+    "overspeed": _cost_overspeed(potential_now, potential_prev, progress_cap),
   }
 
 
@@ -173,9 +185,10 @@ TERM_NAMES = (
   "joint_limit",
   "spin",
   "traction",
+  "overspeed",
 )
 # Scales <= 0: a positive one would pay for the cost (wrong_mode: the transform task's own).
-COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit", "traction", "wrong_mode")
+COST_TERMS = ("actions", "energy", "dof_at_limit", "joint_limit", "traction", "overspeed", "wrong_mode")
 
 
 def check_scales(scales: Mapping) -> None:

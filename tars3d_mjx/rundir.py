@@ -328,6 +328,8 @@ ADDED_ENV_KEYS = {
   # Runs before the traction cost had none.
   "reward.scales.traction": 0.0,
   "reward.traction_margin": 0.5,
+  # Runs before the overspeed cost had none.
+  "reward.scales.overspeed": 0.0,
   # Transform runs before the cost of staying in the other mode had none (None: not a transform run).
   "reward.scales.wrong_mode": lambda cfg: 0.0 if "command" in cfg else None,
 }

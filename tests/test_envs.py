@@ -268,9 +268,10 @@ def _isaaclab_terms_from_raw_states(m, before, after, action, target_xy, cfg, up
   dof_vel = qvel[:, vadr]
   omega_world = np.einsum("nij,nj->ni", imu, qvel[:, 3:6])
   axle_rate = np.sum(omega_world * axle, -1)
-  progress = potential(after) - potential(before)
-  if cfg.reward.target_speed_m_s > 0:  # the walk's speed cap, in potential units a step
-    progress = np.minimum(progress, cfg.reward.target_speed_m_s * c.CONTROL_DT_S / sim_dt)
+  progress = raw = potential(after) - potential(before)
+  cap = cfg.reward.target_speed_m_s * c.CONTROL_DT_S / sim_dt  # the walk's speed cap, in potential units a step
+  if cap > 0:
+    progress = np.minimum(raw, cap)
   a = np.clip(action, -1, 1)
   return {
     "progress": progress,
@@ -283,6 +284,7 @@ def _isaaclab_terms_from_raw_states(m, before, after, action, target_xy, cfg, up
     "joint_limit": np.sum(np.maximum(np.abs(dof_pos_scaled) - cfg.reward.joint_soft_limit, 0), -1),
     "spin": np.clip(axle_rate, -cfg.reward.spin_max_rad_s, cfg.reward.spin_max_rad_s),
     "traction": np.zeros(len(a)),  # off (scale 0) in every default: the env does not compute it
+    "overspeed": np.maximum(raw - cap, 0.0) if cap > 0 else np.zeros(len(a)),
   }
 
 
@@ -432,24 +434,29 @@ def test_contact_forces_decode_the_pyramid_as_mujoco_does(compiled_env):
   geom, pos, dist = np.asarray(contact.geom), np.asarray(contact.pos), np.asarray(contact.dist)
   rows = 2 * (env.mj_model.geom_condim.max() - 1)  # the pyramid's edges
   kept = _rows_kept(one, rows)
-  matched, compared = [], 0
-  for i in range(md.ncon):
-    # The same contact in MJX's fixed list: its geom pair (a foot may touch at several points)
-    # and position.
-    gap = np.linalg.norm(pos - md.contact[i].pos, axis=1) + 1e3 * np.any(geom != md.contact[i].geom, axis=1)
-    k = int(np.argmin(gap))
-    assert gap[k] < 1e-6
-    matched.append(k)
+  address = np.asarray(contact.efc_address)
+  # get_data copies MJX's contacts at a distance of zero or below, in their order: C MuJoCo's
+  # contact i is MJX's copied[i] (matching by position could pick a twin at the same point).
+  copied = np.flatnonzero(dist <= 0)
+  assert len(copied) == md.ncon
+  compared = 0
+  for i, k in enumerate(copied):
+    np.testing.assert_allclose(md.contact[i].pos, pos[k], atol=1e-6)
+    np.testing.assert_array_equal(md.contact[i].geom, geom[k])
     if not kept[k]:  # inactive in MJX (a distance of exactly zero): nothing to decode
       assert dist[k] >= 0 and normal[k] == tangential[k] == 0.0
       continue
     mujoco.mj_contactForce(env.mj_model, md, i, f6)
-    np.testing.assert_allclose(normal[k], f6[0], rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(tangential[k], np.hypot(f6[1], f6[2]), rtol=1e-4, atol=1e-5)
+    seen = (
+      f"contact {i} (MJX {k}): C force {f6[:3]}, efc_address {md.contact[i].efc_address} of {md.nefc} rows; "
+      f"MJX distances {dist}, efc_address {address}"
+    )
+    np.testing.assert_allclose(normal[k], f6[0], rtol=1e-4, atol=1e-5, err_msg=seen)
+    np.testing.assert_allclose(tangential[k], np.hypot(f6[1], f6[2]), rtol=1e-4, atol=1e-5, err_msg=seen)
     compared += 1
   assert compared >= 1
   assert normal.sum() > 0.5 * env._weight_n  # it stands on those contacts
-  idle = [k for k in range(len(geom)) if k not in matched]
+  idle = [k for k in range(len(geom)) if k not in copied]
   np.testing.assert_array_equal(normal[idle], 0.0)
 
 
@@ -486,6 +493,28 @@ def test_the_contact_check_skips_only_a_contact_get_data_cannot_copy(compiled_en
   address = after.contact[dropped].efc_address
   own = [after.contact[i].efc_address for i in range(after.ncon) if i != dropped]
   assert first != last and (address in own or address + rows > after.nefc or address == -1)
+
+
+def test_overspeed_cost_in_the_env_is_the_progress_past_the_cruise_speed(compiled_env):
+  """With reward.scales.overspeed set, the step logs scale x the potential's gain past
+  reward.target_speed_m_s, where progress itself stops; the rest of the reward is the default
+  env's. Without a cruise speed the scale is refused."""
+  default, _, default_step = compiled_env("roll")
+  _, settled = _settled_roll_state(compiled_env)
+  speed = 0.05
+  env = tars3d_mjx.make_env("roll", {"reward.target_speed_m_s": speed, "reward.scales.overspeed": -1.5})
+  action = jnp.full((NUM_ENVS, env.action_size), 0.3)
+  nxt, ref = jax.jit(jax.vmap(env.step))(settled, action), default_step(settled, action)
+  potential_dt = c.PHYSICS_DT_S if default.config.reward.progress_dt == "physics" else c.CONTROL_DT_S
+  cap = speed * c.CONTROL_DT_S / potential_dt
+  gain = np.asarray(ref.metrics["reward/progress"])  # the default's progress: uncapped, scale 1
+  assert default.config.reward.scales.progress == 1.0 and (gain > cap).any()
+  excess = np.maximum(gain - cap, 0.0)
+  np.testing.assert_allclose(nxt.metrics["reward/overspeed"], -1.5 * excess, rtol=1e-5, atol=1e-5)
+  np.testing.assert_allclose(nxt.metrics["reward/progress"], np.minimum(gain, cap), rtol=1e-5, atol=1e-5)
+  np.testing.assert_allclose(nxt.reward, np.asarray(ref.reward) - 2.5 * excess, rtol=1e-5, atol=1e-4)
+  with pytest.raises(ValueError, match=r"reward.scales.overspeed = -1.0 costs the progress past"):
+    tars3d_mjx.make_env("roll", {"reward.scales.overspeed": -1.0})
 
 
 def test_traction_excess_counts_only_the_force_past_the_margin():

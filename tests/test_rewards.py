@@ -1,6 +1,7 @@
 """The reward terms against an independent numpy transcription of IsaacLab's compute_rewards."""
 
 import numpy as np
+import pytest
 
 from tars3d_mjx import rewards
 
@@ -101,6 +102,7 @@ def test_matches_isaaclab_on_random_inputs():
     "joint_limit": 0.0,
     "spin": 0.0,
     "traction": 0.0,
+    "overspeed": 0.0,
   }
   total, scaled = rewards.combine(unscaled, scales, terminated, w["death"])
   # Potentials are ~1e5 in float32: the progress difference carries ~1e-2 rounding.
@@ -121,6 +123,23 @@ def test_paper_terms_by_hand():
   assert float(rewards._cost_dof_at_limit(np.array([[0.99, -0.99, 0, 0, 0, 0, 0]]))[0]) == 1.0
   # spin: clipped forward wheel rate.
   np.testing.assert_allclose(rewards._reward_spin(np.array([3.0, 20.0, -20.0]), 10.0), [3, 10, -10])
+
+
+def test_overspeed_costs_only_the_progress_past_the_cruise_speed():
+  dt = 0.01
+  speeds = np.array([-0.3, 0.1, 0.25, 0.6], np.float32)
+  prev = np.full(4, -1000.0 / dt, np.float32)
+  now = prev + speeds
+  np.testing.assert_allclose(rewards._cost_overspeed(now, prev, 0.25), [0, 0, 0, 0.35], atol=1e-2)
+  np.testing.assert_array_equal(rewards._cost_overspeed(now, prev), 0.0)  # no cruise speed: nothing past it
+  per_env = np.array([0.25, 0.0, 0.05, 0.5], np.float32)  # a commanded speed per env (0: uncapped)
+  np.testing.assert_allclose(rewards._cost_overspeed(now, prev, per_env), [0, 0, 0.2, 0.1], atol=1e-2)
+  # At a scale of -1 the step past the cruise speed gives back what the progress term paid for it:
+  # the same reward as the same shortfall below it.
+  over = rewards._reward_progress(now, prev, 0.25) - rewards._cost_overspeed(now, prev, 0.25)
+  np.testing.assert_allclose(over[3], 0.25 - (0.6 - 0.25), atol=1e-2)
+  with pytest.raises(ValueError, match=r"reward.scales.overspeed = 1.0 would pay for the overspeed cost"):
+    rewards.check_scales({"overspeed": 1.0})
 
 
 def test_progress_target_speed_caps_only_above_it():

@@ -118,6 +118,9 @@ def default_config() -> ml_collections.ConfigDict:
           # Cost of the tangential contact force past reward.traction_margin x the normal force,
           # in body weights (rewards.traction_excess): 0 (off) in every task's default.
           "traction": 0.0,
+          # Cost of the progress past reward.target_speed_m_s, in the progress term's units
+          # (rewards._cost_overspeed): 0 (off) in every task's default.
+          "overspeed": 0.0,
         },
         "death_cost": -2.0,
         # The friction coefficient whose cone the traction cost holds a gait inside: 0.5, the
@@ -224,6 +227,7 @@ class Tars3dEnv(Env):
 
   UP_KIND = "legs"  # what up_proj measures; the robot runtime computes the same
   REWARD_TERMS = rewards.TERM_NAMES  # logged as reward/<term>
+  OWN_SPEED_CAP = False  # True: the task caps progress at its own commanded speeds, not the config's
 
   def __init__(self, config: ml_collections.ConfigDict | None = None, overrides=None):
     config = config or self.default_config()
@@ -265,6 +269,12 @@ class Tars3dEnv(Env):
     rewards.check_scales(cfg.reward.scales)
     self._potential_dt = c.PHYSICS_DT_S if cfg.reward.progress_dt == "physics" else c.CONTROL_DT_S
     m = self._mj_model
+    if cfg.reward.scales.overspeed and cfg.reward.target_speed_m_s <= 0 and not self.OWN_SPEED_CAP:
+      raise ValueError(
+        f"reward.scales.overspeed = {cfg.reward.scales.overspeed} costs the progress past "
+        f"reward.target_speed_m_s, which is {cfg.reward.target_speed_m_s} (no cruise speed): set both, "
+        "e.g. reward.target_speed_m_s=0.62 reward.scales.overspeed=-1.0"
+      )
     if cfg.reward.traction_margin < 0:
       raise ValueError(f"reward.traction_margin = {cfg.reward.traction_margin} must be >= 0 (a friction coefficient)")
     if cfg.reward.scales.traction and m.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:

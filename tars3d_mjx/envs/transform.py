@@ -65,6 +65,7 @@ class Transform(Tars3dEnv):
 
   UP_KIND = "legs"  # the observation's up_proj; the reward's `up` follows the mode
   REWARD_TERMS = rewards.TERM_NAMES + rewards.MODE_TERM_NAMES
+  OWN_SPEED_CAP = True  # progress counts up to the commanded mode's speed
 
   def __init__(self, config=None, overrides=None):
     super().__init__(config, overrides)
