@@ -200,7 +200,7 @@ def make_network_factory(cfg, privileged_critic: bool = False, hold_policy: bool
   import flax.linen as nn
   import jax
 
-  make = functools.partial(
+  made = functools.partial(
     ppo_networks.make_ppo_networks,
     policy_hidden_layer_sizes=tuple(cfg.policy_layers),
     value_hidden_layer_sizes=tuple(cfg.value_layers),
@@ -208,6 +208,17 @@ def make_network_factory(cfg, privileged_critic: bool = False, hold_policy: bool
     policy_obs_key="state",
     value_obs_key="privileged_state" if privileged_critic else "state",
   )
+
+  def make(*args, **kwargs):
+    # Brax initialises the networks eagerly, outside any jit: Flax's initialisers then run op by
+    # op, each an XLA program of its own (about 40 for the two MLPs; on a GPU each is a
+    # compilation). Jitted, each network's init is one program, with the same parameters.
+    networks = made(*args, **kwargs)
+    jitted = lambda net: brax_networks.FeedForwardNetwork(init=jax.jit(net.init), apply=net.apply)
+    return networks.replace(
+      policy_network=jitted(networks.policy_network), value_network=jitted(networks.value_network)
+    )
+
   if not hold_policy:
     return make
 

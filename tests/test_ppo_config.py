@@ -46,3 +46,36 @@ def test_steps_per_epoch_is_whole_updates():
   epoch = ppo_config.steps_per_epoch(cfg)
   assert epoch % per_update == 0 and epoch * (cfg.num_evals - 1) >= cfg.num_timesteps
   assert epoch == 196 * 5120  # ceil(4e6 / 4 / 5120) updates per epoch
+
+
+@pytest.mark.parametrize("hold_policy", [False, True])
+def test_each_network_initialises_in_one_program_with_flaxs_parameters(hold_policy):
+  """Brax initialises the networks outside any jit, where Flax's initialisers run op by op (an
+  XLA program each, about 30 for the tiny MLPs); the factory's networks init as one jitted
+  program each, to the parameters Flax's own init gives."""
+  from brax.training.agents.ppo import networks as ppo_networks
+  import flax.linen as nn
+  import jax
+  import numpy as np
+
+  cfg = ppo_config.ppo_config("roll", "tiny")
+  obs = {"state": (35,), "privileged_state": (44,)}
+  nets = ppo_config.make_network_factory(cfg, privileged_critic=True, hold_policy=hold_policy)(obs, 8)
+  flax_nets = ppo_networks.make_ppo_networks(
+    obs,
+    8,
+    policy_hidden_layer_sizes=tuple(cfg.policy_layers),
+    value_hidden_layer_sizes=tuple(cfg.value_layers),
+    activation=nn.elu,
+    policy_obs_key="state",
+    value_obs_key="privileged_state",
+  )
+  key = jax.random.PRNGKey(4)
+  for net in (nets.policy_network, nets.value_network):
+    assert hasattr(net.init, "lower"), "the init is not jitted: Brax would run it op by op"
+    net.init.lower(key).compile()  # the whole init, one program
+  ours = (nets.policy_network.init(key), nets.value_network.init(key))
+  theirs = (flax_nets.policy_network.init(key), flax_nets.value_network.init(key))
+  assert jax.tree_util.tree_structure(ours) == jax.tree_util.tree_structure(theirs)
+  for a, b in zip(jax.tree_util.tree_leaves(ours), jax.tree_util.tree_leaves(theirs)):
+    np.testing.assert_array_equal(a, b)
