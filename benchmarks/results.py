@@ -1076,7 +1076,46 @@ def robustness_section() -> str:
   parts += ["", traction_section()]
   if (RESULTS_DIR / "combined_parts_cpu.json").is_file():
     parts += ["", combined_parts_section()]
+  if (RESULTS_DIR / "cruise_hold_cpu.json").is_file():
+    parts += ["", cruise_hold_section()]
   return "\n".join(parts)
+
+
+def cruise_hold_section() -> str:
+  """The roll trained with a cruise speed alone and with the overspeed cost too
+  (`benchmarks/cruise_hold.py`): Brax's evaluations during training and `tars3d eval` after."""
+  path = RESULTS_DIR / "cruise_hold_cpu.json"
+  data = _load(path)
+  runs = data["runs"]
+  label = {"cap": "cruise speed alone", "hold": "cruise speed and `reward.scales.overspeed=-1`"}
+  curves = {name: {e["step"]: e for e in r["curve"]} for name, r in runs.items()}
+  steps = sorted({k for c in curves.values() for k in c})
+  curve_rows = [
+    [f"{k / 1e6:.2f}M"]
+    + [f"{c[k]['speed_m_s']:.3f} m/s, {c[k]['wall_s']:.0f} s" if k in c else "" for c in curves.values()]
+    for k in steps
+  ]
+  eval_rows = [
+    [
+      label[name],
+      f"{r['eval']['forward_speed_m_s']:.3f} +- {r['eval']['forward_speed_std']:.3f}",
+      f"{r['eval']['fall_rate']:.0%}",
+      f"{r['eval']['cost_of_transport']:.2f}",
+    ]
+    for name, r in runs.items()
+  ]
+  return (
+    f"### Holding the cruise speed: the overspeed cost on {data['card']} (`benchmarks/cruise_hold.py`)\n\n"
+    f"The {data['size']} roll config (the nominal robot) with progress paid up to {data['speed_m_s']} m/s, trained "
+    "twice side by side, a core each: with that cap alone, and with the progress past it costed as much as the same "
+    "shortfall below it. Brax's evaluations during training (speed, seconds from launch):\n\n"
+    + _table(["env steps"] + [label[n] for n in runs], curve_rows)
+    + f"\n\n`tars3d eval` of each run's last checkpoint ({runs['cap']['eval']['episodes']} episodes, the nominal "
+    "robot):\n\n"
+    + _table(["setting", "speed (m/s)", "falls", "CoT"], eval_rows)
+    + f"\n\n{data['note']}\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
+  )
 
 
 def combined_parts_section() -> str:

@@ -369,3 +369,37 @@ def test_the_compile_log_summary_splits_each_programs_compilation_into_its_timed
     compile_log_summary.main([str(log)])
   with pytest.raises(SystemExit, match="no log at"):
     compile_log_summary.main([str(tmp_path / "missing.txt")])
+
+
+def test_cruise_hold_evaluates_finished_runs_as_they_are_and_refuses_no_cruise_speed(tmp_path, monkeypatch):
+  """benchmarks/cruise_hold.py: a run folder whose training finished is not trained again, its
+  curve comes from Brax's evaluations in metrics.jsonl, and a cruise speed of 0 is refused."""
+  import sys
+
+  sys.path.insert(0, str(ROOT / "benchmarks"))
+  import cruise_hold
+
+  for name in cruise_hold.SETTINGS:
+    run = tmp_path / f"roll_{name}"
+    run.mkdir()
+    (run / "timing.json").write_text(json.dumps({"finished": True}))
+    (run / "metrics.jsonl").write_text(
+      json.dumps({"step": 0, "wall_s": 70.04, "eval/episode_forward_speed": 0.01})
+      + "\n"
+      + json.dumps({"step": 5, "wall_s": 1.0, "train/loss": 3.0})
+      + "\n"
+      + json.dumps(
+        {"step": 1000, "wall_s": 90.0, "eval/episode_forward_speed": 0.26, "eval/episode_reward/overspeed": -1.5}
+      )
+      + "\n"
+    )
+  monkeypatch.setattr(cruise_hold.subprocess, "Popen", lambda *a, **k: pytest.fail("a finished run was trained again"))
+  runs = cruise_hold.train_both(tmp_path, 0.25, "tiny", 0)
+  assert set(runs) == {"cap", "hold"}
+  assert cruise_hold.curve(runs["hold"]) == [
+    {"step": 0, "wall_s": 70.0, "speed_m_s": 0.01, "overspeed": 0.0},
+    {"step": 1000, "wall_s": 90.0, "speed_m_s": 0.26, "overspeed": -1.5},
+  ]
+  assert not cruise_hold._finished(tmp_path / "absent")
+  with pytest.raises(SystemExit):
+    cruise_hold.main(["--speed", "0", "--out", str(tmp_path)])
