@@ -19,6 +19,9 @@ import platform
 import subprocess
 import sys
 
+import jax
+
+from tars3d_mjx import training
 from tars3d_mjx.io import atomic_write_text
 
 SETTINGS = {"cap": [], "hold": ["reward.scales.overspeed=-1.0"]}
@@ -68,7 +71,9 @@ def curve(run: pathlib.Path) -> list[dict]:
     {
       "step": r["step"],
       "wall_s": round(r["wall_s"], 1),
-      "speed_m_s": round(r["eval/episode_forward_speed"], 4),
+      "speed_m_s": round(training.mean_eval_speed(r), 4),
+      "episode_length": r.get("eval/avg_episode_length"),
+      # Brax sums each reward term over an episode: the episode's overspeed cost.
       "overspeed": round(r.get("eval/episode_reward/overspeed", 0.0), 3),
     }
     for r in rows
@@ -108,7 +113,7 @@ def main(argv=None) -> int:
     )
   if args.json:
     record = {
-      "card": f"{os.cpu_count()}-core CPU ({platform.machine()})",
+      "card": f"{os.cpu_count()}-core CPU ({platform.machine().replace('_', '-')}), jax {jax.__version__}",
       "date": datetime.date.today().isoformat(),
       "speed_m_s": args.speed,
       "size": args.size,

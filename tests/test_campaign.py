@@ -384,12 +384,18 @@ def test_cruise_hold_evaluates_finished_runs_as_they_are_and_refuses_no_cruise_s
     run.mkdir()
     (run / "timing.json").write_text(json.dumps({"finished": True}))
     (run / "metrics.jsonl").write_text(
-      json.dumps({"step": 0, "wall_s": 70.04, "eval/episode_forward_speed": 0.01})
+      json.dumps({"step": 0, "wall_s": 70.04, "eval/episode_forward_speed": 10.0, "eval/avg_episode_length": 1000.0})
       + "\n"
       + json.dumps({"step": 5, "wall_s": 1.0, "train/loss": 3.0})
       + "\n"
       + json.dumps(
-        {"step": 1000, "wall_s": 90.0, "eval/episode_forward_speed": 0.26, "eval/episode_reward/overspeed": -1.5}
+        {
+          "step": 1000,
+          "wall_s": 90.0,
+          "eval/episode_forward_speed": 130.0,  # Brax's episode sum: 0.26 m/s over 500 steps
+          "eval/avg_episode_length": 500.0,
+          "eval/episode_reward/overspeed": -1.5,
+        }
       )
       + "\n"
     )
@@ -397,8 +403,8 @@ def test_cruise_hold_evaluates_finished_runs_as_they_are_and_refuses_no_cruise_s
   runs = cruise_hold.train_both(tmp_path, 0.25, "tiny", 0)
   assert set(runs) == {"cap", "hold"}
   assert cruise_hold.curve(runs["hold"]) == [
-    {"step": 0, "wall_s": 70.0, "speed_m_s": 0.01, "overspeed": 0.0},
-    {"step": 1000, "wall_s": 90.0, "speed_m_s": 0.26, "overspeed": -1.5},
+    {"step": 0, "wall_s": 70.0, "speed_m_s": 0.01, "episode_length": 1000.0, "overspeed": 0.0},
+    {"step": 1000, "wall_s": 90.0, "speed_m_s": 0.26, "episode_length": 500.0, "overspeed": -1.5},
   ]
   assert not cruise_hold._finished(tmp_path / "absent")
   with pytest.raises(SystemExit):
