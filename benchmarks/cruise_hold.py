@@ -2,7 +2,8 @@
 progress paid up to a cruise speed (`reward.target_speed_m_s`): once with that cap alone, once
 with the progress past it costed as much as the same shortfall (`reward.scales.overspeed=-1`),
 each on a core of its own, side by side; then each run's last checkpoint evaluated on the
-nominal robot (`tars3d eval`). A run folder whose training finished is evaluated as it is.
+nominal robot (`tars3d eval`). A run folder whose training finished is evaluated as it is; one
+stopped part-way goes on from its last checkpoint.
 
   python3 benchmarks/cruise_hold.py --speed 0.25 --size small --out runs/cruise_hold \
       --json benchmarks/results/cruise_hold_cpu.json
@@ -45,8 +46,12 @@ def train_both(out: pathlib.Path, speed: float, size: str, seed: int) -> dict[st
     if _finished(run):
       print(f"{run}: trained, evaluated as it is", file=sys.stderr)
       continue
-    command = [sys.executable, "-m", "tars3d_mjx.cli", "train", "--task", "roll", "--size", size, "--seed", str(seed)]
-    command += ["--out", str(run), "--set", f"reward.target_speed_m_s={speed}", *extra]
+    command = [sys.executable, "-m", "tars3d_mjx.cli", "train"]
+    if any((run / "checkpoints").glob("*")):  # stopped part-way: on from its last checkpoint
+      command += ["--resume", str(run)]
+    else:
+      command += ["--task", "roll", "--size", size, "--seed", str(seed), "--out", str(run)]
+      command += ["--set", f"reward.target_speed_m_s={speed}", *extra]
     core = str(cores[i % len(cores)])
     log = open(out / f"{name}.log", "w")
     procs.append((run, subprocess.Popen(["taskset", "-c", core, *command], stdout=log, stderr=subprocess.STDOUT)))

@@ -407,5 +407,25 @@ def test_cruise_hold_evaluates_finished_runs_as_they_are_and_refuses_no_cruise_s
     {"step": 1000, "wall_s": 90.0, "speed_m_s": 0.26, "episode_length": 500.0, "overspeed": -1.5},
   ]
   assert not cruise_hold._finished(tmp_path / "absent")
+  # A run stopped part-way resumes from its checkpoints; a fresh one trains with the settings.
+  started = []
+
+  class Started:
+    def __init__(self, command, **kw):
+      started.append(command)
+
+    def wait(self):
+      return 0
+
+    returncode = 0
+
+  (tmp_path / "roll_hold" / "timing.json").write_text(json.dumps({"finished": False}))
+  (tmp_path / "roll_hold" / "checkpoints" / "000000000160").mkdir(parents=True)
+  (tmp_path / "roll_cap" / "timing.json").unlink()
+  monkeypatch.setattr(cruise_hold.subprocess, "Popen", Started)
+  cruise_hold.train_both(tmp_path, 0.25, "tiny", 0)
+  fresh, resumed = sorted(started, key=lambda c: "--resume" in c)
+  assert fresh[fresh.index("--out") + 1] == str(tmp_path / "roll_cap") and "reward.target_speed_m_s=0.25" in fresh
+  assert resumed[resumed.index("--resume") + 1] == str(tmp_path / "roll_hold") and "--set" not in resumed
   with pytest.raises(SystemExit):
     cruise_hold.main(["--speed", "0", "--out", str(tmp_path)])
