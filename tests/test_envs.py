@@ -495,24 +495,41 @@ def test_the_contact_check_skips_only_a_contact_get_data_cannot_copy(compiled_en
   assert first != last and (address in own or address + rows > after.nefc or address == -1)
 
 
+# One roll env with both cost terms on, compiled once for the two tests that read them.
+COSTED = {
+  "reward.scales.traction": -2.0,
+  "reward.traction_margin": 0.3,
+  "reward.target_speed_m_s": 0.05,
+  "reward.scales.overspeed": -1.5,
+}
+
+
+@functools.lru_cache(maxsize=None)
+def _costed_roll():
+  env = tars3d_mjx.make_env("roll", COSTED)
+  return env, jax.jit(jax.vmap(env.step))
+
+
+@pytest.mark.xdist_group("costed_roll")
 def test_overspeed_cost_in_the_env_is_the_progress_past_the_cruise_speed(compiled_env):
   """With reward.scales.overspeed set, the step logs scale x the potential's gain past
   reward.target_speed_m_s, where progress itself stops; the rest of the reward is the default
-  env's. Without a cruise speed the scale is refused."""
+  env's but for the traction cost. Without a cruise speed the scale is refused."""
   default, _, default_step = compiled_env("roll")
   _, settled = _settled_roll_state(compiled_env)
-  speed = 0.05
-  env = tars3d_mjx.make_env("roll", {"reward.target_speed_m_s": speed, "reward.scales.overspeed": -1.5})
+  env, step = _costed_roll()
   action = jnp.full((NUM_ENVS, env.action_size), 0.3)
-  nxt, ref = jax.jit(jax.vmap(env.step))(settled, action), default_step(settled, action)
+  nxt, ref = step(settled, action), default_step(settled, action)
   potential_dt = c.PHYSICS_DT_S if default.config.reward.progress_dt == "physics" else c.CONTROL_DT_S
-  cap = speed * c.CONTROL_DT_S / potential_dt
+  cap = COSTED["reward.target_speed_m_s"] * c.CONTROL_DT_S / potential_dt
   gain = np.asarray(ref.metrics["reward/progress"])  # the default's progress: uncapped, scale 1
   assert default.config.reward.scales.progress == 1.0 and (gain > cap).any()
   excess = np.maximum(gain - cap, 0.0)
   np.testing.assert_allclose(nxt.metrics["reward/overspeed"], -1.5 * excess, rtol=1e-5, atol=1e-5)
   np.testing.assert_allclose(nxt.metrics["reward/progress"], np.minimum(gain, cap), rtol=1e-5, atol=1e-5)
-  np.testing.assert_allclose(nxt.reward, np.asarray(ref.reward) - 2.5 * excess, rtol=1e-5, atol=1e-4)
+  np.testing.assert_allclose(
+    nxt.reward, np.asarray(ref.reward) - 2.5 * excess + np.asarray(nxt.metrics["reward/traction"]), rtol=1e-5, atol=1e-4
+  )
   with pytest.raises(ValueError, match=r"reward.scales.overspeed = -1.0 costs the progress past"):
     tars3d_mjx.make_env("roll", {"reward.scales.overspeed": -1.0})
 
@@ -524,6 +541,7 @@ def test_traction_excess_counts_only_the_force_past_the_margin():
   np.testing.assert_allclose(rewards.traction_excess(normal, tangential, 0.0), [1.7, 1.2], atol=1e-6)
 
 
+@pytest.mark.xdist_group("costed_roll")
 def test_traction_cost_in_the_env_is_the_excess_in_body_weights(compiled_env):
   """With reward.scales.traction set, the step logs scale x the excess past
   reward.traction_margin of the contacts it ends on, over the robot's weight; a positive
@@ -531,9 +549,9 @@ def test_traction_cost_in_the_env_is_the_excess_in_body_weights(compiled_env):
   from tars3d_mjx.envs.base import contact_forces
 
   _, settled = _settled_roll_state(compiled_env)
-  env = tars3d_mjx.make_env("roll", {"reward.scales.traction": -2.0, "reward.traction_margin": 0.3})
-  one = jax.tree_util.tree_map(lambda x: x[0], settled)
-  nxt = jax.jit(env.step)(one, jnp.full(env.action_size, 0.3))
+  env, step = _costed_roll()
+  nxt = step(settled, jnp.full((NUM_ENVS, env.action_size), 0.3))
+  nxt = jax.tree_util.tree_map(lambda x: x[0], nxt)
   normal, tangential = contact_forces(nxt.pipeline_state)
   excess = float(rewards.traction_excess(normal, tangential, 0.3)) / (0.99 * 9.81)
   assert excess > 0
