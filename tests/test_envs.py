@@ -518,7 +518,9 @@ def test_overspeed_cost_in_the_env_is_the_progress_past_the_cruise_speed(compile
   default, _, default_step = compiled_env("roll")
   _, settled = _settled_roll_state(compiled_env)
   env, step = _costed_roll()
-  action = jnp.full((NUM_ENVS, env.action_size), 0.3)
+  action = jnp.full(
+    (NUM_ENVS, env.action_size), np.float32(0.3)
+  )  # not weak-typed, as the settling steps: no second program of the default step
   nxt, ref = step(settled, action), default_step(settled, action)
   potential_dt = c.PHYSICS_DT_S if default.config.reward.progress_dt == "physics" else c.CONTROL_DT_S
   cap = COSTED["reward.target_speed_m_s"] * c.CONTROL_DT_S / potential_dt
@@ -550,7 +552,7 @@ def test_traction_cost_in_the_env_is_the_excess_in_body_weights(compiled_env):
 
   _, settled = _settled_roll_state(compiled_env)
   env, step = _costed_roll()
-  nxt = step(settled, jnp.full((NUM_ENVS, env.action_size), 0.3))
+  nxt = step(settled, jnp.full((NUM_ENVS, env.action_size), np.float32(0.3)))  # the overspeed test's types: one program
   nxt = jax.tree_util.tree_map(lambda x: x[0], nxt)
   normal, tangential = contact_forces(nxt.pipeline_state)
   excess = float(rewards.traction_excess(normal, tangential, 0.3)) / (0.99 * 9.81)
