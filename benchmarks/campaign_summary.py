@@ -15,24 +15,32 @@ import json
 import pathlib
 
 
-def read_run(run: pathlib.Path, speed: float, min_length: float) -> dict:
-  path = run / "metrics.jsonl"
-  records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
-  config = json.loads((run / "config.json").read_text()) if (run / "config.json").is_file() else {}
-  limit = int(config.get("ppo_config", {}).get("episode_length", 1000))
-  evals = []
+def eval_rows(records: list[dict], limit: int = 1000, extra: dict[str, str] | None = None) -> list[dict]:
+  """The evaluation rows of a run's metrics.jsonl records: env steps, seconds, mean forward speed
+  per step (Brax logs the episode sum), episode length, and each `extra` name's metric (rounded)."""
+  rows = []
   for r in records:
     if "eval/episode_forward_speed" not in r:
       continue
     length = r.get("eval/avg_episode_length", limit)
-    evals.append(
+    rows.append(
       {
         "step": r["step"],
         "wall_s": round(r["wall_s"], 1),
         "speed_m_s": round(r["eval/episode_forward_speed"] / max(length, 1.0), 4),
         "episode_length": length,
+        **{name: round(r.get(key, 0.0), 3) for name, key in (extra or {}).items()},
       }
     )
+  return rows
+
+
+def read_run(run: pathlib.Path, speed: float, min_length: float) -> dict:
+  path = run / "metrics.jsonl"
+  records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+  config = json.loads((run / "config.json").read_text()) if (run / "config.json").is_file() else {}
+  limit = int(config.get("ppo_config", {}).get("episode_length", 1000))
+  evals = eval_rows(records, limit)
   hit = next((e for e in evals if e["speed_m_s"] >= speed and e["episode_length"] >= min_length * limit), None)
   timing_path = run / "timing.json"
   timing = json.loads(timing_path.read_text()) if timing_path.is_file() else None

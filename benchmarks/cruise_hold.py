@@ -20,9 +20,9 @@ import platform
 import subprocess
 import sys
 
+import campaign_summary
 import jax
 
-from tars3d_mjx import training
 from tars3d_mjx.io import atomic_write_text
 
 SETTINGS = {"cap": [], "hold": ["reward.scales.overspeed=-1.0"]}
@@ -71,19 +71,10 @@ def evaluate(run: pathlib.Path, episodes: int) -> dict:
 
 
 def curve(run: pathlib.Path) -> list[dict]:
+  """Brax's evaluations during training, with each episode's overspeed cost (Brax sums each reward
+  term over an episode)."""
   rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
-  return [
-    {
-      "step": r["step"],
-      "wall_s": round(r["wall_s"], 1),
-      "speed_m_s": round(training.mean_eval_speed(r), 4),
-      "episode_length": r.get("eval/avg_episode_length"),
-      # Brax sums each reward term over an episode: the episode's overspeed cost.
-      "overspeed": round(r.get("eval/episode_reward/overspeed", 0.0), 3),
-    }
-    for r in rows
-    if "eval/episode_forward_speed" in r
-  ]
+  return campaign_summary.eval_rows(rows, extra={"overspeed": "eval/episode_reward/overspeed"})
 
 
 def main(argv=None) -> int:

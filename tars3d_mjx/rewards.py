@@ -47,10 +47,7 @@ def _cost_overspeed(potential_now, potential_prev, cap=0.0):
   `_reward_progress` leaves unpaid), 0 without a cap. Scaled by reward.scales.overspeed (<= 0):
   at -1 a step past the cruise speed costs what the same shortfall below it does, so the gait is
   asked to hold the cruise speed rather than to pass it where the floor allows."""
-  excess = jnp.maximum(potential_now - potential_prev - cap, 0.0)
-  if isinstance(cap, (int, float)):
-    return excess if cap > 0 else jnp.zeros_like(excess)
-  return jnp.where(cap > 0, excess, 0.0)
+  return potential_now - potential_prev - _reward_progress(potential_now, potential_prev, cap)
 
 
 def _reward_alive(like):
