@@ -407,6 +407,35 @@ def _settled_roll_state(compiled_env, steps=30):
   return env, state
 
 
+def _c_data(mj_model, data):
+  """C MuJoCo's `MjData` of one MJX state, ready for `mj_contactForce`.
+
+  MuJoCo's `mj_contactForce` subtracts each contact's `adhesion` from its normal force, and
+  MJX's contact has no such field: `mjx.get_data` leaves it as whatever the reallocated arena
+  held (NaN at times). This model has no adhesion actuators, so every contact's is zero."""
+  md = mjx.get_data(mj_model, data)
+  md.contact.adhesion[:] = 0.0
+  return md
+
+
+def test_get_data_leaves_contact_adhesion_unset_and_mj_contact_force_reads_it(compiled_env):
+  """Why `_c_data` sets the adhesion: C MuJoCo's normal force is the pyramid's sum less the
+  contact's adhesion, so a NaN there gives a NaN reference even with finite rows."""
+  env, state = _settled_roll_state(compiled_env)
+  one = jax.tree_util.tree_map(lambda x: x[0], state.pipeline_state)
+  assert "adhesion" in dir(mujoco.MjContact)
+  assert "adhesion" not in [f.name for f in type(one._impl.contact).fields()]  # get_data cannot copy it
+  md = _c_data(env.mj_model, one)
+  rows = 2 * (env.mj_model.geom_condim.max() - 1)
+  f6 = np.zeros(6)
+  mujoco.mj_contactForce(env.mj_model, md, 0, f6)
+  a = md.contact[0].efc_address
+  np.testing.assert_allclose(f6[0], md.efc_force[a : a + rows].sum())
+  md.contact.adhesion[0] = np.nan
+  mujoco.mj_contactForce(env.mj_model, md, 0, f6)
+  assert np.isnan(f6[0]) and np.isfinite(f6[1:3]).all()
+
+
 def _rows_kept(data, rows):
   """Per MJX contact: whether all its constraint rows have a nonzero Jacobian (get_data keeps them)."""
   efc_j = np.asarray(data._impl.efc_J)
@@ -421,13 +450,14 @@ def test_contact_forces_decode_the_pyramid_as_mujoco_does(compiled_env):
   `get_data` copies every contact at a distance of zero or below and drops the constraint rows
   whose Jacobian is zero, then renumbers the kept contacts' `efc_address`. A contact at exactly
   zero keeps a renumbered address that points at other rows (or past them), so C MuJoCo's force
-  for it is not a reference: it is checked to carry no force in MJX instead."""
+  for it is not a reference: it is checked to carry no force in MJX instead. `_c_data` sets the
+  contacts' adhesion, which `get_data` cannot copy."""
   from tars3d_mjx.envs.base import contact_forces
 
   env, state = _settled_roll_state(compiled_env)
   one = jax.tree_util.tree_map(lambda x: x[0], state.pipeline_state)
   normal, tangential = map(np.asarray, jax.jit(contact_forces)(one))
-  md = mjx.get_data(env.mj_model, one)
+  md = _c_data(env.mj_model, one)
   assert md.ncon >= 1
   f6 = np.zeros(6)
   contact = one._impl.contact
@@ -477,7 +507,7 @@ def test_the_contact_check_skips_only_a_contact_get_data_cannot_copy(compiled_en
     efc_J=one._impl.efc_J.at[a : a + rows].set(0.0),
     efc_force=one._impl.efc_force.at[a : a + rows].set(0.0),
   )
-  before, after = mjx.get_data(env.mj_model, one), mjx.get_data(env.mj_model, one.replace(_impl=impl))
+  before, after = _c_data(env.mj_model, one), _c_data(env.mj_model, one.replace(_impl=impl))
   assert after.ncon == before.ncon and after.nefc == before.nefc - rows
   # get_data copies the contacts at a distance of zero or below in MJX's order.
   copied = np.flatnonzero(np.asarray(contact.dist) <= 0)
