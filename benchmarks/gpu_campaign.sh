@@ -30,7 +30,9 @@
 #             the envs beside the start-up (the default) and before it (`--reset-first`), alternating,
 #             RESET_REPEATS (2) times, each with its own empty compilation cache: the runs' timing and
 #             evaluations in $OUT/reset_beside.json; FLAGS_S (120) seconds per run
-#   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
+#   ppo       benchmarks/step_profile.py at 8192 envs (ant, roll: the physics, the env's extras
+#             and the training wrappers of a control step, and the roll's physics on its MJCF as
+#             written), then benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   ppo_search
 #             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
 #             PPO settings, e.g. "kl02|desired_kl=0.02"; default: the config, a
@@ -329,6 +331,8 @@ entropy1e3|entropy_cost=0.001}"
       unset XLA_PYTHON_CLIENT_MEM_FRACTION
       summarise ppo_search "${runs[@]}" ;;
     ppo)
+      timeout --foreground "${STEP_PROFILE_S:-240}" python3 benchmarks/step_profile.py --envs ant roll --num-envs 8192 \
+        --json "$OUT/step_profile_8192.json" > "$OUT/step_profile.txt" 2>&1; echo "ppo: step profile exit $?" >&2
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
     transform)

@@ -291,6 +291,43 @@ def physics_profile_sections() -> list[str]:
   return out
 
 
+def step_profile_sections() -> list[str]:
+  """One section per `benchmarks/results/step_profile_<card>.json` (`benchmarks/step_profile.py`):
+  a control step's physics, the env's extras and the training wrappers, against ant."""
+  out = []
+  for path in sorted(RESULTS_DIR.glob("step_profile_*.json")):
+    data = _load(path)
+    ant = {r["num_envs"]: r["control_steps_per_s"]["wrapped"] for r in data["rows"] if r["env"] == "ant"}
+    rows = []
+    for r in data["rows"]:
+      ms = lambda p, r=r: f"{1e3 * r['programs'][p]['s_per_control_step']:.2f} ms" if p in r["programs"] else "-"
+      sps = r["control_steps_per_s"]["wrapped"]
+      ratio = "1 (baseline)" if r["env"] == "ant" else f"**{sps / ant[r['num_envs']]:.2f}**"
+      mjcf = f"{r['physics_vs_mjcf']:.2f}" if "physics_vs_mjcf" in r else "-"
+      rows.append(
+        [r["env"], str(r["num_envs"]), ms("physics"), ms("env"), ms("wrapped")]
+        + [f"{100 * r[k]:.0f}%" for k in ("physics_share", "env_extra_share", "wrapper_share")]
+        + [f"{sps:,.0f}", ratio, ms("mjcf physics"), mjcf]
+      )
+    head = ["env", "envs", "physics", "env step", "as trained", "physics", "env's extras", "wrappers"]
+    head += ["control steps/s as trained", "× ant", "physics with the spheres", "its time / the physics'"]
+    out.append(
+      f"## Where a control step's time goes beyond the physics on {data['card']} (`benchmarks/step_profile.py`)\n\n"
+      "Per env, the same settled states and random actions through three programs, each 20 control steps per "
+      "jitted call under `jit(vmap)`, timed in rounds of one call of each (the median per program): the physics "
+      "of a control step alone (ant: Brax's `pipeline_step`; TARS3D: its action mapping and 5 `mjx.step`), the env's "
+      "`step`, and the env as `ppo.train` steps it (Brax's episode and auto-reset wrappers). The shares are of the "
+      "last. For the roll, one more program steps its physics on the model that `assets/scene_flat.xml` compiles to "
+      "as written, with the plates' 80 terrain spheres, which `model.load_model` leaves out of the flat scene: they "
+      "touch only the heightfield and carry no mass (C MuJoCo steps both models to the same state, "
+      "`tests/test_model.py`).\n\n"
+      + _table(head, rows)
+      + "\n\n"
+      + _source(data["card"], data["date"], data["command"], path)
+    )
+  return out
+
+
 def terrain_transfer_sections() -> list[str]:
   """One section per `benchmarks/results/terrain_transfer_<card>.json` (`tars3d terrain-transfer`)."""
   from tars3d_mjx import terrain_transfer
@@ -1530,7 +1567,7 @@ def results_page() -> str:
   ]
   parts += [cpu_default_section(), ""]
   parts += [bench_section(), ""]
-  for section in physics_profile_sections() + terrain_transfer_sections():
+  for section in physics_profile_sections() + step_profile_sections() + terrain_transfer_sections():
     parts += [section, ""]
   parts += [
     ppo_section(),

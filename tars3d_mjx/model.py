@@ -257,8 +257,10 @@ def load_model(
   check_choice("scene", scene, SCENES)
   check_choice("physics.terrain_feet", terrain_feet, c.TERRAIN_FEET)
   check_choice("physics.terrain_foot_spheres", terrain_foot_spheres, c.TERRAIN_FOOT_SPHERE_CHOICES)
-  path = c.SCENE_FLAT_XML if scene == "flat" else c.SCENE_TERRAIN_XML
-  model = mujoco.MjModel.from_xml_path(str(path))
+  if scene == "flat":
+    model = _without_terrain_spheres(c.SCENE_FLAT_XML)
+  else:
+    model = mujoco.MjModel.from_xml_path(str(c.SCENE_TERRAIN_XML))
   if scene == "terrain":
     heights = terrain_heights(terrain_amplitude_m, terrain_seed)
     span = max(2 * terrain_amplitude_m, 1e-6)
@@ -273,6 +275,17 @@ def load_model(
     for i in foot_sphere_geoms_off(model, terrain_foot_spheres):
       model.geom_contype[i] = 0
   return model
+
+
+def _without_terrain_spheres(path) -> mujoco.MjModel:
+  """The scene at `path` compiled without the plates' terrain spheres. They touch the
+  heightfield only (on the plane their contype is not the floor's conaffinity) and carry no mass,
+  yet MJX poses every geom at every physics step: the 80 spheres were about 14 % of a roll
+  physics step on 2 CPU cores. Everything else compiles as `MjModel.from_xml_path` does."""
+  spec = mujoco.MjSpec.from_file(str(path))
+  for geom in [g for g in spec.geoms if _FOOT_SPHERE_NAME.fullmatch(g.name)]:
+    spec.delete(geom)
+  return spec.compile()
 
 
 def foot_sphere_geoms_off(model: mujoco.MjModel, per_row: int) -> list[int]:

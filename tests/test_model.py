@@ -152,12 +152,9 @@ def test_terrain_feet_choose_what_touches_the_heightfield(mj_model, feet):
   touching = {names[g] for g in range(m.ngeom) if m.geom_contype[g] & m.geom_conaffinity[floor]}
   assert touching == (spheres if feet == "spheres" else set(c.FOOT_GEOMS))
   assert [g for g in range(m.ngeom) if m.geom_conaffinity[g]] == [floor]  # nothing else collides
-  # On the plane the spheres never collide: the flat scene's contacts are the plates' alone.
-  plane = _id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM)
-  assert not any(
-    mj_model.geom_contype[_id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, n)] & mj_model.geom_conaffinity[plane]
-    for n in spheres
-  )
+  # The flat scene leaves the spheres out: its contacts are the plates' alone.
+  flat = [mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(mj_model.ngeom)]
+  assert not spheres & set(flat) and set(c.FOOT_GEOMS) <= set(flat)
   with pytest.raises(ValueError, match="valid choices: spheres, mesh"):
     robot_model.load_model("terrain", terrain_feet="cubes")
 
@@ -206,3 +203,24 @@ def test_the_heightfield_outlasts_an_episode():
   assert spawn_half + 1.1 * seconds <= c.TERRAIN_SIZE_M / 2
   m = robot_model.load_model("terrain")
   assert m.hfield_size[0, 0] == m.hfield_size[0, 1] == pytest.approx(c.TERRAIN_SIZE_M / 2)
+
+
+def test_the_flat_scene_without_its_terrain_spheres_steps_as_the_mjcf_does(mj_model):
+  """The flat scene's model is its MJCF's less the 80 terrain spheres, which never touch the plane
+  and carry no mass: the same bodies and inertias, and C MuJoCo steps a drop and a few hundred
+  steps of joint targets on both to the same state."""
+  full = mujoco.MjModel.from_xml_path(str(c.SCENE_FLAT_XML))
+  spheres = len(c.FOOT_GEOMS) * 2 * c.TERRAIN_FOOT_SPHERES_PER_ROW
+  assert mj_model.ngeom == full.ngeom - spheres
+  for name in ("body_mass", "body_inertia", "body_ipos", "dof_armature", "actuator_gainprm"):
+    np.testing.assert_array_equal(getattr(mj_model, name), getattr(full, name), name)
+  paths = []
+  for m in (mj_model, full):
+    d, path = mujoco.MjData(m), []
+    for i in range(400):
+      d.ctrl[:] = 0.3 * np.sin(i / 40)  # the slides push it off the floor and it lands again
+      mujoco.mj_step(m, d)
+      path.append((*d.qpos, d.ncon))
+    paths.append(np.array(path))
+  assert (paths[0][:, -1] >= 1).sum() > 100  # on the floor most of the time
+  np.testing.assert_allclose(paths[0], paths[1], atol=1e-9)

@@ -1,0 +1,219 @@
+"""Where a control step's time goes beyond the physics: an env's step against its physics alone,
+and Brax's training wrappers (episode length and auto-reset) on top, with Brax's MJX `ant` beside.
+
+Per env, three programs over the same settled states and the same uniform random actions, each
+a lax.scan of `--repeat` control steps under jit(vmap) that feeds each output into the next:
+  physics   the physics substeps of one control step and nothing else: for a TARS3D env its
+            `_physics` (the action mapped to joint targets, `n_substeps` mjx.step); for ant
+            Brax's `pipeline_step` of the action
+  env       the env's `step`: physics, plus kinematics, reward, termination, observation (and
+            with `randomize.enabled=true` the latency queue, pushes and sensor noise)
+  wrapped   the env as Brax's `ppo.train` steps it (`brax.envs.training.wrap`: episode length and
+            auto-reset), with `--model-draws` also its domain randomization (a model per env)
+so `env - physics` is what the env computes besides the physics and `wrapped - env` what the
+training wrappers add. For a flat-scene env one more program, `mjcf physics`, steps the same
+physics on the model its MJCF compiles to as written, with the plates' 80 terrain spheres that
+`model.load_model` leaves out of the flat scene (they touch only the heightfield). Each program is timed after a compile call and a warm-up call, in rounds of
+one call of every program (the median per program, so that a slow spell of a shared machine
+falls on all of them alike); prints a table and writes JSON.
+
+  python3 benchmarks/step_profile.py --envs ant roll roll:randomize.enabled=true --num-envs 2048 --json step.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tars3d_mjx import bench, compat
+from tars3d_mjx.rollout import rollout
+
+PROGRAMS = ("physics", "env", "wrapped")
+
+
+def _physics_fn(env, name: str):
+  """One control step's physics of one env: (pipeline state, action) -> pipeline state."""
+  if name == "ant":
+    return env.pipeline_step
+  return lambda data, action: env._physics(data, env.action_to_target(jnp.clip(action, -1.0, 1.0), data.ctrl))
+
+
+def _mjcf_physics(env, states):
+  """(physics of one control step on the flat MJCF as written, those states on that model): the
+  env's integrator and solver, the model with every geom its MJCF declares."""
+  import mujoco
+
+  from tars3d_mjx import constants as c
+  from tars3d_mjx import model as robot_model
+
+  mjx = compat.import_mjx()
+  full = mujoco.MjModel.from_xml_path(str(c.SCENE_FLAT_XML))
+  full.opt.integrator = env.mj_model.opt.integrator
+  robot_model.set_solver(full, int(env.mj_model.opt.iterations), int(env.config.physics.max_contact_points))
+  mx = mjx.put_model(full, impl="jax")
+  data = jax.vmap(lambda _: mjx.make_data(mx, impl="jax"))(jnp.arange(states.qpos.shape[0]))
+  data = data.replace(**{k: getattr(states, k) for k in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time")})
+
+  def physics(d, action):
+    d = d.replace(ctrl=env.action_to_target(jnp.clip(action, -1.0, 1.0), d.ctrl))
+    return jax.lax.fori_loop(0, env.n_substeps, lambda _, d: mjx.step(mx, d), d)
+
+  return physics, data
+
+
+def _wrapped(env, model_draws: bool, num_envs: int, seed: int):
+  """(Brax's training-wrapped env, whether its step takes the batch itself): the wrappers
+  `ppo.train` puts around an env, with the env's domain randomization when `model_draws`."""
+  from brax.envs import training as brax_training
+
+  randomization_fn = None
+  if model_draws:
+    make = getattr(env, "randomization_fn", None)
+    fn = make() if make is not None else None
+    if fn is None:
+      raise ValueError("--model-draws: the env has no domain randomization (set randomize.enabled=true)")
+    keys = jax.random.split(jax.random.PRNGKey(seed + 1), num_envs)
+    randomization_fn = lambda sys: fn(sys, keys)
+  episode_length = 1000
+  return brax_training.wrap(env, episode_length=episode_length, action_repeat=1, randomization_fn=randomization_fn)
+
+
+def _time_interleaved(runs: dict, carries: dict, calls: int) -> tuple[dict, dict]:
+  """(median seconds per call, compile seconds) per program: after a compile call and a warm-up
+  call of each, `calls` rounds that time one call of every program in turn, so that a shared
+  machine's slow spell falls on all of them alike."""
+  compile_s, times = {}, {name: [] for name in runs}
+  for name, run in runs.items():
+    t0 = time.perf_counter()
+    carries[name] = jax.block_until_ready(run(carries[name]))
+    compile_s[name] = time.perf_counter() - t0
+    carries[name] = jax.block_until_ready(run(carries[name]))  # warm-up
+  for _ in range(calls):
+    for name, run in runs.items():
+      t0 = time.perf_counter()
+      carries[name] = jax.block_until_ready(run(carries[name]))
+      times[name].append(time.perf_counter() - t0)
+  return {name: float(np.median(t)) for name, t in times.items()}, compile_s
+
+
+def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, settle: int = 20, model_draws=False):
+  env, substeps = bench._make(name)
+  key = jax.random.PRNGKey(0)
+  action_size = env.action_size
+
+  def actions(k, i):
+    return jax.random.uniform(jax.random.fold_in(k, i), (num_envs, action_size), minval=-1.0, maxval=1.0)
+
+  def random_policy(obs, k):
+    k, sub = jax.random.split(k)
+    return jax.random.uniform(sub, (num_envs, action_size), minval=-1.0, maxval=1.0), k
+
+  state = jax.jit(jax.vmap(env.reset))(jax.random.split(key, num_envs))
+  state = jax.jit(lambda s: rollout(env, random_policy, s, settle, memory=key)[0])(state)
+  physics = jax.vmap(_physics_fn(env, name))
+  step = jax.vmap(env.step)
+  wrapped = _wrapped(env, model_draws and name != "ant", num_envs, 0)
+  w_state = jax.jit(wrapped.reset)(jax.random.split(key, num_envs))
+
+  def chain(fn):
+    def run(carry):
+      def body(c, i):
+        return fn(c, actions(key, i)), ()
+
+      return jax.lax.scan(body, carry, jnp.arange(repeat))[0]
+
+    return jax.jit(run)
+
+  row = {"env": name, "num_envs": num_envs, "substeps": substeps, "repeat": repeat, "model_draws": model_draws}
+  carries = {"physics": state.pipeline_state, "env": state, "wrapped": w_state}
+  fns = {"physics": physics, "env": step, "wrapped": wrapped.step}
+  if name != "ant" and env.config.scene == "flat":
+    mjcf, carries["mjcf physics"] = _mjcf_physics(env, state.pipeline_state)
+    fns["mjcf physics"] = jax.vmap(mjcf)
+  per_call, compile_s = _time_interleaved({p: chain(f) for p, f in fns.items()}, carries, calls)
+  row["programs"] = {p: {"s_per_control_step": per_call[p] / repeat, "compile_s": compile_s[p]} for p in fns}
+  t = {p: row["programs"][p]["s_per_control_step"] for p in fns}
+  if "mjcf physics" in t:
+    row["physics_vs_mjcf"] = t["mjcf physics"] / t["physics"]
+  row["env_extra_share"] = (t["env"] - t["physics"]) / t["wrapped"]
+  row["wrapper_share"] = (t["wrapped"] - t["env"]) / t["wrapped"]
+  row["physics_share"] = t["physics"] / t["wrapped"]
+  row["control_steps_per_s"] = {p: num_envs / t[p] for p in PROGRAMS}
+  return row
+
+
+def format_table(rows) -> str:
+  lines = [
+    "| env | envs | physics | env | wrapped | physics share | env extras | wrappers | wrapped steps/s | × ant "
+    "| MJCF's physics | its time / the physics' |",
+    "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+  ]
+  ant = {r["num_envs"]: r["control_steps_per_s"]["wrapped"] for r in rows if r["env"] == "ant"}
+  for r in rows:
+    ms = lambda p, r=r: f"{1e3 * r['programs'][p]['s_per_control_step']:.2f} ms"
+    sps = r["control_steps_per_s"]["wrapped"]
+    ratio = f"{sps / ant[r['num_envs']]:.2f}" if r["num_envs"] in ant else ""
+    name = r["env"] + (" (model draws)" if r["model_draws"] else "")
+    mjcf = (ms("mjcf physics"), f"{r['physics_vs_mjcf']:.2f}") if "physics_vs_mjcf" in r else ("", "")
+    lines.append(
+      f"| {name} | {r['num_envs']} | {ms('physics')} | {ms('env')} | {ms('wrapped')} | "
+      f"{100 * r['physics_share']:.0f}% | {100 * r['env_extra_share']:.0f}% | {100 * r['wrapper_share']:.0f}% | "
+      f"{sps:,.0f} | {ratio} | {mjcf[0]} | {mjcf[1]} |"
+    )
+  return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument("--envs", nargs="+", default=["ant", "roll", "roll:randomize.enabled=true"])
+  p.add_argument("--num-envs", type=int, nargs="+", default=[2048])
+  p.add_argument("--repeat", type=int, default=20, help="control steps per jitted call")
+  p.add_argument(
+    "--calls", type=int, default=7, help="timed rounds (one call of each program per round; the median counts)"
+  )
+  p.add_argument("--settle", type=int, default=20, help="control steps of random actions before timing")
+  p.add_argument(
+    "--model-draws",
+    action="store_true",
+    help="the wrapped program of each env with randomize.enabled also draws a model per env (Brax's randomization_fn)",
+  )
+  p.add_argument("--json")
+  args = p.parse_args(argv)
+  compat.import_mjx()
+  compat.install()
+  from tars3d_mjx.io import atomic_write_text
+
+  rows = []
+  for n in args.num_envs:
+    for name in args.envs:
+      draws = args.model_draws and "randomize.enabled=true" in name
+      rows.append(profile_env(name, n, args.repeat, args.calls, args.settle, draws))
+      r = rows[-1]
+      print(
+        f"{name} x{n}: {r['control_steps_per_s']['wrapped']:,.0f} wrapped control steps/s, "
+        f"physics {100 * r['physics_share']:.0f}%",
+        file=sys.stderr,
+        flush=True,
+      )
+      if args.json:  # after every row: a `timeout` cut keeps what was measured
+        payload = {
+          "card": bench.card(),
+          "device": str(jax.devices()[0]),
+          "jax": jax.__version__,
+          "command": " ".join(["python3", "benchmarks/step_profile.py"] + (argv or sys.argv[1:])),
+          "date": time.strftime("%Y-%m-%d"),
+          "rows": rows,
+        }
+        atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
+  print(format_table(rows))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
