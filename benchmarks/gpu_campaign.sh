@@ -30,9 +30,11 @@
 #             the envs beside the start-up (the default) and before it (`--reset-first`), alternating,
 #             RESET_REPEATS (2) times, each with its own empty compilation cache: the runs' timing and
 #             evaluations in $OUT/reset_beside.json; FLAGS_S (120) seconds per run
-#   ppo       benchmarks/step_profile.py at 8192 envs (ant, roll: the physics, the env's extras
-#             and the training wrappers of a control step, and the roll's physics on its MJCF as
-#             written), then benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
+#   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
+#   step_profile
+#             benchmarks/step_profile.py at 8192 envs, ant, roll and walk ($STEP_PROFILE_S, 420 s):
+#             a control step's physics, the env's extras and the training wrappers, and the flat
+#             scene's physics on its MJCF as written. Timings: run it alone on the card
 #   ppo_search
 #             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
 #             PPO settings, e.g. "kl02|desired_kl=0.02"; default: the config, a
@@ -330,9 +332,10 @@ entropy1e3|entropy_cost=0.001}"
       wait
       unset XLA_PYTHON_CLIENT_MEM_FRACTION
       summarise ppo_search "${runs[@]}" ;;
+    step_profile)
+      timeout --foreground "${STEP_PROFILE_S:-420}" python3 benchmarks/step_profile.py --envs ant roll walk --num-envs 8192 \
+        --json "$OUT/step_profile_8192.json" > "$OUT/step_profile.txt" 2>&1; echo "step_profile: exit $?" >&2 ;;
     ppo)
-      timeout --foreground "${STEP_PROFILE_S:-240}" python3 benchmarks/step_profile.py --envs ant roll --num-envs 8192 \
-        --json "$OUT/step_profile_8192.json" > "$OUT/step_profile.txt" 2>&1; echo "ppo: step profile exit $?" >&2
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
     transform)
@@ -475,7 +478,7 @@ json.dump({'card': sys.argv[1] or None, 'date': datetime.datetime.now(datetime.t
   echo "== stage $stage done $(date -u +%FT%TZ)" >&2
 }
 STAGES=${STAGES:-small roll walk ppo}
-STAGE_NAMES=" small roll walk startup reset_beside compile_flags ppo ppo_search cruise_roll terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
+STAGE_NAMES=" small roll walk startup reset_beside compile_flags ppo step_profile ppo_search cruise_roll terrain_bench terrain catalogue notebook robust_roll robust_walk robustness_roll robustness_walk randomized_roll randomized_walk finetune_roll finetune_walk nominal_roll nominal_walk transform "
 for name in $STAGES; do
   case $STAGE_NAMES in *" $name "*) ;; *) echo "unknown stage $name (stages:$STAGE_NAMES)" >&2; exit 2 ;; esac
 done

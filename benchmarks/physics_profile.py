@@ -8,8 +8,10 @@ states taken from the env after `--settle` control steps of random actions (feet
   forward               mjx.forward
   step                  mjx.step
 so that collision = (+ collision) - kinematics, and so on. `--repeat` physics steps per jitted
-call (a lax.scan feeding each output into the next call), timed after a compile call and a
-warm-up call. Envs take the `tars3d bench` names, variants included (`terrain:physics.terrain_foot_spheres=3`).
+call (a lax.scan feeding each output into the next call). Every phase of every env is compiled
+and warmed up first, then all are timed in the same rounds of one call each, the fastest round
+of each counting (another job on a shared machine can only lengthen a call). Envs take the
+`tars3d bench` names, variants included (`terrain:physics.terrain_foot_spheres=3`).
 
   python3 benchmarks/physics_profile.py --envs roll terrain --num-envs 2048 --json profile.json
 """
@@ -53,15 +55,12 @@ def settled_states(env, num_envs: int, settle: int, seed: int = 0):
   return state.pipeline_state
 
 
-def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, settle: int = 50) -> dict:
+def prepare(name: str, num_envs: int, repeat: int = 20, settle: int = 50):
+  """(row, {phase: jitted call of `repeat` physics steps}, {phase: its carry}) of one env, every
+  phase compiled and warmed up; `finish` fills the row from the timings."""
   if name == "ant":
     raise ValueError("profile a tars3d env (walk, roll, terrain, transform), not 'ant'")
   env, _ = bench._make(name)
-  with heightfield.sphere_collider(env.heightfield_collider):  # the env's heightfield collider, as its step has it
-    return _profile(env, name, num_envs, repeat, calls, settle)
-
-
-def _profile(env, name, num_envs, repeat, calls, settle):
   mjx = compat.import_mjx()
   model = env.mjx_model
   data = settled_states(env, num_envs, settle)
@@ -73,6 +72,7 @@ def _profile(env, name, num_envs, repeat, calls, settle):
     "active_contacts": float(jnp.mean(jnp.sum(data._impl.contact.dist < 0, axis=-1))),
     "constraint_rows": int(data._impl.efc_J.shape[-2]),
   }
+  runs = {}
   for phase, fn in _phase_fns(mjx).items():
 
     def chain(d, fn=fn):
@@ -84,17 +84,18 @@ def _profile(env, name, num_envs, repeat, calls, settle):
 
       return jax.lax.scan(body, d, (), length=repeat)[0]
 
-    run = jax.jit(chain)
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(run(data))
-    compile_s = time.perf_counter() - t0
-    out = jax.block_until_ready(run(out))  # warm-up
-    t0 = time.perf_counter()
-    for _ in range(calls):
-      out = run(out)
-    jax.block_until_ready(out)
-    per_step = (time.perf_counter() - t0) / (calls * repeat)
-    row[phase] = {"s_per_batch_step": per_step, "compile_s": compile_s}
+    runs[phase] = jax.jit(chain)
+  carries = dict.fromkeys(PHASES, data)
+  with heightfield.sphere_collider(env.heightfield_collider):  # traced with the env's heightfield collider
+    compile_s = bench.compile_and_warm(runs, carries)
+  for phase in PHASES:
+    row[phase] = {"compile_s": compile_s[phase]}
+  return row, runs, carries
+
+
+def finish(row: dict, per_call: dict) -> dict:
+  for phase in PHASES:
+    row[phase]["s_per_batch_step"] = per_call[phase] / row["repeat"]
   cumulative = [row[p]["s_per_batch_step"] for p in PHASES]
   parts = dict(
     zip(
@@ -103,7 +104,7 @@ def _profile(env, name, num_envs, repeat, calls, settle):
     )
   )
   row["parts_s"] = parts
-  row["physics_steps_per_s"] = num_envs / cumulative[-1]
+  row["physics_steps_per_s"] = row["num_envs"] / cumulative[-1]
   return row
 
 
@@ -128,7 +129,12 @@ def main(argv=None) -> int:
   p.add_argument("--envs", nargs="+", default=["roll", "terrain"])
   p.add_argument("--num-envs", type=int, nargs="+", default=[2048])
   p.add_argument("--repeat", type=int, default=20, help="physics steps per jitted call")
-  p.add_argument("--calls", type=int, default=3)
+  p.add_argument(
+    "--calls",
+    type=int,
+    default=7,
+    help="timed rounds (one call of each phase of each env per round; the fastest counts)",
+  )
   p.add_argument("--settle", type=int, default=50, help="control steps of random actions before timing")
   p.add_argument("--json")
   args = p.parse_args(argv)
@@ -136,19 +142,25 @@ def main(argv=None) -> int:
 
   rows = []
   for n in args.num_envs:
-    for name in args.envs:
-      rows.append(profile_env(name, n, args.repeat, args.calls, args.settle))
-      print(f"{name} x{n}: {rows[-1]['physics_steps_per_s']:,.0f} physics steps/s", file=sys.stderr, flush=True)
-      if args.json:
-        payload = {
-          "card": bench.card(),
-          "device": str(jax.devices()[0]),
-          "jax": jax.__version__,
-          "command": " ".join(["python3", "benchmarks/physics_profile.py"] + (argv or sys.argv[1:])),
-          "date": time.strftime("%Y-%m-%d"),
-          "rows": rows,
-        }
-        atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
+    # Every phase of every env is compiled first, then all are timed in the same rounds (the
+    # fastest round of each): a slow spell of a shared machine falls on all of them alike.
+    prepared = [prepare(name, n, args.repeat, args.settle) for name in args.envs]
+    runs = {(i, p): run for i, (_, r, _) in enumerate(prepared) for p, run in r.items()}
+    carries = {(i, p): carry for i, (_, _, c) in enumerate(prepared) for p, carry in c.items()}
+    per_call = bench.time_in_rounds(runs, carries, args.calls)
+    for i, (row, _, _) in enumerate(prepared):
+      rows.append(finish(row, {p: per_call[(i, p)] for p in PHASES}))
+      print(f"{row['env']} x{n}: {row['physics_steps_per_s']:,.0f} physics steps/s", file=sys.stderr, flush=True)
+    if args.json:
+      payload = {
+        "card": bench.card(),
+        "device": str(jax.devices()[0]),
+        "jax": jax.__version__,
+        "command": " ".join(["python3", "benchmarks/physics_profile.py"] + (argv or sys.argv[1:])),
+        "date": time.strftime("%Y-%m-%d"),
+        "rows": rows,
+      }
+      atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
   print(format_table(rows))
   return 0
 

@@ -207,6 +207,13 @@ def terrain_bench_block() -> str:
   )
 
 
+SPHERES_NOTE = (
+  "The walk and roll figures here were measured with the terrain spheres still in the flat scene's model "
+  '(before commit `958ed59`, which leaves them out; see "Where a control step\'s time goes beyond the physics"). '
+  '`STAGES="step_profile ppo" bash benchmarks/gpu_campaign.sh` measures the present model.'
+)
+
+
 def bench_section() -> str:
   paths = [RESULTS_DIR / "bench_h100_2048.json", RESULTS_DIR / "bench_h100_8192.json"]
   rows = []
@@ -227,7 +234,9 @@ def bench_section() -> str:
     "Random actions under `jit(vmap(step))`, 100 control steps per call, timed after a compile call and a "
     "warm-up call; Brax's MJX `ant` in the same command is the baseline. The default physics (Euler, 1 Newton "
     "iteration, the settings Brax's ant uses); terrain on its sphere feet, here with MJX's own heightfield "
-    "collider (`physics.heightfield_collider=mjx`).\n\n"
+    "collider (`physics.heightfield_collider=mjx`). "
+    + SPHERES_NOTE
+    + "\n\n"
     + _table(["env", "envs", "physics steps/s", "× ant"], rows)
     + "\n\n"
     + _source(H100, "2026-12-15", command.replace("terrain", "terrain:physics.heightfield_collider=mjx"), *paths)
@@ -274,7 +283,9 @@ def physics_profile_sections() -> list[str]:
     out.append(
       f"## Where a physics step's time goes on {data['card']} (`benchmarks/physics_profile.py`)\n\n"
       "One `mjx.step` of a batch of envs, split by timing its prefixes (kinematics; + collision; "
-      '`mjx.forward`; `mjx.step`) on states after 50 control steps of random actions. "contacts" are the '
+      "`mjx.forward`; `mjx.step`) on states after 50 control steps of random actions, every prefix of every env "
+      "timed in the same rounds (the fastest round of each). "
+      '"contacts" are the '
       'contact slots MJX keeps (`physics.max_contact_points`), "touching" the mean of those in contact; a share '
       "is a difference of two timings, so a small one can come out below zero. `terrain` is the env's default "
       "(the closed-form heightfield collider). "
@@ -314,10 +325,11 @@ def step_profile_sections() -> list[str]:
     out.append(
       f"## Where a control step's time goes beyond the physics on {data['card']} (`benchmarks/step_profile.py`)\n\n"
       "Per env, the same settled states and random actions through three programs, each 20 control steps per "
-      "jitted call under `jit(vmap)`, timed in rounds of one call of each (the median per program): the physics "
+      "jitted call under `jit(vmap)`, all of them timed in the same rounds of one call each (the fastest round per program): the physics "
       "of a control step alone (ant: Brax's `pipeline_step`; TARS3D: its action mapping and 5 `mjx.step`), the env's "
       "`step`, and the env as `ppo.train` steps it (Brax's episode and auto-reset wrappers). The shares are of the "
-      "last. For the roll, one more program steps its physics on the model that `assets/scene_flat.xml` compiles to "
+      "last; each part is a difference of two timings, so on a shared machine one can come out a few per cent "
+      "below zero (and the physics above 100 %). For the roll and the walk, one more program steps their physics on the model that `assets/scene_flat.xml` compiles to "
       "as written, with the plates' 80 terrain spheres, which `model.load_model` leaves out of the flat scene: they "
       "touch only the heightfield and carry no mass (C MuJoCo steps both models to the same state, "
       "`tests/test_model.py`).\n\n"
@@ -375,7 +387,9 @@ def ppo_section() -> str:
     "## PPO training throughput against Brax's ant (`benchmarks/ppo_throughput.py`)\n\n"
     "Brax's `ppo.train` with the full config on both envs; env steps per second of training, the mean over "
     "the epochs after the two that compile, evaluations off. Both envs run under the same `XLA_FLAGS` (on the H100 "
-    "below, XLA's defaults; on the H200, the package's GPU default without Triton's GEMM fusions).\n\n"
+    "below, XLA's defaults; on the H200, the package's GPU default without Triton's GEMM fusions). "
+    + SPHERES_NOTE
+    + "\n\n"
     + _table(headers, _ppo_rows(paths))
     + "\n\n"
     + _source(H100, "2026-12-15", command, *paths)

@@ -13,9 +13,12 @@ a lax.scan of `--repeat` control steps under jit(vmap) that feeds each output in
 so `env - physics` is what the env computes besides the physics and `wrapped - env` what the
 training wrappers add. For a flat-scene env one more program, `mjcf physics`, steps the same
 physics on the model its MJCF compiles to as written, with the plates' 80 terrain spheres that
-`model.load_model` leaves out of the flat scene (they touch only the heightfield). Each program is timed after a compile call and a warm-up call, in rounds of
-one call of every program (the median per program, so that a slow spell of a shared machine
-falls on all of them alike); prints a table and writes JSON.
+`model.load_model` leaves out of the flat scene (they touch only the heightfield).
+
+Every program of every env is compiled and warmed up first, then all are timed in the same
+rounds of one call each, the fastest round per program counting: another job on a shared
+machine can only lengthen a call, and the ratios to ant compare side-by-side timings. Prints a
+table and writes JSON.
 
   python3 benchmarks/step_profile.py --envs ant roll roll:randomize.enabled=true --num-envs 2048 --json step.json
 """
@@ -29,7 +32,6 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from tars3d_mjx import bench, compat
 from tars3d_mjx.rollout import rollout
@@ -68,8 +70,8 @@ def _mjcf_physics(env, states):
 
 
 def _wrapped(env, model_draws: bool, num_envs: int, seed: int):
-  """(Brax's training-wrapped env, whether its step takes the batch itself): the wrappers
-  `ppo.train` puts around an env, with the env's domain randomization when `model_draws`."""
+  """The env in the wrappers `ppo.train` puts around it (Brax's `training.wrap`), with the env's
+  domain randomization (a model per env) when `model_draws`."""
   from brax.envs import training as brax_training
 
   randomization_fn = None
@@ -84,25 +86,9 @@ def _wrapped(env, model_draws: bool, num_envs: int, seed: int):
   return brax_training.wrap(env, episode_length=episode_length, action_repeat=1, randomization_fn=randomization_fn)
 
 
-def _time_interleaved(runs: dict, carries: dict, calls: int) -> tuple[dict, dict]:
-  """(median seconds per call, compile seconds) per program: after a compile call and a warm-up
-  call of each, `calls` rounds that time one call of every program in turn, so that a shared
-  machine's slow spell falls on all of them alike."""
-  compile_s, times = {}, {name: [] for name in runs}
-  for name, run in runs.items():
-    t0 = time.perf_counter()
-    carries[name] = jax.block_until_ready(run(carries[name]))
-    compile_s[name] = time.perf_counter() - t0
-    carries[name] = jax.block_until_ready(run(carries[name]))  # warm-up
-  for _ in range(calls):
-    for name, run in runs.items():
-      t0 = time.perf_counter()
-      carries[name] = jax.block_until_ready(run(carries[name]))
-      times[name].append(time.perf_counter() - t0)
-  return {name: float(np.median(t)) for name, t in times.items()}, compile_s
-
-
-def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, settle: int = 20, model_draws=False):
+def prepare(name: str, num_envs: int, repeat: int = 20, settle: int = 20, model_draws=False):
+  """(row, {program: jitted call of `repeat` control steps}, {program: its carry}) of one env,
+  each program compiled and warmed up; `finish` fills the row from the timings."""
   env, substeps = bench._make(name)
   key = jax.random.PRNGKey(0)
   action_size = env.action_size
@@ -116,10 +102,7 @@ def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, sett
 
   state = jax.jit(jax.vmap(env.reset))(jax.random.split(key, num_envs))
   state = jax.jit(lambda s: rollout(env, random_policy, s, settle, memory=key)[0])(state)
-  physics = jax.vmap(_physics_fn(env, name))
-  step = jax.vmap(env.step)
   wrapped = _wrapped(env, model_draws and name != "ant", num_envs, 0)
-  w_state = jax.jit(wrapped.reset)(jax.random.split(key, num_envs))
 
   def chain(fn):
     def run(carry):
@@ -131,20 +114,31 @@ def profile_env(name: str, num_envs: int, repeat: int = 20, calls: int = 3, sett
     return jax.jit(run)
 
   row = {"env": name, "num_envs": num_envs, "substeps": substeps, "repeat": repeat, "model_draws": model_draws}
-  carries = {"physics": state.pipeline_state, "env": state, "wrapped": w_state}
-  fns = {"physics": physics, "env": step, "wrapped": wrapped.step}
+  carries = {
+    "physics": state.pipeline_state,
+    "env": state,
+    "wrapped": jax.jit(wrapped.reset)(jax.random.split(key, num_envs)),
+  }
+  fns = {"physics": jax.vmap(_physics_fn(env, name)), "env": jax.vmap(env.step), "wrapped": wrapped.step}
   if name != "ant" and env.config.scene == "flat":
     mjcf, carries["mjcf physics"] = _mjcf_physics(env, state.pipeline_state)
     fns["mjcf physics"] = jax.vmap(mjcf)
-  per_call, compile_s = _time_interleaved({p: chain(f) for p, f in fns.items()}, carries, calls)
-  row["programs"] = {p: {"s_per_control_step": per_call[p] / repeat, "compile_s": compile_s[p]} for p in fns}
-  t = {p: row["programs"][p]["s_per_control_step"] for p in fns}
+  runs = {p: chain(f) for p, f in fns.items()}
+  row["programs"] = {p: {"compile_s": s} for p, s in bench.compile_and_warm(runs, carries).items()}
+  return row, runs, carries
+
+
+def finish(row: dict, per_call: dict) -> dict:
+  """The row with each program's seconds per control step and the shares of the wrapped step."""
+  for p, s in per_call.items():
+    row["programs"][p]["s_per_control_step"] = s / row["repeat"]
+  t = {p: v["s_per_control_step"] for p, v in row["programs"].items()}
   if "mjcf physics" in t:
     row["physics_vs_mjcf"] = t["mjcf physics"] / t["physics"]
   row["env_extra_share"] = (t["env"] - t["physics"]) / t["wrapped"]
   row["wrapper_share"] = (t["wrapped"] - t["env"]) / t["wrapped"]
   row["physics_share"] = t["physics"] / t["wrapped"]
-  row["control_steps_per_s"] = {p: num_envs / t[p] for p in PROGRAMS}
+  row["control_steps_per_s"] = {p: row["num_envs"] / t[p] for p in PROGRAMS}
   return row
 
 
@@ -175,7 +169,7 @@ def main(argv=None) -> int:
   p.add_argument("--num-envs", type=int, nargs="+", default=[2048])
   p.add_argument("--repeat", type=int, default=20, help="control steps per jitted call")
   p.add_argument(
-    "--calls", type=int, default=7, help="timed rounds (one call of each program per round; the median counts)"
+    "--calls", type=int, default=7, help="timed rounds (one call of each program per round; the fastest counts)"
   )
   p.add_argument("--settle", type=int, default=20, help="control steps of random actions before timing")
   p.add_argument(
@@ -191,26 +185,33 @@ def main(argv=None) -> int:
 
   rows = []
   for n in args.num_envs:
-    for name in args.envs:
-      draws = args.model_draws and "randomize.enabled=true" in name
-      rows.append(profile_env(name, n, args.repeat, args.calls, args.settle, draws))
-      r = rows[-1]
+    # Every program of every env is compiled first, then all are timed in the same rounds: the
+    # ratios to ant compare timings taken side by side.
+    prepared = [
+      prepare(name, n, args.repeat, args.settle, args.model_draws and "randomize.enabled=true" in name)
+      for name in args.envs
+    ]
+    runs = {(i, p): run for i, (_, r, _) in enumerate(prepared) for p, run in r.items()}
+    carries = {(i, p): carry for i, (_, _, c) in enumerate(prepared) for p, carry in c.items()}
+    per_call = bench.time_in_rounds(runs, carries, args.calls)
+    for i, (row, r, _) in enumerate(prepared):
+      rows.append(finish(row, {p: per_call[(i, p)] for p in r}))
       print(
-        f"{name} x{n}: {r['control_steps_per_s']['wrapped']:,.0f} wrapped control steps/s, "
-        f"physics {100 * r['physics_share']:.0f}%",
+        f"{row['env']} x{n}: {row['control_steps_per_s']['wrapped']:,.0f} wrapped control steps/s, "
+        f"physics {100 * row['physics_share']:.0f}%",
         file=sys.stderr,
         flush=True,
       )
-      if args.json:  # after every row: a `timeout` cut keeps what was measured
-        payload = {
-          "card": bench.card(),
-          "device": str(jax.devices()[0]),
-          "jax": jax.__version__,
-          "command": " ".join(["python3", "benchmarks/step_profile.py"] + (argv or sys.argv[1:])),
-          "date": time.strftime("%Y-%m-%d"),
-          "rows": rows,
-        }
-        atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
+    if args.json:  # after every batch size: a `timeout` cut keeps what was measured
+      payload = {
+        "card": bench.card(),
+        "device": str(jax.devices()[0]),
+        "jax": jax.__version__,
+        "command": " ".join(["python3", "benchmarks/step_profile.py"] + (argv or sys.argv[1:])),
+        "date": time.strftime("%Y-%m-%d"),
+        "rows": rows,
+      }
+      atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
   print(format_table(rows))
   return 0
 

@@ -14,6 +14,7 @@ import platform
 import time
 
 import jax
+import numpy as np
 
 from tars3d_mjx import compat
 from tars3d_mjx.rollout import rollout
@@ -51,6 +52,30 @@ def _make(name: str):
   task, _, overrides = name.partition(":")  # "roll:physics.integrator=euler,..." for variants
   env = tars3d_mjx.make_env(task, overrides=parse_assignments(overrides.split(",")) if overrides else None)
   return env, env.n_substeps
+
+
+def compile_and_warm(runs: dict, carries: dict) -> dict:
+  """Compile seconds per program: one call to compile, one to warm up (carries advance in place)."""
+  compile_s = {}
+  for name, run in runs.items():
+    t0 = time.perf_counter()
+    carries[name] = jax.block_until_ready(run(carries[name]))
+    compile_s[name] = time.perf_counter() - t0
+    carries[name] = jax.block_until_ready(run(carries[name]))  # warm-up
+  return compile_s
+
+
+def time_in_rounds(runs: dict, carries: dict, calls: int) -> dict:
+  """Seconds per call of each program: the fastest of `calls` rounds that time one call of every
+  program in turn. Another job on a shared machine can only lengthen a call, and a slow spell
+  falls on all programs alike."""
+  times = {name: [] for name in runs}
+  for _ in range(calls):
+    for name, run in runs.items():
+      t0 = time.perf_counter()
+      carries[name] = jax.block_until_ready(run(carries[name]))
+      times[name].append(time.perf_counter() - t0)
+  return {name: float(np.min(t)) for name, t in times.items()}
 
 
 def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 3, seed: int = 0) -> BenchRow:

@@ -429,3 +429,32 @@ def test_cruise_hold_evaluates_finished_runs_as_they_are_and_refuses_no_cruise_s
   assert resumed[resumed.index("--resume") + 1] == str(tmp_path / "roll_hold") and "--set" not in resumed
   with pytest.raises(SystemExit):
     cruise_hold.main(["--speed", "0", "--out", str(tmp_path)])
+
+
+def test_step_profile_times_every_program_in_the_same_rounds_and_splits_the_wrapped_step(monkeypatch):
+  """benchmarks/step_profile.py: each round times one call of every program in turn (so a slow
+  spell falls on all alike), the fastest round counts, and the shares of the wrapped step add to one."""
+  import sys
+
+  sys.path.insert(0, str(ROOT / "benchmarks"))
+  import step_profile
+
+  order = []
+  ticks = iter([0, 1, 1, 3, 3, 4, 4, 5, 5, 9, 9, 11])  # a: 1, 1, 4 ticks; b: 2, 1, 2
+  monkeypatch.setattr(step_profile.bench.time, "perf_counter", lambda: next(ticks) * 0.5)
+  runs = {name: (lambda carry, name=name: order.append(name) or carry + 1) for name in ("a", "b")}
+  carries = {"a": 0, "b": 10}
+  per_call = step_profile.bench.time_in_rounds(runs, carries, calls=3)
+  assert order == ["a", "b"] * 3 and carries == {"a": 3, "b": 13}
+  assert per_call == {"a": 0.5, "b": 0.5}  # the fastest round of each
+  row = {"env": "roll", "num_envs": 100, "repeat": 10, "model_draws": False}
+  row["programs"] = {p: {"compile_s": 1.0} for p in (*step_profile.PROGRAMS, "mjcf physics")}
+  row = step_profile.finish(row, {"physics": 0.8, "env": 0.9, "wrapped": 1.0, "mjcf physics": 0.96})
+  assert row["programs"]["wrapped"]["s_per_control_step"] == pytest.approx(0.1)
+  assert row["physics_vs_mjcf"] == pytest.approx(1.2)
+  shares = (row["physics_share"], row["env_extra_share"], row["wrapper_share"])
+  assert shares == pytest.approx((0.8, 0.1, 0.1)) and sum(shares) == pytest.approx(1.0)
+  assert row["control_steps_per_s"]["wrapped"] == pytest.approx(1000.0)
+  ant = {**row, "env": "ant", "control_steps_per_s": {"wrapped": 2000.0}, "programs": dict(row["programs"])}
+  table = step_profile.format_table([ant, row])
+  assert "| roll | 100 |" in table and "| 0.50 |" in table and "| 1.20 |" in table
