@@ -19,9 +19,7 @@ of each counting (another job on a shared machine can only lengthen a call). Env
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 
 import jax
 import jax.numpy as jnp
@@ -138,29 +136,17 @@ def main(argv=None) -> int:
   p.add_argument("--settle", type=int, default=50, help="control steps of random actions before timing")
   p.add_argument("--json")
   args = p.parse_args(argv)
-  from tars3d_mjx.io import atomic_write_text
 
   rows = []
   for n in args.num_envs:
     # Every phase of every env is compiled first, then all are timed in the same rounds (the
     # fastest round of each): a slow spell of a shared machine falls on all of them alike.
     prepared = [prepare(name, n, args.repeat, args.settle) for name in args.envs]
-    runs = {(i, p): run for i, (_, r, _) in enumerate(prepared) for p, run in r.items()}
-    carries = {(i, p): carry for i, (_, _, c) in enumerate(prepared) for p, carry in c.items()}
-    per_call = bench.time_in_rounds(runs, carries, args.calls)
-    for i, (row, _, _) in enumerate(prepared):
-      rows.append(finish(row, {p: per_call[(i, p)] for p in PHASES}))
+    for (row, _, _), per_call in zip(prepared, bench.time_side_by_side(prepared, args.calls)):
+      rows.append(finish(row, per_call))
       print(f"{row['env']} x{n}: {row['physics_steps_per_s']:,.0f} physics steps/s", file=sys.stderr, flush=True)
     if args.json:
-      payload = {
-        "card": bench.card(),
-        "device": str(jax.devices()[0]),
-        "jax": jax.__version__,
-        "command": " ".join(["python3", "benchmarks/physics_profile.py"] + (argv or sys.argv[1:])),
-        "date": time.strftime("%Y-%m-%d"),
-        "rows": rows,
-      }
-      atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
+      bench.write_profile_json(args.json, "benchmarks/physics_profile.py", argv or sys.argv[1:], rows)
   print(format_table(rows))
   return 0
 

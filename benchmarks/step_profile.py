@@ -26,9 +26,7 @@ table and writes JSON.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 
 import jax
 import jax.numpy as jnp
@@ -181,7 +179,6 @@ def main(argv=None) -> int:
   args = p.parse_args(argv)
   compat.import_mjx()
   compat.install()
-  from tars3d_mjx.io import atomic_write_text
 
   rows = []
   for n in args.num_envs:
@@ -191,11 +188,8 @@ def main(argv=None) -> int:
       prepare(name, n, args.repeat, args.settle, args.model_draws and "randomize.enabled=true" in name)
       for name in args.envs
     ]
-    runs = {(i, p): run for i, (_, r, _) in enumerate(prepared) for p, run in r.items()}
-    carries = {(i, p): carry for i, (_, _, c) in enumerate(prepared) for p, carry in c.items()}
-    per_call = bench.time_in_rounds(runs, carries, args.calls)
-    for i, (row, r, _) in enumerate(prepared):
-      rows.append(finish(row, {p: per_call[(i, p)] for p in r}))
+    for (row, _, _), per_call in zip(prepared, bench.time_side_by_side(prepared, args.calls)):
+      rows.append(finish(row, per_call))
       print(
         f"{row['env']} x{n}: {row['control_steps_per_s']['wrapped']:,.0f} wrapped control steps/s, "
         f"physics {100 * row['physics_share']:.0f}%",
@@ -203,15 +197,7 @@ def main(argv=None) -> int:
         flush=True,
       )
     if args.json:  # after every batch size: a `timeout` cut keeps what was measured
-      payload = {
-        "card": bench.card(),
-        "device": str(jax.devices()[0]),
-        "jax": jax.__version__,
-        "command": " ".join(["python3", "benchmarks/step_profile.py"] + (argv or sys.argv[1:])),
-        "date": time.strftime("%Y-%m-%d"),
-        "rows": rows,
-      }
-      atomic_write_text(args.json, json.dumps(payload, indent=1) + "\n")
+      bench.write_profile_json(args.json, "benchmarks/step_profile.py", argv or sys.argv[1:], rows)
   print(format_table(rows))
   return 0
 

@@ -78,6 +78,30 @@ def time_in_rounds(runs: dict, carries: dict, calls: int) -> dict:
   return {name: float(np.min(t)) for name, t in times.items()}
 
 
+def time_side_by_side(prepared: list, calls: int) -> list[dict]:
+  """For each (row, {program: run}, {program: carry}) of `prepared`, {program: seconds per call},
+  every program of every entry timed in the same rounds (`time_in_rounds`)."""
+  runs = {(i, p): run for i, (_, r, _) in enumerate(prepared) for p, run in r.items()}
+  carries = {(i, p): carry for i, (_, _, c) in enumerate(prepared) for p, carry in c.items()}
+  per_call = time_in_rounds(runs, carries, calls)
+  return [{p: per_call[(i, p)] for p in r} for i, (_, r, _) in enumerate(prepared)]
+
+
+def write_profile_json(path: str, script: str, argv: list[str], rows: list[dict]) -> None:
+  """A profile's rows with the card, device, jax, the command and the date, written atomically."""
+  from tars3d_mjx.io import atomic_write_text
+
+  payload = {
+    "card": card(),
+    "device": str(jax.devices()[0]),
+    "jax": jax.__version__,
+    "command": " ".join(["python3", script] + list(argv)),
+    "date": time.strftime("%Y-%m-%d"),
+    "rows": rows,
+  }
+  atomic_write_text(path, json.dumps(payload, indent=1) + "\n")
+
+
 def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 3, seed: int = 0) -> BenchRow:
   t_start = time.perf_counter()
   env, substeps = _make(name)
