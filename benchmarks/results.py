@@ -324,9 +324,10 @@ def step_profile_sections() -> list[str]:
     head += ["control steps/s as trained", "× ant", "physics with the spheres", "its time / the physics'"]
     out.append(
       f"## Where a control step's time goes beyond the physics on {data['card']} (`benchmarks/step_profile.py`)\n\n"
-      "Per env, the same settled states and random actions through three programs, each 20 control steps per "
-      "jitted call under `jit(vmap)`, all of them timed in the same rounds of one call each (the fastest round per program): the physics "
-      "of a control step alone (ant: Brax's `pipeline_step`; TARS3D: its action mapping and 5 `mjx.step`), the env's "
+      "Per env, the same settled states and random actions through three programs, each "
+      f"{data['rows'][0]['repeat']} control steps per jitted call under `jit(vmap)`, all of them timed in the same rounds of one call each (the fastest round per program): the physics "
+      "of a control step alone (ant: Brax's `pipeline_step`; TARS3D: its action mapping and "
+      f"{next(r['substeps'] for r in data['rows'] if r['env'] != 'ant')} `mjx.step`), the env's "
       "`step`, and the env as `ppo.train` steps it (Brax's episode and auto-reset wrappers). The shares are of the "
       "last; each part is a difference of two timings, so on a shared machine one can come out a few per cent "
       "below zero (and the physics above 100 %). For the roll and the walk, one more program steps their physics on the model that `assets/scene_flat.xml` compiles to "
