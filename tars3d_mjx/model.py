@@ -280,8 +280,9 @@ def load_model(
 def _without_terrain_spheres(path) -> mujoco.MjModel:
   """The scene at `path` compiled without the plates' terrain spheres. They touch the
   heightfield only (on the plane their contype is not the floor's conaffinity) and carry no mass,
-  yet MJX poses every geom at every physics step: the 80 spheres were about 14 % of a roll
-  physics step on 2 CPU cores. Everything else compiles as `MjModel.from_xml_path` does."""
+  yet MJX poses every geom at every physics step: with them a roll or walk physics step takes
+  1.10-1.15x as long on 2 CPU cores (benchmarks/results/step_profile_cpu.json). Everything else
+  compiles as `MjModel.from_xml_path` does."""
   spec = mujoco.MjSpec.from_file(str(path))
   for geom in [g for g in spec.geoms if _FOOT_SPHERE_NAME.fullmatch(g.name)]:
     spec.delete(geom)

@@ -428,11 +428,12 @@ def test_get_data_leaves_contact_adhesion_unset_and_mj_contact_force_reads_it(co
   md = _c_data(env.mj_model, one)
   rows = 2 * (env.mj_model.geom_condim.max() - 1)
   f6 = np.zeros(6)
-  mujoco.mj_contactForce(env.mj_model, md, 0, f6)
-  a = md.contact[0].efc_address
+  i = int(np.flatnonzero(md.contact.dist < 0)[0])  # a contact whose rows get_data keeps
+  mujoco.mj_contactForce(env.mj_model, md, i, f6)
+  a = md.contact[i].efc_address
   np.testing.assert_allclose(f6[0], md.efc_force[a : a + rows].sum())
-  md.contact.adhesion[0] = np.nan
-  mujoco.mj_contactForce(env.mj_model, md, 0, f6)
+  md.contact.adhesion[i] = np.nan
+  mujoco.mj_contactForce(env.mj_model, md, i, f6)
   assert np.isnan(f6[0]) and np.isfinite(f6[1:3]).all()
 
 
