@@ -341,6 +341,36 @@ def step_profile_sections() -> list[str]:
   return out
 
 
+def flat_spheres_eval_section() -> str:
+  """`benchmarks/flat_spheres_eval.py`: a shipped policy on the flat scene with and without the
+  terrain spheres (`flat_spheres_eval_cpu.json`); '' without the file."""
+  path = RESULTS_DIR / "flat_spheres_eval_cpu.json"
+  if not path.is_file():
+    return ""
+  data = _load(path)
+  rows = [
+    [r["model"], str(r["ngeom"]), str(r["seed"]), str(r["episodes"]), f"{r['forward_speed_m_s']:.3f} m/s"]
+    + [f"{r['fall_rate'] * r['episodes']:.0f}", f"{r['heading_drift_deg']:.1f} deg"]
+    for r in data["rows"]
+  ]
+  pooled = "; ".join(
+    f"{name}: {p['forward_speed_m_s']:.3f} m/s, {p['falls']} of {p['episodes']} fell"
+    for name, p in data["pooled"].items()
+  )
+  return (
+    f"### `{data['policy']}` on the flat scene with and without the terrain spheres on {data['card']} "
+    "(`benchmarks/flat_spheres_eval.py`)\n\n"
+    "The same MJX episodes (10 s each, the same seeds) of the policy on the model the env builds and on the MJCF "
+    "as written. One physics step agrees between them to float rounding (1.5e-8 m in the contact distances), but "
+    "rolling is chaotic and an episode diverges, so the figures to compare are the statistics. Over all seeds: "
+    + pooled
+    + ".\n\n"
+    + _table(["model", "geoms", "seed", "episodes", "forward speed", "fell", "heading drift"], rows)
+    + "\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
+  )
+
+
 def terrain_transfer_sections() -> list[str]:
   """One section per `benchmarks/results/terrain_transfer_<card>.json` (`tars3d terrain-transfer`)."""
   from tars3d_mjx import terrain_transfer
@@ -1582,7 +1612,10 @@ def results_page() -> str:
   ]
   parts += [cpu_default_section(), ""]
   parts += [bench_section(), ""]
-  for section in physics_profile_sections() + step_profile_sections() + terrain_transfer_sections():
+  for section in physics_profile_sections() + step_profile_sections() + [flat_spheres_eval_section()]:
+    if section:
+      parts += [section, ""]
+  for section in terrain_transfer_sections():
     parts += [section, ""]
   parts += [
     ppo_section(),

@@ -458,3 +458,20 @@ def test_step_profile_times_every_program_in_the_same_rounds_and_splits_the_wrap
   ant = {**row, "env": "ant", "control_steps_per_s": {"wrapped": 2000.0}, "programs": dict(row["programs"])}
   table = step_profile.format_table([ant, row])
   assert "| roll | 100 |" in table and "| 0.50 |" in table and "| 1.20 |" in table
+
+
+def test_flat_spheres_eval_pools_its_seeds_by_episodes():
+  """benchmarks/flat_spheres_eval.py: each model's figures over all seeds, weighted by episodes."""
+  import sys
+
+  sys.path.insert(0, str(ROOT / "benchmarks"))
+  import flat_spheres_eval as fse
+
+  lean, mjcf = fse.MODELS
+  rows = [
+    {"model": lean, "episodes": 32, "forward_speed_m_s": 0.4, "fall_rate": 0.25},
+    {"model": lean, "episodes": 96, "forward_speed_m_s": 0.8, "fall_rate": 0.0},
+    {"model": mjcf, "episodes": 10, "forward_speed_m_s": 0.5, "fall_rate": 0.1},
+  ]
+  assert fse.pooled(rows, lean) == {"episodes": 128, "forward_speed_m_s": pytest.approx(0.7), "falls": 8}
+  assert fse.pooled(rows, mjcf) == {"episodes": 10, "forward_speed_m_s": pytest.approx(0.5), "falls": 1}
