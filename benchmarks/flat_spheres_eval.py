@@ -19,33 +19,28 @@ MODELS = ("without the spheres (the env's)", "the MJCF as written")
 
 
 def evaluate_both(policy_path: str, task: str, episodes: int, seeds, seconds: float) -> list[dict]:
-  import mujoco
+  import contextlib
 
   import tars3d_mjx
   from tars3d_mjx import evaluate
   from tars3d_mjx import model as robot_model
 
   rows = []
-  lean = robot_model._without_terrain_spheres
-  try:
-    for name in MODELS:
-      if name == MODELS[1]:
-        robot_model._without_terrain_spheres = lambda path: mujoco.MjModel.from_xml_path(str(path))
+  for name, scene in zip(MODELS, (contextlib.nullcontext, robot_model.flat_scene_as_written)):
+    with scene():
       env = tars3d_mjx.make_env(task)
-      if env.config.scene != "flat":
-        raise ValueError(f"--task {task}: its scene is {env.config.scene!r}; this compares the flat scene's models")
-      policy = evaluate.exported_policy(policy_path, env)
-      for seed in seeds:
-        m = evaluate.rollout_metrics(env, policy, episodes, seconds, seed=seed)
-        rows.append({"model": name, "ngeom": int(env.mj_model.ngeom), "seed": seed, "episodes": episodes, **m})
-        print(
-          f"{name} ({env.mj_model.ngeom} geoms), seed {seed}: {m['forward_speed_m_s']:.3f} m/s, "
-          f"{m['fall_rate'] * episodes:.0f}/{episodes} fell",
-          file=sys.stderr,
-          flush=True,
-        )
-  finally:
-    robot_model._without_terrain_spheres = lean
+    if env.config.scene != "flat":
+      raise ValueError(f"--task {task}: its scene is {env.config.scene!r}; this compares the flat scene's models")
+    policy = evaluate.exported_policy(policy_path, env)
+    for seed in seeds:
+      m = evaluate.rollout_metrics(env, policy, episodes, seconds, seed=seed)
+      rows.append({"model": name, "ngeom": int(env.mj_model.ngeom), "seed": seed, "episodes": episodes, **m})
+      print(
+        f"{name} ({env.mj_model.ngeom} geoms), seed {seed}: {m['forward_speed_m_s']:.3f} m/s, "
+        f"{m['fall_rate'] * episodes:.0f}/{episodes} fell",
+        file=sys.stderr,
+        flush=True,
+      )
   return rows
 
 

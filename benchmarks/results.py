@@ -343,10 +343,8 @@ def step_profile_sections() -> list[str]:
 
 def flat_spheres_eval_section() -> str:
   """`benchmarks/flat_spheres_eval.py`: a shipped policy on the flat scene with and without the
-  terrain spheres (`flat_spheres_eval_cpu.json`); '' without the file."""
+  terrain spheres (`flat_spheres_eval_cpu.json`)."""
   path = RESULTS_DIR / "flat_spheres_eval_cpu.json"
-  if not path.is_file():
-    return ""
   data = _load(path)
   rows = [
     [r["model"], str(r["ngeom"]), str(r["seed"]), str(r["episodes"]), f"{r['forward_speed_m_s']:.3f} m/s"]
@@ -1612,10 +1610,8 @@ def results_page() -> str:
   ]
   parts += [cpu_default_section(), ""]
   parts += [bench_section(), ""]
-  for section in physics_profile_sections() + step_profile_sections() + [flat_spheres_eval_section()]:
-    if section:
-      parts += [section, ""]
-  for section in terrain_transfer_sections():
+  sections = physics_profile_sections() + step_profile_sections() + [flat_spheres_eval_section()]
+  for section in sections + terrain_transfer_sections():
     parts += [section, ""]
   parts += [
     ppo_section(),

@@ -44,27 +44,17 @@ def _physics_fn(env, name: str):
   return lambda data, action: env._physics(data, env.action_to_target(jnp.clip(action, -1.0, 1.0), data.ctrl))
 
 
-def _mjcf_physics(env, states):
-  """(physics of one control step on the flat MJCF as written, those states on that model): the
-  env's integrator and solver, the model with every geom its MJCF declares."""
-  import mujoco
-
-  from tars3d_mjx import constants as c
+def _mjcf_physics(name: str, states):
+  """(the physics of one control step of env `name` built on the flat MJCF as written, `states`
+  on that model)."""
   from tars3d_mjx import model as robot_model
 
   mjx = compat.import_mjx()
-  full = mujoco.MjModel.from_xml_path(str(c.SCENE_FLAT_XML))
-  full.opt.integrator = env.mj_model.opt.integrator
-  robot_model.set_solver(full, int(env.mj_model.opt.iterations), int(env.config.physics.max_contact_points))
-  mx = mjx.put_model(full, impl="jax")
-  data = jax.vmap(lambda _: mjx.make_data(mx, impl="jax"))(jnp.arange(states.qpos.shape[0]))
+  with robot_model.flat_scene_as_written():
+    env, _ = bench._make(name)
+  data = jax.vmap(lambda _: mjx.make_data(env.mjx_model, impl="jax"))(jnp.arange(states.qpos.shape[0]))
   data = data.replace(**{k: getattr(states, k) for k in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time")})
-
-  def physics(d, action):
-    d = d.replace(ctrl=env.action_to_target(jnp.clip(action, -1.0, 1.0), d.ctrl))
-    return jax.lax.fori_loop(0, env.n_substeps, lambda _, d: mjx.step(mx, d), d)
-
-  return physics, data
+  return _physics_fn(env, name), data
 
 
 def _wrapped(env, model_draws: bool, num_envs: int, seed: int):
@@ -119,7 +109,7 @@ def prepare(name: str, num_envs: int, repeat: int = 20, settle: int = 20, model_
   }
   fns = {"physics": jax.vmap(_physics_fn(env, name)), "env": jax.vmap(env.step), "wrapped": wrapped.step}
   if name != "ant" and env.config.scene == "flat":
-    mjcf, carries["mjcf physics"] = _mjcf_physics(env, state.pipeline_state)
+    mjcf, carries["mjcf physics"] = _mjcf_physics(name, state.pipeline_state)
     fns["mjcf physics"] = jax.vmap(mjcf)
   runs = {p: chain(f) for p, f in fns.items()}
   row["programs"] = {p: {"compile_s": s} for p, s in bench.compile_and_warm(runs, carries).items()}

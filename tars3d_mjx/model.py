@@ -6,6 +6,7 @@ MuJoCo tools can open them; the Python side always loads through `load_model`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 
@@ -258,10 +259,9 @@ def load_model(
   check_choice("physics.terrain_feet", terrain_feet, c.TERRAIN_FEET)
   check_choice("physics.terrain_foot_spheres", terrain_foot_spheres, c.TERRAIN_FOOT_SPHERE_CHOICES)
   if scene == "flat":
-    model = _without_terrain_spheres(c.SCENE_FLAT_XML)
+    model = mujoco.MjModel.from_xml_path(str(c.SCENE_FLAT_XML)) if _AS_WRITTEN else _without_terrain_spheres()
   else:
     model = mujoco.MjModel.from_xml_path(str(c.SCENE_TERRAIN_XML))
-  if scene == "terrain":
     heights = terrain_heights(terrain_amplitude_m, terrain_seed)
     span = max(2 * terrain_amplitude_m, 1e-6)
     # MuJoCo's heightfield spans [-base, elevation] around the geom; data lie in [0, 1].
@@ -277,13 +277,28 @@ def load_model(
   return model
 
 
-def _without_terrain_spheres(path) -> mujoco.MjModel:
-  """The scene at `path` compiled without the plates' terrain spheres. They touch the
+_AS_WRITTEN = False  # set by `flat_scene_as_written`
+
+
+@contextlib.contextmanager
+def flat_scene_as_written():
+  """Within the block, `load_model("flat")` compiles `assets/scene_flat.xml` as written, with
+  the plates' terrain spheres: the baseline that benchmarks compare the flat scene's model with."""
+  global _AS_WRITTEN
+  before, _AS_WRITTEN = _AS_WRITTEN, True
+  try:
+    yield
+  finally:
+    _AS_WRITTEN = before
+
+
+def _without_terrain_spheres() -> mujoco.MjModel:
+  """The flat scene compiled without the plates' terrain spheres. They touch the
   heightfield only (on the plane their contype is not the floor's conaffinity) and carry no mass,
   yet MJX poses every geom at every physics step: with them a roll or walk physics step takes
   1.10-1.15x as long on 2 CPU cores (benchmarks/results/step_profile_cpu.json). Everything else
   compiles as `MjModel.from_xml_path` does."""
-  spec = mujoco.MjSpec.from_file(str(path))
+  spec = mujoco.MjSpec.from_file(str(c.SCENE_FLAT_XML))
   for geom in [g for g in spec.geoms if _FOOT_SPHERE_NAME.fullmatch(g.name)]:
     spec.delete(geom)
   return spec.compile()

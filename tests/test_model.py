@@ -209,7 +209,9 @@ def test_the_flat_scene_without_its_terrain_spheres_steps_as_the_mjcf_does(mj_mo
   """The flat scene's model is its MJCF's less the 80 terrain spheres, which never touch the plane
   and carry no mass: the same bodies and inertias, and C MuJoCo steps a drop and a few hundred
   steps of joint targets on both to the same state."""
-  full = mujoco.MjModel.from_xml_path(str(c.SCENE_FLAT_XML))
+  with robot_model.flat_scene_as_written():
+    full = robot_model.load_model("flat")
+  assert robot_model.load_model("flat").ngeom == mj_model.ngeom  # the block's end restores the lean model
   spheres = len(c.FOOT_GEOMS) * 2 * c.TERRAIN_FOOT_SPHERES_PER_ROW
   assert mj_model.ngeom == full.ngeom - spheres
   for name in ("body_mass", "body_inertia", "body_ipos", "dof_armature", "actuator_gainprm"):
