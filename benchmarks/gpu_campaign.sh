@@ -32,7 +32,7 @@
 #             evaluations in $OUT/reset_beside.json; FLAGS_S (120) seconds per run
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant
 #   step_profile
-#             benchmarks/step_profile.py at 8192 envs, ant, roll and walk ($STEP_PROFILE_S, 420 s):
+#             benchmarks/step_profile.py at 8192 envs, ant, roll and walk (STEP_PROFILE_ENVS; $STEP_PROFILE_S, 420 s):
 #             a control step's physics, the env's extras and the training wrappers, and the flat
 #             scene's physics on its MJCF as written. Timings: run it alone on the card
 #   ppo_search
@@ -333,7 +333,7 @@ entropy1e3|entropy_cost=0.001}"
       unset XLA_PYTHON_CLIENT_MEM_FRACTION
       summarise ppo_search "${runs[@]}" ;;
     step_profile)
-      timeout --foreground "${STEP_PROFILE_S:-420}" python3 benchmarks/step_profile.py --envs ant roll walk --num-envs 8192 \
+      timeout --foreground "${STEP_PROFILE_S:-420}" python3 benchmarks/step_profile.py --envs ${STEP_PROFILE_ENVS:-ant roll walk} --num-envs 8192 \
         --json "$OUT/step_profile_8192.json" > "$OUT/step_profile.txt" 2>&1; echo "step_profile: exit $?" >&2 ;;
     ppo)
       timeout --foreground 400 python3 benchmarks/ppo_throughput.py --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
