@@ -208,7 +208,7 @@ def terrain_bench_block() -> str:
 
 
 SPHERES_NOTE = (
-  "The walk and roll figures here were measured with the terrain spheres still in the flat scene's model "
+  "The H100's walk and roll figures here were measured with the terrain spheres still in the flat scene's model "
   '(before commit `958ed59`, which leaves them out; see "Where a control step\'s time goes beyond the physics"). '
   '`STAGES="step_profile ppo" bash benchmarks/gpu_campaign.sh` measures the present model.'
 )
@@ -336,6 +336,7 @@ def step_profile_sections() -> list[str]:
       "`tests/test_model.py`).\n\n"
       + _table(head, rows)
       + "\n\n"
+      + (data["note"] + ".\n\n" if data.get("note") else "")
       + _source(data["card"], data["date"], data["command"], path)
     )
   return out
@@ -827,6 +828,10 @@ def time_to_roll_section() -> str:
   return "\n\n".join(_time_to_roll(path) for path in paths)
 
 
+def _count_words(n: int) -> str:
+  return {1: "one", 2: "two", 3: "three", 4: "four"}.get(n, str(n))
+
+
 def _time_to_roll(path) -> str:
   config_path = path.with_name(path.stem + "_config.json")
   data = _load(path)
@@ -871,10 +876,12 @@ def _time_to_roll(path) -> str:
   recompiles = sum(
     sum(r["timing"][-1]["epoch_compiles"][1:]) + sum(r["timing"][-1]["eval_compiles"]) for r in data["runs"]
   )
+  cold_seeds = [r["seed"] for r in data["runs"] if not r["run"].endswith("_warm")]
   verdict = (
-    f"With an empty cache the three seeds reach the bar {min(cold_hits):.0f}-{max(cold_hits):.0f} s from launch: "
+    f"With an empty cache the {_count_words(len(cold_seeds))} seeds reach the bar {min(cold_hits):.0f}-"
+    f"{max(cold_hits):.0f} s from launch: "
     + ("within the 90 s aimed for. " if max(cold_hits) <= 90 else "over the 90 s aimed for. ")
-    if len(cold_hits) == 3
+    if len(cold_hits) == len(cold_seeds)
     else "Not every seed reached the bar with an empty cache. "
   )
   return (
@@ -886,8 +893,8 @@ def _time_to_roll(path) -> str:
     f"The full roll config: {ppo['num_envs']} envs in {ppo['num_minibatches']} minibatches of {ppo['batch_size']}, "
     f"{ppo['num_timesteps'] / 1e6:.0f}M env steps in {ppo['num_evals'] - 1} epochs, domain randomization, Brax's "
     f"evaluation of {ppo['num_eval_envs']} episodes after each epoch (the starting policy's beside the first). Each "
-    "run in a fresh process, alone on the card: three seeds each with an empty compilation cache, then seed 0 again "
-    f"with the cache its first run filled. The bar: Brax's evaluation at >= {bar['speed_m_s']} m/s with episodes "
+    f"run in a fresh process, alone on the card: {_count_words(len(cold_seeds))} seeds each with an empty compilation "
+    f"cache, then seed 0 again with the cache its first run filled. The bar: Brax's evaluation at >= {bar['speed_m_s']} m/s with episodes "
     f"lasting >= {bar['min_episode_fraction']:.0%} of their {ppo['episode_length']} steps on average (falls end "
     "episodes). Start-up runs from launch to the first epoch.\n\n"
     + _table(
