@@ -1560,13 +1560,13 @@ def results_page() -> str:
     "another seed of the randomness: it walks more slowly and falls more; the shipped walk policy stays the H100 one.",
     "",
     curve_section(
-      "roll_robust_h100",
-      "Roll with domain randomization, a cruise speed and a traction cost on one H100, alone on the card (the "
-      "`policies/roll_robust` run): the default `tars3d train --task roll` with progress paid up to 0.62 m/s, the "
-      "friction draws leaning further to the slippery edge and the tangential force past half the normal force "
-      "costed, 100M steps from scratch",
-      H100,
-      "2026-12-22",
+      "roll_robust_h200",
+      "Roll with domain randomization, a cruise speed held and a traction cost on one H200, alone on the card (the "
+      "`policies/roll_robust` run): the default `tars3d train --task roll` with progress paid up to 0.70 m/s and the "
+      "progress past it costed, the friction draws leaning further to the slippery edge and the tangential force "
+      "past half the normal force costed, 100M steps from scratch",
+      H200,
+      "2026-12-25",
       next(p for p in cards if p["name"] == "roll_robust")["command"],
     ),
     "",

@@ -433,6 +433,12 @@ def test_the_traction_a_gait_asks_for_and_reports_side_by_side(tiny_roll_run, tm
   assert list(merged["reports"]) == [f"{tiny_roll_run} (nominal)", "runs/other (nominal)"]
   with pytest.raises(ValueError, match="cases"):
     robustness_merge.merge([rep, {**other, "mjx": {"nominal": rep["mjx"]["nominal"]}}])
+  with pytest.raises(ValueError, match="--labels"):  # one run reported on two machines
+    robustness_merge.merge([rep, rep])
+  merged = robustness_merge.merge([rep, rep], labels=["machine A", "machine B"])
+  assert list(merged["reports"]) == [f"{tiny_roll_run} (machine A)", f"{tiny_roll_run} (machine B)"]
+  with pytest.raises(ValueError, match="1 labels for 2 reports"):
+    robustness_merge.merge([rep, rep], labels=["machine A"])
 
 
 def test_the_combined_case_split_into_its_parts_through_the_runtime(tmp_path):
