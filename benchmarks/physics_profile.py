@@ -58,7 +58,7 @@ def prepare(name: str, num_envs: int, repeat: int = 20, settle: int = 50):
   phase compiled and warmed up; `finish` fills the row from the timings."""
   if name == "ant":
     raise ValueError("profile a tars3d env (walk, roll, terrain, transform), not 'ant'")
-  env, _ = bench._make(name)
+  env, _ = bench.make_env(name)
   mjx = compat.import_mjx()
   model = env.mjx_model
   data = settled_states(env, num_envs, settle)

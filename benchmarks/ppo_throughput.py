@@ -10,7 +10,7 @@ epochs (ant, 2048 envs: 76,860 steps/s) meaningless. Brax's evaluations are off
 (`run_evals=False`): each is 1000 sequential steps, about 30 s on an H100, and they are not
 training. Prints a table and writes JSON.
 
-Usage: python benchmarks/ppo_throughput.py [--tasks roll walk] [--num-envs 2048 8192] [--devices 1 2 4 8] [--json out.json]
+Usage: python benchmarks/ppo_throughput.py [--tasks roll walk roll:physics.max_contact_points=4] [--num-envs 2048 8192] [--devices 1 2 4 8] [--json out.json]
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ def main() -> None:
   compat.install()
   from brax import envs as brax_envs
 
-  import tars3d_mjx
+  from tars3d_mjx import bench
   from tars3d_mjx.io import atomic_write_text
 
   device = str(jax.devices()[0].device_kind)
@@ -116,7 +116,8 @@ def main() -> None:
       )
       save()
       for task in args.tasks:
-        r = run_one(tars3d_mjx.make_env(task), n, args.epochs, args.updates, "tiny" if args.tiny else "full", devices)
+        env, _ = bench.make_env(task)  # a task, or a task with overrides: "roll:physics.max_contact_points=4"
+        r = run_one(env, n, args.epochs, args.updates, "tiny" if args.tiny else "full", devices)
         r = {"env": task, **r, "ratio_to_ant": r["steps_per_s"] / ant["steps_per_s"]}
         rows.append(r)
         print(

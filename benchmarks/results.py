@@ -342,6 +342,34 @@ def step_profile_sections() -> list[str]:
   return out
 
 
+def contact_counts_section() -> str:
+  """How many ground contacts the shipped policies touch at once (`contact_counts_cpu.json`,
+  benchmarks/contact_counts.py)."""
+  path = RESULTS_DIR / "contact_counts_cpu.json"
+  data = _load(path)
+  rows = [
+    [
+      f"`{r['policy']}`",
+      f"{r['steps']:,}",
+      f"{r['mean_touching']:.2f}",
+      str(r["max_touching"]),
+      f"{r['share_above_4']:.1%}",
+    ]
+    + [f"{x:.1%}" for x in r["share_by_count"]]
+    for r in data["rows"]
+  ]
+  counts = [str(i) for i in range(len(data["rows"][0]["share_by_count"]))]
+  return (
+    f"### How many ground contacts touch at once on {data['card']} (`benchmarks/contact_counts.py`)\n\n"
+    "MJX episodes of each shipped policy in its task's default env: the touching contacts (distance < 0) among "
+    "the 8 contact slots MJX keeps, at the end of every control step of a live episode, and the share of those "
+    "steps with each count.\n\n"
+    + _table(["policy", "control steps", "touching, mean", "max", "more than 4"] + counts, rows)
+    + "\n\n"
+    + _source(data["card"], data["date"], data["command"], path)
+  )
+
+
 def flat_spheres_eval_section() -> str:
   """`benchmarks/flat_spheres_eval.py`: a shipped policy on the flat scene with and without the
   terrain spheres (`flat_spheres_eval_cpu.json`)."""
@@ -1617,7 +1645,9 @@ def results_page() -> str:
   ]
   parts += [cpu_default_section(), ""]
   parts += [bench_section(), ""]
-  sections = physics_profile_sections() + step_profile_sections() + [flat_spheres_eval_section()]
+  sections = (
+    physics_profile_sections() + step_profile_sections() + [contact_counts_section(), flat_spheres_eval_section()]
+  )
   for section in sections + terrain_transfer_sections():
     parts += [section, ""]
   parts += [

@@ -51,7 +51,7 @@ def _mjcf_physics(name: str, states):
 
   mjx = compat.import_mjx()
   with robot_model.flat_scene_as_written():
-    env, _ = bench._make(name)
+    env, _ = bench.make_env(name)
   data = jax.vmap(lambda _: mjx.make_data(env.mjx_model, impl="jax"))(jnp.arange(states.qpos.shape[0]))
   data = data.replace(**{k: getattr(states, k) for k in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time")})
   return _physics_fn(env, name), data
@@ -77,7 +77,7 @@ def _wrapped(env, model_draws: bool, num_envs: int, seed: int):
 def prepare(name: str, num_envs: int, repeat: int = 20, settle: int = 20, model_draws=False):
   """(row, {program: jitted call of `repeat` control steps}, {program: its carry}) of one env,
   each program compiled and warmed up; `finish` fills the row from the timings."""
-  env, substeps = bench._make(name)
+  env, substeps = bench.make_env(name)
   key = jax.random.PRNGKey(0)
   action_size = env.action_size
 

@@ -39,7 +39,9 @@ class BenchRow:
   wall_s: float = 0.0  # the row's whole time: env build, reset compile, compile, warm-up, timed calls
 
 
-def _make(name: str):
+def make_env(name: str):
+  """(env, physics substeps per control step) of an env spec: "ant" (Brax's MJX ant), a task
+  ("roll"), or a task with config overrides ("roll:physics.max_contact_points=4,...")."""
   compat.import_mjx()
   if name == "ant":
     from brax import envs as brax_envs
@@ -104,7 +106,7 @@ def write_profile_json(path: str, script: str, argv: list[str], rows: list[dict]
 
 def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 3, seed: int = 0) -> BenchRow:
   t_start = time.perf_counter()
-  env, substeps = _make(name)
+  env, substeps = make_env(name)
 
   def random_policy(obs, key):
     key, k = jax.random.split(key)

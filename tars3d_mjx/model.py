@@ -296,7 +296,7 @@ def _without_terrain_spheres() -> mujoco.MjModel:
   """The flat scene compiled without the plates' terrain spheres. They touch the
   heightfield only (on the plane their contype is not the floor's conaffinity) and carry no mass,
   yet MJX poses every geom at every physics step: with them a roll or walk physics step takes
-  1.10-1.15x as long on 2 CPU cores (benchmarks/results/step_profile_cpu.json). Everything else
+  1.05-1.11x as long on 2 CPU cores (benchmarks/results/step_profile_cpu.json). Everything else
   compiles as `MjModel.from_xml_path` does."""
   spec = mujoco.MjSpec.from_file(str(c.SCENE_FLAT_XML))
   for geom in [g for g in spec.geoms if _FOOT_SPHERE_NAME.fullmatch(g.name)]:

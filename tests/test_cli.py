@@ -116,3 +116,16 @@ def test_settings_table_has_a_row_per_setting_in_order_formatted_per_column():
     "| before | 45.5 | 99 |",
     "| beside | 26.7 | 98 |",
   ]
+
+
+def test_an_env_spec_names_a_task_and_its_config_overrides():
+  """`bench.make_env` builds what the benchmark scripts name: a task, or a task with overrides
+  (`roll:physics.max_contact_points=4`), with its substeps per control step; a bad key is named."""
+  from tars3d_mjx import bench
+
+  env, substeps = bench.make_env("roll")
+  assert env.config.physics.max_contact_points == 8 and substeps == env.n_substeps
+  variant, _ = bench.make_env("roll:physics.max_contact_points=4,physics.solver_iterations=2")
+  assert variant.config.physics.max_contact_points == 4 and variant.config.physics.solver_iterations == 2
+  with pytest.raises(ValueError, match="unknown Roll config key .physics.no_such_key."):
+    bench.make_env("roll:physics.no_such_key=1")
