@@ -11,53 +11,50 @@ those steps; the table says how often that would happen.
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
+import sys
 
 import jax
 import numpy as np
 
-from tars3d_mjx import evaluate, robustness, rundir
-from tars3d_mjx.bench import card
-from tars3d_mjx.io import atomic_write_text
+from tars3d_mjx import bench, evaluate, robustness, rundir
+from tars3d_mjx.rollout import jit_with_policy, rollout
 
 
-def touching_counts(policy_path: str, episodes: int, steps: int, seed: int = 0) -> np.ndarray:
-  """Touching contacts at the end of each control step while the episode is alive (a flat array)."""
+def touching_counts(policy_path: str, episodes: int, steps: int, seed: int = 0) -> tuple[np.ndarray, int]:
+  """(touching contacts at the end of each control step while the episode is alive, a flat
+  array; the contact slots MJX keeps)."""
   run = robustness.policy_file_run(policy_path)  # the file's task, in that task's default env
   env = rundir.env_from_run(run)
   policy = evaluate.exported_policy(policy_path, env)
 
-  def rollout(key):
+  def record(state):
+    data = getattr(state.pipeline_state, "_impl", state.pipeline_state)
+    return (data.contact.dist < 0).sum(-1), state.done
+
+  def run_episodes(pi, key):
     state = jax.vmap(env.reset)(jax.random.split(key, episodes))
+    return rollout(env, pi, state, steps, record)[1]
 
-    def body(state, _):
-      action = jax.vmap(lambda obs: policy.apply(policy.params, obs))(state.obs)
-      state = jax.vmap(env.step)(state, action)
-      data = getattr(state.pipeline_state, "_impl", state.pipeline_state)
-      return state, ((data.contact.dist < 0).sum(-1), state.done)
-
-    return jax.lax.scan(body, state, None, length=steps)[1]
-
-  touching, done = jax.jit(rollout)(jax.random.PRNGKey(seed))
+  touching, done = jit_with_policy(run_episodes, policy)(jax.random.PRNGKey(seed))
   alive = np.cumsum(np.asarray(done), axis=0) == 0
-  return np.asarray(touching)[alive]
+  return np.asarray(touching)[alive], int(env.config.physics.max_contact_points)
 
 
-def main() -> None:
+def main(argv=None) -> int:
   ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   ap.add_argument("policies", nargs="+")
   ap.add_argument("--episodes", type=int, default=32)
   ap.add_argument("--steps", type=int, default=500, help="control steps per episode")
   ap.add_argument("--json")
-  args = ap.parse_args()
+  args = ap.parse_args(argv)
   rows = []
   for path in args.policies:
-    counts = touching_counts(path, args.episodes, args.steps)
-    share = np.bincount(counts, minlength=9) / counts.size
+    counts, slots = touching_counts(path, args.episodes, args.steps)
+    share = np.bincount(counts, minlength=slots + 1) / counts.size
     rows.append(
       {
         "policy": path,
+        "contact_slots": slots,
         "steps": int(counts.size),
         "mean_touching": float(counts.mean()),
         "max_touching": int(counts.max()),
@@ -73,16 +70,9 @@ def main() -> None:
       f"| {r['policy']} | {r['steps']} | {r['mean_touching']:.2f} | {r['max_touching']} | {r['share_above_4']:.3f} | {shares} |"
     )
   if args.json:
-    out = {
-      "card": card(),
-      "date": datetime.date.today().isoformat(),
-      "command": "python3 benchmarks/contact_counts.py "
-      + " ".join(args.policies)
-      + f" --episodes {args.episodes} --steps {args.steps}",
-      "rows": rows,
-    }
-    atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
+    bench.write_profile_json(args.json, "benchmarks/contact_counts.py", argv or sys.argv[1:], rows)
+  return 0
 
 
 if __name__ == "__main__":
-  main()
+  sys.exit(main())

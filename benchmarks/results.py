@@ -362,8 +362,8 @@ def contact_counts_section() -> str:
   return (
     f"### How many ground contacts touch at once on {data['card']} (`benchmarks/contact_counts.py`)\n\n"
     "MJX episodes of each shipped policy in its task's default env: the touching contacts (distance < 0) among "
-    "the 8 contact slots MJX keeps, at the end of every control step of a live episode, and the share of those "
-    "steps with each count.\n\n"
+    f"the {data['rows'][0]['contact_slots']} contact slots MJX keeps (`physics.max_contact_points`), at the end "
+    "of every control step of a live episode, and the share of those steps with each count.\n\n"
     + _table(["policy", "control steps", "touching, mean", "max", "more than 4"] + counts, rows)
     + "\n\n"
     + _source(data["card"], data["date"], data["command"], path)
