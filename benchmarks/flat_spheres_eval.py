@@ -15,6 +15,8 @@ import json
 import sys
 import time
 
+from env_variants_eval import pooled  # a sibling script: benchmarks/ leads sys.path when this runs
+
 MODELS = ("without the spheres (the env's)", "the MJCF as written")
 
 
@@ -44,17 +46,6 @@ def evaluate_both(policy_path: str, task: str, episodes: int, seeds, seconds: fl
   return rows
 
 
-def pooled(rows: list[dict], model: str) -> dict:
-  """Episode-weighted mean speed and the falls over all seeds of one model."""
-  mine = [r for r in rows if r["model"] == model]
-  n = sum(r["episodes"] for r in mine)
-  return {
-    "episodes": n,
-    "forward_speed_m_s": sum(r["forward_speed_m_s"] * r["episodes"] for r in mine) / n,
-    "falls": round(sum(r["fall_rate"] * r["episodes"] for r in mine)),
-  }
-
-
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument("policy", help="an exported policy (.npz)")
@@ -75,7 +66,7 @@ def main(argv=None) -> int:
     "policy": args.policy,
     "task": args.task,
     "rows": rows,
-    "pooled": {name: pooled(rows, name) for name in MODELS},
+    "pooled": {name: pooled(rows, model=name) for name in MODELS},
   }
   if args.json:
     atomic_write_text(args.json, json.dumps(payload, indent=1, default=float) + "\n")

@@ -38,11 +38,12 @@
 #             scene's physics on its MJCF as written. Timings: run it alone on the card
 #   ppo_search
 #             the default `tars3d train --task roll` once per line of PPO_VARIANTS ("NAME|KEY=VALUE ...",
-#             PPO settings, e.g. "kl02|desired_kl=0.02"; default: the config, a
+#             PPO settings, e.g. "kl02|desired_kl=0.02", or `tars3d train` options after them, e.g.
+#             "envs4096|--num-envs 4096"; default: the config, a
 #             higher desired KL, twice the minibatches, twice the passes, half the unroll, less
 #             entropy), each with the seeds SEARCH_SEEDS (10: not one of the roll stage's; each its own
 #             empty compilation cache, as the roll stage's first runs), SEARCH_STEPS (30M) env
-#             steps in 5.08M-step epochs, one after another alone on the card (SEARCH_PARALLEL=1: all at
+#             steps in epochs of about 5.08M steps (an evaluation after each), one after another alone on the card (SEARCH_PARALLEL=1: all at
 #             once, each with SEARCH_MEM_FRACTION (0.11) of the card's memory; seven trainings on one
 #             H100 ran six times slower in all than one): Brax's evaluation after each epoch per env
 #             step (learning per sample) and the time to the bar; SEARCH_S (150) seconds per variant
@@ -315,12 +316,14 @@ notriton_autotune1|--xla_gpu_enable_triton_gemm=false --xla_gpu_autotune_level=1
       local name args
       runs=()
       [ "${SEARCH_PARALLEL:-0}" = 1 ] && export XLA_PYTHON_CLIENT_MEM_FRACTION=${SEARCH_MEM_FRACTION:-0.11}
-      local seed
+      local seed steps=${SEARCH_STEPS:-30000000} epochs
+      epochs=$(((steps + 2539520) / 5079040))  # of about 5.08M steps, the roll config's
+      [ "$epochs" -ge 1 ] || epochs=1
       while IFS='|' read -r name args; do
         [ -n "$name" ] || continue
         for seed in ${SEARCH_SEEDS:-10}; do
           TARS3D_COMPILE_CACHE=/tmp/cache_search_${name}_s$seed train "search_${name}_s$seed" "${SEARCH_S:-150}" --task roll \
-            --seed "$seed" --timesteps "${SEARCH_STEPS:-30000000}" --ppo num_evals=7 $args ${EXTRA:-} &
+            --seed "$seed" --timesteps "$steps" --ppo num_evals=$((epochs + 1)) $args ${EXTRA:-} &
           [ "${SEARCH_PARALLEL:-0}" = 1 ] || wait $!
           runs+=("runs/search_${name}_s$seed")
         done

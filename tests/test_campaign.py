@@ -244,7 +244,7 @@ def test_the_ppo_search_trains_every_variant_with_its_ppo_settings_alone_or_at_o
     "SEARCH_STEPS": "1000",
   }
   echo = "[$XLA_PYTHON_CLIENT_MEM_FRACTION] [$TARS3D_COMPILE_CACHE] $@"
-  tail = "--task roll --seed 10 --timesteps 1000 --ppo num_evals=7"
+  tail = "--task roll --seed 10 --timesteps 1000 --ppo num_evals=2"
   kl = "desired_kl=0.02 entropy_cost=0.001"
 
   def expected(share):
@@ -258,6 +258,12 @@ def test_the_ppo_search_trains_every_variant_with_its_ppo_settings_alone_or_at_o
   seeds = _stage_trains(tmp_path, {**env, "SEARCH_SEEDS": "3 4", "PPO_VARIANTS": "kl|desired_kl=0.02"}, echo=echo)
   assert [line.split()[1] for line in seeds] == ["[/tmp/cache_search_kl_s3]", "[/tmp/cache_search_kl_s4]"]
   assert [line.split(" --seed ")[1].split()[0] for line in seeds] == ["3", "4"]
+  # An evaluation after every epoch of about the roll config's 5.08M steps; options after the settings.
+  long = _stage_trains(tmp_path, {**env, "SEARCH_STEPS": "40000000", "PPO_VARIANTS": "envs|--num-envs 4096"}, echo=echo)
+  assert long == [
+    "[] [/tmp/cache_search_envs_s10] -m tars3d_mjx.cli train --out runs/search_envs_s10 --task roll --seed 10 "
+    "--timesteps 40000000 --ppo num_evals=9 --num-envs 4096"
+  ]
 
 
 def test_the_compile_flags_table_reads_each_runs_flags_timing_and_steps(tmp_path):
@@ -460,18 +466,31 @@ def test_step_profile_times_every_program_in_the_same_rounds_and_splits_the_wrap
   assert "| roll | 100 |" in table and "| 0.50 |" in table and "| 1.20 |" in table
 
 
-def test_flat_spheres_eval_pools_its_seeds_by_episodes():
-  """benchmarks/flat_spheres_eval.py: each model's figures over all seeds, weighted by episodes."""
+def test_variant_evaluations_pool_their_seeds_by_episodes():
+  """benchmarks/env_variants_eval.py (and flat_spheres_eval.py, which shares it): each
+  policy's and variant's figures over all seeds, weighted by episodes; a match no row has is
+  named in the error."""
   import sys
 
   sys.path.insert(0, str(ROOT / "benchmarks"))
+  import env_variants_eval as eve
   import flat_spheres_eval as fse
 
-  lean, mjcf = fse.MODELS
+  assert fse.pooled is eve.pooled
+  cap = "physics.max_contact_points=4"
   rows = [
-    {"model": lean, "episodes": 32, "forward_speed_m_s": 0.4, "fall_rate": 0.25},
-    {"model": lean, "episodes": 96, "forward_speed_m_s": 0.8, "fall_rate": 0.0},
-    {"model": mjcf, "episodes": 10, "forward_speed_m_s": 0.5, "fall_rate": 0.1},
+    {"policy": "a.npz", "variant": eve.NOMINAL, "episodes": 32, "forward_speed_m_s": 0.4, "fall_rate": 0.25},
+    {"policy": "a.npz", "variant": eve.NOMINAL, "episodes": 96, "forward_speed_m_s": 0.8, "fall_rate": 0.0},
+    {"policy": "a.npz", "variant": cap, "episodes": 10, "forward_speed_m_s": 0.5, "fall_rate": 0.1},
+    {"policy": "b.npz", "variant": cap, "episodes": 10, "forward_speed_m_s": 0.1, "fall_rate": 1.0},
   ]
-  assert fse.pooled(rows, lean) == {"episodes": 128, "forward_speed_m_s": pytest.approx(0.7), "falls": 8}
-  assert fse.pooled(rows, mjcf) == {"episodes": 10, "forward_speed_m_s": pytest.approx(0.5), "falls": 1}
+  nominal = {"episodes": 128, "forward_speed_m_s": pytest.approx(0.7), "falls": 8}
+  assert eve.pooled(rows, policy="a.npz", variant=eve.variant_name("")) == nominal
+  assert eve.pooled(rows, policy="a.npz", variant=cap) == {
+    "episodes": 10,
+    "forward_speed_m_s": pytest.approx(0.5),
+    "falls": 1,
+  }
+  assert eve.pooled(rows, variant=cap)["episodes"] == 20
+  with pytest.raises(ValueError, match="c.npz"):
+    eve.pooled(rows, policy="c.npz")
