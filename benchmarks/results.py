@@ -370,6 +370,31 @@ def contact_counts_section() -> str:
   )
 
 
+def contact_cap_eval_section() -> str:
+  """`benchmarks/env_variants_eval.py`: the shipped policies in MJX with the contact slots capped
+  (`contact_cap_eval_cpu.json`)."""
+  path = RESULTS_DIR / "contact_cap_eval_cpu.json"
+  data = _load(path)
+  rows = [
+    [f"`{r['policy']}`", r["variant"], str(r["episodes"]), f"{r['forward_speed_m_s']:.3f} m/s", str(r["falls"])]
+    for r in data["pooled"]
+  ]
+  seeds = sorted({r["seed"] for r in data["rows"]})
+  return (
+    f"### The shipped policies under a cap on the contact slots on {data['card']} (`benchmarks/env_variants_eval.py`)\n\n"
+    f"MJX episodes of {data['seconds']:.0f} s of each policy in its task's default env (8 contact slots) and with "
+    "`physics.max_contact_points=4` (ant's count), the same seeds ("
+    + ", ".join(map(str, seeds))
+    + ") and starts in both. The cap drops the shallowest contacts of the steps that touch more than 4 "
+    "(1-3 % of the control steps of the policies in the table above), which changes those episodes' trajectories; what must agree is the "
+    "statistics.\n\n"
+    + _table(["policy", "env", "episodes", "forward speed", "fell"], rows)
+    + "\n\n"
+    + (data["note"] + ".\n\n" if data.get("note") else "")
+    + _source(data["card"], data["date"], data["command"], path)
+  )
+
+
 def flat_spheres_eval_section() -> str:
   """`benchmarks/flat_spheres_eval.py`: a shipped policy on the flat scene with and without the
   terrain spheres (`flat_spheres_eval_cpu.json`)."""
@@ -1646,7 +1671,9 @@ def results_page() -> str:
   parts += [cpu_default_section(), ""]
   parts += [bench_section(), ""]
   sections = (
-    physics_profile_sections() + step_profile_sections() + [contact_counts_section(), flat_spheres_eval_section()]
+    physics_profile_sections()
+    + step_profile_sections()
+    + [contact_counts_section(), contact_cap_eval_section(), flat_spheres_eval_section()]
   )
   for section in sections + terrain_transfer_sections():
     parts += [section, ""]
