@@ -485,6 +485,7 @@ def ppo_section() -> str:
       f"\n\nOn {data['card']} (commit `{data['commit']}`):\n\n"
       + _table(headers, _ppo_rows([path]))
       + "\n\n"
+      + (data["note"] + ".\n\n" if data.get("note") else "")
       + _source(data["card"], data["date"], data["command"], path)
     )
   return out
@@ -1050,9 +1051,12 @@ def ppo_search_sections() -> list[str]:
         ]
         + [f"**{hit['step'] / 1e6:.1f}M**" if hit else "not reached"]
       )
+    # A search outside the stage (e.g. on a CPU at fewer envs) names its own title and setup.
+    title = data.get("title", "PPO settings and learning per sample (`STAGES=ppo_search`)")
+    setup = data.get("setup", f"The default `tars3d train --task roll` ({seeds}, not the time-to-roll seeds)")
     out.append(
-      "## PPO settings and learning per sample (`STAGES=ppo_search`)\n\n"
-      f"The default `tars3d train --task roll` ({seeds}, not the time-to-roll seeds) once per "
+      f"## {title}\n\n"
+      f"{setup} once per "
       "variant of its PPO settings: Brax's evaluation speed (m/s) after each epoch, by env "
       "steps, and the env steps to the first evaluation at the bar "
       f"(>= {bar['speed_m_s']} m/s, episodes >= {bar['min_episode_fraction']:.0%} of their length; * marks an "
