@@ -43,10 +43,11 @@
 #             higher desired KL, twice the minibatches, twice the passes, half the unroll, less
 #             entropy), each with the seeds SEARCH_SEEDS (10: not one of the roll stage's; each its own
 #             empty compilation cache, as the roll stage's first runs), SEARCH_STEPS (30M) env
-#             steps in epochs of about 5.08M steps (an evaluation after each), one after another alone on the card (SEARCH_PARALLEL=1: all at
-#             once, each with SEARCH_MEM_FRACTION (0.11) of the card's memory; seven trainings on one
-#             H100 ran six times slower in all than one): Brax's evaluation after each epoch per env
-#             step (learning per sample) and the time to the bar; SEARCH_S (150) seconds per variant
+#             steps in epochs of about 5.08M steps, one after another alone on the card
+#             (SEARCH_PARALLEL=1: all at once, each with SEARCH_MEM_FRACTION (0.11) of the card's
+#             memory; seven trainings on one H100 ran six times slower in all than one): Brax's
+#             evaluation after each epoch per env step (learning per sample) and the time to the
+#             bar; SEARCH_S (150) seconds per variant
 #   robust_roll, robust_walk
 #             the default `tars3d train` (the full config: domain randomization) and the same with
 #             `--set randomize.enabled=false`, seed 0; each run's config, metrics and last checkpoint
