@@ -494,3 +494,6 @@ def test_variant_evaluations_pool_their_seeds_by_episodes():
   assert eve.pooled(rows, variant=cap)["episodes"] == 20
   with pytest.raises(ValueError, match="c.npz"):
     eve.pooled(rows, policy="c.npz")
+  # A variant's bad key is named, with the valid ones, before anything compiles.
+  with pytest.raises(ValueError, match=r"'physics\.max_contact_pointz'.*physics\.max_contact_points"):
+    eve.evaluate_policy(str(ROOT / "policies" / "roll_cpu.npz"), ["physics.max_contact_pointz=4"], 1, [0], 0.1)
