@@ -1056,12 +1056,15 @@ def ppo_search_sections() -> list[str]:
     setup = data.get("setup", f"The default `tars3d train --task roll` ({seeds}, not the time-to-roll seeds)")
     out.append(
       f"## {title}\n\n"
-      f"{setup} once per "
-      "variant of its PPO settings: Brax's evaluation speed (m/s) after each epoch, by env "
+      f"{setup} once per variant {data.get('variant_kind', 'of its PPO settings')}: "
+      "Brax's evaluation speed (m/s) after each epoch, by env "
       "steps, and the env steps to the first evaluation at the bar "
       f"(>= {bar['speed_m_s']} m/s, episodes >= {bar['min_episode_fraction']:.0%} of their length; * marks an "
       "evaluation whose episodes last under 95 % on average).\n\n"
-      + _table(["variant", "PPO settings"] + [f"{k / 1e6:.1f}M" for k in steps] + ["to the bar"], rows)
+      + _table(
+        ["variant", data.get("settings_header", "PPO settings")] + [f"{k / 1e6:.1f}M" for k in steps] + ["to the bar"],
+        rows,
+      )
       + f"\n\n{data['note']} Commit `{data['commit']}`.\n\n"
       + _source(data["card"], data["date"], data["command"], path)
     )
