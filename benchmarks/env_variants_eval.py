@@ -15,10 +15,7 @@ episodes. `benchmarks/contact_counts.py` says how often a cap bites. Prints a ta
 from __future__ import annotations
 
 import argparse
-import json
-import shlex
 import sys
-import time
 
 NOMINAL = "(the task's default)"
 
@@ -31,12 +28,12 @@ def evaluate_policy(policy_path: str, variants, episodes: int, seeds, seconds: f
   """Rows of (policy, variant, seed) for one exported policy under each variant's overrides
   ("" for its task's default env; "KEY=VALUE,KEY=VALUE" otherwise)."""
   from tars3d_mjx import evaluate, robustness, rundir
-  from tars3d_mjx.config import parse_assignments
+  from tars3d_mjx.config import parse_override_list
 
   run = robustness.policy_file_run(policy_path)  # the file's task, in that task's default env
   rows = []
   for overrides in variants:
-    env = rundir.env_from_run(run, parse_assignments(overrides.split(",")) if overrides else None)
+    env = rundir.env_from_run(run, parse_override_list(overrides))
     policy = evaluate.exported_policy(policy_path, env)
     for seed in seeds:
       m = evaluate.rollout_metrics(env, policy, episodes, seconds, seed=seed)
@@ -87,7 +84,6 @@ def main(argv=None) -> int:
   p.add_argument("--json")
   args = p.parse_args(argv)
   from tars3d_mjx import bench
-  from tars3d_mjx.io import atomic_write_text
 
   rows = []
   for path in args.policies:
@@ -97,18 +93,11 @@ def main(argv=None) -> int:
     for path in args.policies
     for v in args.variants
   ]
-  payload = {
-    "card": bench.card(),
-    "command": shlex.join(
-      ["python3", "benchmarks/env_variants_eval.py"] + (argv if argv is not None else sys.argv[1:])
-    ),
-    "date": time.strftime("%Y-%m-%d"),
-    "seconds": args.seconds,
-    "rows": rows,
-    "pooled": summary,
-  }
   if args.json:
-    atomic_write_text(args.json, json.dumps(payload, indent=1, default=float) + "\n")
+    argv = argv if argv is not None else sys.argv[1:]
+    bench.write_profile_json(
+      args.json, "benchmarks/env_variants_eval.py", argv, rows, seconds=args.seconds, pooled=summary
+    )
   for r in summary:
     print(
       f"{r['policy']} {r['variant']}: {r['forward_speed_m_s']:.3f} m/s over {r['episodes']} episodes, {r['falls']} fell"

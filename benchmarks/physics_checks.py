@@ -21,7 +21,7 @@ import numpy as np
 
 import tars3d_mjx
 from tars3d_mjx import heightfield
-from tars3d_mjx.config import parse_assignments
+from tars3d_mjx.config import parse_override_list
 from tars3d_mjx.io import atomic_write_text
 
 
@@ -90,7 +90,7 @@ def main():
   args = ap.parse_args()
   rows = []
   for setting in args.settings:
-    overrides = parse_assignments([kv for kv in setting.split(",") if kv])
+    overrides = parse_override_list(setting)
     row = {"setting": setting or "default", "drop": drop(overrides)}
     row["random"] = {t: random_actions(t, overrides, args.num_envs) for t in args.tasks}
     rows.append(row)

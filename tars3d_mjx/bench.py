@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass
 import json
 import os
 import platform
+import shlex
 import time
 
 import jax
@@ -49,10 +50,10 @@ def make_env(name: str):
     env = brax_envs.get_environment("ant", backend="mjx")
     return env, int(round(env.dt / env.sys.opt.timestep))  # Brax's PipelineEnv substeps per env step
   import tars3d_mjx
-  from tars3d_mjx.config import parse_assignments
+  from tars3d_mjx.config import parse_override_list
 
   task, _, overrides = name.partition(":")  # "roll:physics.integrator=euler,..." for variants
-  env = tars3d_mjx.make_env(task, overrides=parse_assignments(overrides.split(",")) if overrides else None)
+  env = tars3d_mjx.make_env(task, overrides=parse_override_list(overrides))
   return env, env.n_substeps
 
 
@@ -89,19 +90,21 @@ def time_side_by_side(prepared: list, calls: int) -> list[dict]:
   return [{p: per_call[(i, p)] for p in r} for i, (_, r, _) in enumerate(prepared)]
 
 
-def write_profile_json(path: str, script: str, argv: list[str], rows: list[dict]) -> None:
-  """A profile's rows with the card, device, jax, the command and the date, written atomically."""
+def write_profile_json(path: str, script: str, argv: list[str], rows: list[dict], **extra) -> None:
+  """A profile's rows (and `extra` fields) with the card, device, jax, the command and the date,
+  written atomically."""
   from tars3d_mjx.io import atomic_write_text
 
   payload = {
     "card": card(),
     "device": str(jax.devices()[0]),
     "jax": jax.__version__,
-    "command": " ".join(["python3", script] + list(argv)),
+    "command": shlex.join(["python3", script] + list(argv)),  # quoted where needed, e.g. an empty ""
     "date": time.strftime("%Y-%m-%d"),
+    **extra,
     "rows": rows,
   }
-  atomic_write_text(path, json.dumps(payload, indent=1) + "\n")
+  atomic_write_text(path, json.dumps(payload, indent=1, default=float) + "\n")
 
 
 def bench_env(name: str, num_envs: int, steps_per_call: int = 100, calls: int = 3, seed: int = 0) -> BenchRow:

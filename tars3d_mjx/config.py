@@ -54,6 +54,12 @@ def parse_assignments(items: list[str] | None) -> dict[str, Any]:
   return out
 
 
+def parse_override_list(text: str) -> dict[str, Any]:
+  """'a.b=1,c=x' (an env spec's or a setting's overrides, comma-separated) -> {'a.b': 1, 'c': 'x'};
+  "" -> {}."""
+  return parse_assignments([item for item in text.split(",") if item])
+
+
 def apply_overrides(
   config: ml_collections.ConfigDict, overrides: Mapping[str, Any] | None, what: str = "config"
 ) -> ml_collections.ConfigDict:
