@@ -12,6 +12,8 @@ def test_sizes_and_a_bad_size():
   assert (full.num_envs, full.batch_size, full.policy_layers) == (8192, 1024, (400, 200, 100))
   walk = ppo_config.ppo_config("walk", "full")
   assert (walk.num_envs, walk.batch_size) == (2048, 256)
+  # The full roll's adaptive learning rate aims at twice the others' KL per update.
+  assert (full.desired_kl, walk.desired_kl, small.desired_kl) == (0.02, 0.01, 0.01)
   assert (small.num_envs, small.policy_layers) == (256, (200, 100, 50))
   # small: one 20-step unroll of every env per update, in 4 minibatches of 64 envs.
   assert small.batch_size * small.num_minibatches == small.num_envs
