@@ -31,7 +31,8 @@
 #             RESET_REPEATS (2) times, each with its own empty compilation cache: the runs' timing and
 #             evaluations in $OUT/reset_beside.json; FLAGS_S (120) seconds per run
 #   ppo       benchmarks/ppo_throughput.py at 8192 envs: roll against Brax's MJX ant (PPO_TASKS: other
-#             envs or variants, e.g. "roll roll:physics.max_contact_points=4"; PPO_S, 400 s)
+#             envs or variants, e.g. "roll roll:physics.max_contact_points=4"; PPO_ARGS: more of its
+#             arguments, e.g. "--brax-wrappers-too"; PPO_S, 400 s)
 #   step_profile
 #             benchmarks/step_profile.py at 8192 envs, ant, roll and walk (STEP_PROFILE_ENVS; $STEP_PROFILE_S, 420 s):
 #             a control step's physics, the env's extras and the training wrappers, and the flat
@@ -341,7 +342,7 @@ entropy1e3|entropy_cost=0.001}"
       timeout --foreground "${STEP_PROFILE_S:-420}" python3 benchmarks/step_profile.py --envs ${STEP_PROFILE_ENVS:-ant roll walk} --num-envs 8192 \
         --json "$OUT/step_profile_8192.json" > "$OUT/step_profile.txt" 2>&1; echo "step_profile: exit $?" >&2 ;;
     ppo)
-      timeout --foreground "${PPO_S:-400}" python3 benchmarks/ppo_throughput.py --tasks ${PPO_TASKS:-roll} --num-envs 8192 --json "$OUT/ppo_throughput_8192.json" \
+      timeout --foreground "${PPO_S:-400}" python3 benchmarks/ppo_throughput.py --tasks ${PPO_TASKS:-roll} --num-envs 8192 ${PPO_ARGS:-} --json "$OUT/ppo_throughput_8192.json" \
         > "$OUT/ppo.logs.txt" 2>&1; echo "ppo: exit $?" >&2 ;;
     transform)
       local init=${TRANSFORM_INIT-policies/transform.npz}

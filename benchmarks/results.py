@@ -328,7 +328,14 @@ def step_profile_sections() -> list[str]:
       f"{data['rows'][0]['repeat']} control steps per jitted call under `jit(vmap)`, all of them timed in the same rounds of one call each (the fastest round per program): the physics "
       "of a control step alone (ant: Brax's `pipeline_step`; TARS3D: its action mapping and "
       f"{next(r['substeps'] for r in data['rows'] if r['env'] != 'ant')} `mjx.step`), the env's "
-      "`step`, and the env as `ppo.train` steps it (Brax's episode and auto-reset wrappers). The shares are of the "
+      "`step`, and the env as `ppo.train` steps it ("
+      + (
+        "Brax's episode wrapper and, for TARS3D, the auto-reset on the physics state's fields of "
+        "`tars3d_mjx.envs.wrappers`, Brax's auto-reset for ant"
+        if data.get("wrappers") == "tars3d"
+        else "Brax's episode and auto-reset wrappers"
+      )
+      + "). The shares are of the "
       "last; each part is a difference of two timings, so on a shared machine one can come out a few per cent "
       "below zero (and the physics above 100 %). For the roll and the walk, one more program steps their physics on the model that `assets/scene_flat.xml` compiles to "
       "as written, with the plates' 80 terrain spheres, which `model.load_model` leaves out of the flat scene: they "
@@ -459,7 +466,7 @@ def _ppo_rows(paths) -> list[list[str]]:
 
 def ppo_section() -> str:
   """`benchmarks/ppo_throughput.py` on the H100 (two files, 2048 and 8192 envs), then each other
-  card's `ppo_throughput_<card>_8192.json` (with its card, date, commit and command)."""
+  `ppo_throughput_*.json` (with its card, date, commit and command)."""
   headers = ["env", "envs", "batch x minibatches", "env steps/s", "× ant"]
   paths = [RESULTS_DIR / "ppo_throughput_h100_2048.json", RESULTS_DIR / "ppo_throughput_h100_8192.json"]
   command = (
@@ -477,7 +484,7 @@ def ppo_section() -> str:
     + "\n\n"
     + _source(H100, "2026-12-15", command, *paths)
   )
-  for path in sorted(RESULTS_DIR.glob("ppo_throughput_*_8192.json")):
+  for path in sorted(RESULTS_DIR.glob("ppo_throughput_*.json")):
     data = _load(path)
     if "card" not in data:  # the H100's, above
       continue

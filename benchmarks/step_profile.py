@@ -8,8 +8,10 @@ a lax.scan of `--repeat` control steps under jit(vmap) that feeds each output in
             Brax's `pipeline_step` of the action
   env       the env's `step`: physics, plus kinematics, reward, termination, observation (and
             with `randomize.enabled=true` the latency queue, pushes and sensor noise)
-  wrapped   the env as Brax's `ppo.train` steps it (`brax.envs.training.wrap`: episode length and
-            auto-reset), with `--model-draws` also its domain randomization (a model per env)
+  wrapped   the env as `ppo.train` steps it in `tars3d train` (`tars3d_mjx.envs.wrappers.wrap`:
+            Brax's episode length and auto-reset, the auto-reset restoring only the physics
+            state's fields of a TARS3D env; Brax's own for ant), with `--model-draws` also its
+            domain randomization (a model per env)
 so `env - physics` is what the env computes besides the physics and `wrapped - env` what the
 training wrappers add. For a flat-scene env one more program, `mjcf physics`, steps the same
 physics on the model its MJCF compiles to as written, with the plates' 80 terrain spheres that
@@ -58,9 +60,11 @@ def _mjcf_physics(name: str, states):
 
 
 def _wrapped(env, model_draws: bool, num_envs: int, seed: int):
-  """The env in the wrappers `ppo.train` puts around it (Brax's `training.wrap`), with the env's
-  domain randomization (a model per env) when `model_draws`."""
-  from brax.envs import training as brax_training
+  """The env in the wrappers `ppo.train` puts around it as `tars3d train` trains it
+  (`tars3d_mjx.envs.wrappers.wrap`: Brax's `training.wrap`, the auto-reset on the physics state's
+  fields for a TARS3D env; Brax's own for ant), with the env's domain randomization (a model
+  per env) when `model_draws`."""
+  from tars3d_mjx.envs import wrappers
 
   randomization_fn = None
   if model_draws:
@@ -71,7 +75,7 @@ def _wrapped(env, model_draws: bool, num_envs: int, seed: int):
     keys = jax.random.split(jax.random.PRNGKey(seed + 1), num_envs)
     randomization_fn = lambda sys: fn(sys, keys)
   episode_length = 1000
-  return brax_training.wrap(env, episode_length=episode_length, action_repeat=1, randomization_fn=randomization_fn)
+  return wrappers.wrap(env, episode_length=episode_length, action_repeat=1, randomization_fn=randomization_fn)
 
 
 def prepare(name: str, num_envs: int, repeat: int = 20, settle: int = 20, model_draws=False):
@@ -187,7 +191,7 @@ def main(argv=None) -> int:
         flush=True,
       )
     if args.json:  # after every batch size: a `timeout` cut keeps what was measured
-      bench.write_profile_json(args.json, "benchmarks/step_profile.py", argv or sys.argv[1:], rows)
+      bench.write_profile_json(args.json, "benchmarks/step_profile.py", argv or sys.argv[1:], rows, wrappers="tars3d")
   print(format_table(rows))
   return 0
 

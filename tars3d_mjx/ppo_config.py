@@ -68,9 +68,7 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
     # with a warm cache reached 0.5 m/s at 30.5M steps (86.5 s) against 40.6M (97.7 s), and seed 10
     # likewise; 0.04 fell behind after 20M steps (RESULTS, "Time to a rolling policy on NVIDIA
     # H200 with the desired KL at 0.02", "PPO settings and learning per sample").
-    cfg.update(
-      {"num_envs": 8192, "batch_size": 1024, "num_timesteps": 40_000_000, "num_evals": 9, "desired_kl": 0.02}
-    )
+    cfg.update({"num_envs": 8192, "batch_size": 1024, "num_timesteps": 40_000_000, "num_evals": 9, "desired_kl": 0.02})
   if task == "walk":
     # A longer horizon: with 0.97 walk policies learn to move but fall (the shipped walk policy,
     # policies/walk.md, trained with 0.99 from the start).
@@ -249,13 +247,18 @@ ROBUST_SIZES = ("full",)
 def ppo_train_kwargs(cfg, env=None, hold_policy: bool = False) -> dict:
   """Brax `ppo.train` keyword arguments from a PPO config: everything but the env, the step
   budget, the callbacks and the seed, which the caller sets. With `env`, also its domain
-  randomization and the critic's observation key. `hold_policy`: the critic warm-up's networks
+  randomization, the critic's observation key and, for a TARS3D env, its training wrappers
+  (`envs.wrappers.wrap`). `hold_policy`: the critic warm-up's networks
   (`make_network_factory`)."""
   privileged = bool(env is not None and getattr(env, "privileged_critic", False))
   extra = {}
   randomization_fn = env.randomization_fn() if env is not None else None
   if randomization_fn is not None:
     extra["randomization_fn"] = randomization_fn
+  from tars3d_mjx.envs import wrappers
+
+  if env is not None and wrappers.state_fields(env):
+    extra["wrap_env_fn"] = wrappers.wrap  # the auto-reset restores only the physics state
   return dict(
     **extra,
     episode_length=cfg.episode_length,

@@ -351,6 +351,80 @@ def test_the_first_step_after_an_auto_reset_starts_from_the_reset_state(compiled
   assert np.all(moved <= np.asarray(env.task_spec.max_step) + 1e-6)  # rate-limited from the reset's targets
 
 
+class _Batched:
+  """A batch of envs stepped by the session's compiled reset and step, `done` forced where
+  `end` says: the inner env of an auto-reset wrapper."""
+
+  def __init__(self, env, reset, step):
+    self.unwrapped, self._reset, self._step, self.end = env, reset, step, None
+
+  def reset(self, rng):
+    return self._reset(rng)
+
+  def step(self, state, action):
+    state = self._step(state, action)
+    return state if self.end is None else state.replace(done=jnp.maximum(state.done, self.end))
+
+
+def test_the_auto_reset_on_the_state_fields_steps_as_brax_s_on_the_whole_state(compiled_env):
+  """`envs.wrappers.AutoResetStateFields` puts back only `STATE_FIELDS` of a reset state and
+  leaves the derived fields of the ended episode's last step: the episodes after the reset must
+  be the ones Brax's auto-reset (the whole first `mjx.Data`) gives, to the bit, as the next
+  `mjx.step` recomputes everything else. A field the env reads of its start state and
+  `STATE_FIELDS` misses would make them differ (without `site_xpos` they do)."""
+  from brax.envs.wrappers import training as brax_training
+
+  from tars3d_mjx.envs import wrappers
+
+  env, reset, step = compiled_env("roll")
+  inner = _Batched(env, reset, step)
+  brax_reset, lean = brax_training.AutoResetWrapper(inner), wrappers.AutoResetStateFields(inner, env.STATE_FIELDS)
+  keys = jax.random.split(jax.random.PRNGKey(3), NUM_ENVS)
+  states = [brax_reset.reset(keys), lean.reset(keys)]
+  first_qpos = np.asarray(states[0].pipeline_state.qpos)
+  assert wrappers.FIRST_STATE in states[1].info and "first_pipeline_state" not in states[1].info
+  ends = jnp.array([1.0, 0.0, 1.0, 0.0])[:NUM_ENVS]
+  for t in range(4):
+    action = jnp.asarray(np.random.default_rng(t).uniform(-1, 1, (NUM_ENVS, env.action_size)), jnp.float32)
+    inner.end = ends if t == 1 else None  # envs 0 and 2 end their episodes in the second step
+    brax_s, lean_s = states = [w.step(s, action) for w, s in zip((brax_reset, lean), states)]
+    if t == 1:  # the ended episodes are back at their reset state; the others moved on
+      reset_envs = np.asarray(ends) > 0
+      np.testing.assert_array_equal(np.asarray(lean_s.pipeline_state.qpos)[reset_envs], first_qpos[reset_envs])
+      assert not np.allclose(np.asarray(lean_s.pipeline_state.qpos)[~reset_envs], first_qpos[~reset_envs])
+    for name in ("obs", "reward", "done"):
+      np.testing.assert_array_equal(
+        np.asarray(getattr(lean_s, name)), np.asarray(getattr(brax_s, name)), err_msg=f"{name}, step {t}"
+      )
+    for name in env.STATE_FIELDS:
+      np.testing.assert_array_equal(
+        np.asarray(getattr(lean_s.pipeline_state, name)),
+        np.asarray(getattr(brax_s.pipeline_state, name)),
+        err_msg=f"{name}, step {t}",
+      )
+    for name, value in brax_s.metrics.items():
+      np.testing.assert_array_equal(np.asarray(lean_s.metrics[name]), np.asarray(value), err_msg=f"{name}, step {t}")
+
+
+def test_training_wraps_a_tars3d_env_with_its_auto_reset_and_brax_s_envs_with_brax_s():
+  from brax import envs as brax_envs
+  from brax.envs.wrappers import training as brax_training
+
+  from tars3d_mjx import ppo_config
+  from tars3d_mjx.envs import wrappers
+
+  env = tars3d_mjx.make_env("roll")
+  cfg = ppo_config.ppo_config("roll", "tiny")
+  assert ppo_config.ppo_train_kwargs(cfg, env)["wrap_env_fn"] is wrappers.wrap
+  assert "wrap_env_fn" not in ppo_config.ppo_train_kwargs(cfg)  # no env: Brax's
+  wrapped = wrappers.wrap(env, episode_length=10)
+  assert isinstance(wrapped, wrappers.AutoResetStateFields) and isinstance(wrapped.env, brax_training.EpisodeWrapper)
+  ant = wrappers.wrap(brax_envs.get_environment("ant", backend="mjx"), episode_length=10)
+  assert type(ant) is brax_training.AutoResetWrapper
+  with pytest.raises(ValueError, match="at least one pipeline-state field"):
+    wrappers.AutoResetStateFields(env, ())
+
+
 _SMALL_ROBOT = """
 <mujoco>
   <worldbody>

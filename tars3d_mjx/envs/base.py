@@ -5,8 +5,8 @@ locked joints, pose), `_up_projection` (what "upright" means) and the scene; a t
 command (`transform`) also adds observation fields, reward terms and per-episode state through
 the hooks `_command_*`, `_reward_terms` and `_terminated`.
 
-Episodes restart through Brax's auto-reset, which puts back the first `pipeline_state` and
-observation but not `info`. A step therefore takes what it carries over from the previous step
+Episodes restart through an auto-reset (`envs/wrappers.py`: Brax's, on the fields of
+`STATE_FIELDS`), which puts back the first `pipeline_state` and observation but not `info`. A step therefore takes what it carries over from the previous step
 (the progress potential, the last joint targets, the latency queue, the start position) from
 the state it starts from wherever that state is a fresh reset (`pipeline_state.time == 0`).
 """
@@ -218,7 +218,8 @@ def k_episode_command(rng):
 
 INTEGRATORS = {"implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST, "euler": mujoco.mjtIntegrator.mjINT_EULER}
 
-# mjx.Data fields that carry the simulation from one step to the next, plus those the env reads.
+# mjx.Data fields that carry the simulation from one step to the next, plus those the env reads
+# of the state a step starts from (the auto-reset of `envs/wrappers.py` restores these alone).
 _STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time", "xpos", "xmat", "site_xpos")
 
 
@@ -228,6 +229,7 @@ class Tars3dEnv(Env):
   UP_KIND = "legs"  # what up_proj measures; the robot runtime computes the same
   REWARD_TERMS = rewards.TERM_NAMES  # logged as reward/<term>
   OWN_SPEED_CAP = False  # True: the task caps progress at its own commanded speeds, not the config's
+  STATE_FIELDS = _STATE_FIELDS  # what a step reads of the state it starts from
 
   def __init__(self, config: ml_collections.ConfigDict | None = None, overrides=None):
     config = config or self.default_config()
