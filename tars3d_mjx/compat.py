@@ -31,6 +31,7 @@ import io
 import sys
 import threading
 import time
+import types
 
 import jax
 import jax.numpy as jnp
@@ -298,8 +299,9 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False, every_evalu
   though the unroll resets the envs itself and reads nothing of that state. The donated state
   came in two argument layouts (uncommitted, then committed with a weak-typed field), so the
   second evaluation compiled the whole 1000-step unroll again. Here the unroll takes only the
-  policy and the key: one program, compiled once, and no state of the evaluator's own to build
-  (Brax compiles and runs a reset for it). The same evaluation as Brax 0.14.2's
+  policy and the key and returns only the metrics `run_evaluation` reads: one program, compiled
+  once, and no state of the evaluator's own to build (Brax compiles and runs a reset for it),
+  run under Brax's training axis (`_eval_unroll`). The same evaluation as Brax 0.14.2's
   (`brax/training/acting.py`)."""
   from brax import envs
   from brax.training import acting
@@ -314,12 +316,13 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False, every_evalu
 
     def generate_eval_unroll(policy_params, key):
       eval_first_state = eval_env.reset(jax.random.split(key, num_eval_envs))
-      return acting.generate_unroll(
+      last = acting.generate_unroll(
         eval_env, eval_first_state, eval_policy_fn(policy_params), key, unroll_length=episode_length // action_repeat
       )[0]
+      return last.info["eval_metrics"]
 
-    unroll = self._unroll = jax.jit(generate_eval_unroll)
-    self._generate_eval_unroll = lambda _state, params, key: unroll(params, key)
+    unroll = self._unroll = _eval_unroll(generate_eval_unroll)
+    self._generate_eval_unroll = lambda _state, params, key: _last_state(unroll(params, key))
     self._steps_per_unroll = episode_length * num_eval_envs
     if first_evaluation_beside or every_evaluation_beside:
       self.run_evaluation = _Beside(self, every=every_evaluation_beside)
@@ -329,6 +332,29 @@ def evaluations_compiled_once(first_evaluation_beside: bool = False, every_evalu
     yield
   finally:
     acting.Evaluator.__init__ = original
+
+
+def _eval_unroll(generate):
+  """`generate(policy_params, key)` (the evaluation unroll, returning its metrics) as one jitted
+  program named after it, run as a pmap over one device under Brax's training axis name. JAX
+  reuses the trace of a jitted function (the env's reset forward) only under the same axis
+  context, so a plain `jit` of the evaluation traced it once more beside Brax's pmapped reset:
+  seconds of start-up."""
+  from brax.training.agents.ppo import train as ppo_train
+
+  axis = getattr(ppo_train, "_PMAP_AXIS_NAME", "i")
+  pmapped = jax.pmap(generate, axis_name=axis, in_axes=(None, 0), devices=jax.local_devices()[:1])
+
+  @functools.wraps(generate)
+  def unroll(policy_params, key):
+    return jax.tree_util.tree_map(lambda x: x[0], pmapped(policy_params, key[None]))
+
+  return jax.jit(unroll)
+
+
+def _last_state(eval_metrics):
+  """The evaluation's last state as Brax's `run_evaluation` reads it: only its metrics."""
+  return types.SimpleNamespace(info={"eval_metrics": eval_metrics})
 
 
 class _Beside:
@@ -356,7 +382,7 @@ class _Beside:
 
       def compile_and_run():
         compiled = lowered.compile()
-        evaluator._generate_eval_unroll = lambda _state, params, key: compiled(params, key)
+        evaluator._generate_eval_unroll = lambda _state, params, key: _last_state(compiled(params, key))
         return run()
 
       self._pending = PendingEvaluation(compile_and_run)

@@ -341,3 +341,45 @@ def test_a_first_reset_that_does_not_trace_raises_at_its_call():
   with compat.first_reset_beside():
     with pytest.raises((TypeError, ValueError)):
       jax.pmap(env.reset, axis_name="i")(keys)
+
+
+def test_the_evaluation_reuses_the_traces_of_the_pmapped_training():
+  """JAX reuses a jitted function's trace (the env's reset forward and physics step) only under
+  the same axis context: the evaluation, pmapped under Brax's training axis, traces nothing that
+  Brax's pmapped first reset traced, where a plain `jit` of it would trace that again."""
+  from brax.envs import base as envs_base
+  from brax.envs import training as env_training
+  from brax.training import acting
+  from brax.training.agents.ppo import train as ppo_train
+
+  jnp = jax.numpy
+  traces = [0]
+
+  @jax.jit
+  def forward(x):  # as the env's jitted reset forward: called by every program that resets
+    traces[0] += 1
+    return 2.0 * x
+
+  class Toy(envs_base.Env):
+    observation_size, action_size, backend = 2, 2, "none"
+
+    def reset(self, rng):
+      zero = jnp.zeros(())
+      return envs_base.State(None, forward(jax.random.uniform(rng, (2,))), zero, zero, {"moved": zero})
+
+    def step(self, state, action):
+      obs = state.obs + action
+      return state.replace(obs=obs, reward=action.sum(), metrics={**state.metrics, "moved": obs.sum()})
+
+  env = env_training.wrap(Toy(), episode_length=4, action_repeat=1)
+  key = jax.random.PRNGKey(0)
+  jax.pmap(env.reset, axis_name=ppo_train._PMAP_AXIS_NAME).lower(jax.random.split(key, 2)[None])  # Brax's first reset
+  assert traces == [1]
+  policy_fn = lambda params: lambda obs, key: (jnp.tanh(obs * params), {})
+  with compat.evaluations_compiled_once():
+    evaluator = acting.Evaluator(env, policy_fn, num_eval_envs=2, episode_length=4, action_repeat=1, key=key)
+  evaluator._unroll.lower(jnp.ones(()), key)
+  assert traces == [1]
+  eval_env = env_training.EvalWrapper(env)
+  jax.jit(lambda key: eval_env.reset(jax.random.split(key, 2))).lower(key)  # the same reset, jitted
+  assert traces == [2]
