@@ -4,11 +4,11 @@ Both runs use the same PPO settings (the full GPU config of `tars3d_mjx.ppo_conf
 with `num_envs` varied and the batch fitted to it as `tars3d train` does), the same network
 factory and the same `ppo.train`; only the env differs, and its training wrappers: a TARS3D env
 in its own (`tars3d_mjx.envs.wrappers`: Brax's, with an auto-reset of the physics state's
-fields), as `tars3d train` trains it, and with `--brax-wrappers-too` in Brax's as well. Throughput is the mean of Brax's own
-`training/sps` (env steps per second of training) over the epochs after the second: the first
-two epochs compile (the second again, for the weak types of the state the first returns; on the
-2-core CPU they ran 10 steps/s, the third 5,600), which made an H100 figure from the last of two
-epochs (ant, 2048 envs: 76,860 steps/s) meaningless. Brax's evaluations are off
+fields), as `tars3d train` trains it, and with `--brax-wrappers-too` in Brax's as well.
+Throughput is the mean of Brax's own `training/sps` (env steps per second of training) over the
+epochs after the second: the first two epochs compile (the second again, for the weak types of
+the state the first returns; on the 2-core CPU they ran 10 steps/s, the third 5,600), which made
+an H100 figure from the last of two epochs (ant, 2048 envs: 76,860 steps/s) meaningless. Brax's evaluations are off
 (`run_evals=False`): each is 1000 sequential steps, about 30 s on an H100, and they are not
 training. Prints a table and writes JSON.
 
@@ -42,7 +42,7 @@ def run_one(
   ppo_config.check_batch(cfg, cfg.max_devices_per_host)
   per_step = cfg.batch_size * cfg.unroll_length * cfg.num_minibatches
   kwargs = ppo_config.ppo_train_kwargs(cfg)
-  own = wrappers.state_fields(env) and not brax_wrappers
+  own = bool(wrappers.state_fields(env)) and not brax_wrappers
   if own:
     kwargs["wrap_env_fn"] = wrappers.wrap
   sps, times = [], []

@@ -6,9 +6,10 @@ command (`transform`) also adds observation fields, reward terms and per-episode
 the hooks `_command_*`, `_reward_terms` and `_terminated`.
 
 Episodes restart through an auto-reset (`envs/wrappers.py`: Brax's, on the fields of
-`STATE_FIELDS`), which puts back the first `pipeline_state` and observation but not `info`. A step therefore takes what it carries over from the previous step
-(the progress potential, the last joint targets, the latency queue, the start position) from
-the state it starts from wherever that state is a fresh reset (`pipeline_state.time == 0`).
+`STATE_FIELDS`), which puts back the first `pipeline_state` and observation but not `info`. A
+step therefore takes what it carries over from the previous step (the progress potential, the
+last joint targets, the latency queue, the start position) from the state it starts from
+wherever that state is a fresh reset (`pipeline_state.time == 0`).
 """
 
 from __future__ import annotations
