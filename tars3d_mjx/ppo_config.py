@@ -66,8 +66,8 @@ def ppo_config(task: str, size: str = "full") -> ml_collections.ConfigDict:
     # The desired KL at 0.02, twice the others': the adaptive learning rate takes larger steps,
     # and on one H200 seeds 0-2 were at 0.43 m/s after 20.3M steps against 0.36 with 0.01; seed 0
     # with a warm cache reached 0.5 m/s at 30.5M steps (86.5 s) against 40.6M (97.7 s), and seed 10
-    # likewise; 0.04 fell behind after 20M steps (RESULTS, "Time to a rolling policy on NVIDIA
-    # H200 with the desired KL at 0.02", "PPO settings and learning per sample").
+    # at 35.6M against 40.6M; 0.04 fell behind after 20M steps (RESULTS, "Time to a rolling policy
+    # on NVIDIA H200 with the desired KL at 0.02", "PPO settings and learning per sample").
     cfg.update({"num_envs": 8192, "batch_size": 1024, "num_timesteps": 40_000_000, "num_evals": 9, "desired_kl": 0.02})
   if task == "walk":
     # A longer horizon: with 0.97 walk policies learn to move but fall (the shipped walk policy,
