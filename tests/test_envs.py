@@ -353,7 +353,10 @@ def test_the_first_step_after_an_auto_reset_starts_from_the_reset_state(compiled
 
 class _Batched:
   """A batch of envs stepped by the session's compiled reset and step, `done` forced where
-  `end` says: the inner env of an auto-reset wrapper."""
+  `end` says: the inner env of an auto-reset wrapper. The wrapper's own entries of `info` pass
+  around the compiled step, which then sees the state it was compiled for."""
+
+  WRAPPER_INFO = ("first_pipeline_state", "first_obs", "first_state_fields")
 
   def __init__(self, env, reset, step):
     self.unwrapped, self._reset, self._step, self.end = env, reset, step, None
@@ -362,7 +365,9 @@ class _Batched:
     return self._reset(rng)
 
   def step(self, state, action):
-    state = self._step(state, action)
+    kept = {k: v for k, v in state.info.items() if k in self.WRAPPER_INFO}
+    state = self._step(state.replace(info={k: v for k, v in state.info.items() if k not in kept}), action)
+    state = state.replace(info={**state.info, **kept})
     return state if self.end is None else state.replace(done=jnp.maximum(state.done, self.end))
 
 
