@@ -356,7 +356,7 @@ class _Batched:
   `end` says: the inner env of an auto-reset wrapper. The wrapper's own entries of `info` pass
   around the compiled step, which then sees the state it was compiled for."""
 
-  WRAPPER_INFO = ("first_pipeline_state", "first_obs", "first_state_fields")
+  WRAPPER_INFO = ("first_pipeline_state", "first_obs", "first_state_fields")  # Brax's and envs.wrappers.FIRST_STATE
 
   def __init__(self, env, reset, step):
     self.unwrapped, self._reset, self._step, self.end = env, reset, step, None

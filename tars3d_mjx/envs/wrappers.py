@@ -69,14 +69,8 @@ def state_fields(env) -> tuple[str, ...] | None:
 
 
 def wrap(env, episode_length: int = 1000, action_repeat: int = 1, randomization_fn=None):
-  """Brax's `envs.training.wrap` (vmap or domain randomization, episode length, auto-reset), with
-  `AutoResetStateFields` for an env that names its `STATE_FIELDS`."""
+  """Brax's `envs.training.wrap` (vmap or domain randomization, episode length, auto-reset), its
+  auto-reset swapped for `AutoResetStateFields` for an env that names its `STATE_FIELDS`."""
+  wrapped = brax_training.wrap(env, episode_length, action_repeat, randomization_fn)
   fields = state_fields(env)
-  if not fields:
-    return brax_training.wrap(env, episode_length, action_repeat, randomization_fn)
-  if randomization_fn is None:
-    env = brax_training.VmapWrapper(env)
-  else:
-    env = brax_training.DomainRandomizationVmapWrapper(env, randomization_fn)
-  env = brax_training.EpisodeWrapper(env, episode_length, action_repeat)
-  return AutoResetStateFields(env, fields)
+  return AutoResetStateFields(wrapped.env, fields) if fields else wrapped
